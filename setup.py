@@ -1,0 +1,36 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Install the ujoint_ros ament_python package (colcon build, or pip for tools)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'ujoint_ros'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='ujoint_ros developers',
+    maintainer_email='dev@ujoint-ros.invalid',
+    description='Cardan joint quaternion model as a ROS 2 node, with MCAP replay.',
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={
+        'console_scripts': [
+            'ujoint_node = ujoint_ros.node:main',
+            'ujoint_drive = ujoint_ros.drive:main',
+            'ujoint_replay = ujoint_ros.replay:main',
+            'ujoint_plot = ujoint_ros.plot:main',
+            'ujoint_demo = ujoint_ros.demo:main',
+        ],
+    },
+)

@@ -1,0 +1,350 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+Closed-form quaternion model of a Cardan (Hooke, universal) joint.
+
+Pure Python and numpy, no ROS. The node, the offline replay and the benchmarks all call this
+module. The model follows Mityushov & Misyura (2020) as restated in ``shared/design/model.md``.
+
+Frames (REP 103 units: rad, rad/s, rad/s^2, N*m, kg*m^2)
+---------------------------------------------------------
+Base frame, fixed, the joint's centre at the origin: ``x3`` along the input shaft (from the input
+side through the centre to the output side); ``x1`` normal to the plane of the two shafts (along
+the input-yoke pin when the input angle and the yoke phase are zero); ``x2`` completes a
+right-handed frame. The output shaft axis is ``d = (0, sin a, cos a)`` with ``a`` the shaft angle.
+
+Cross frame: the base frame turned by ``R = Rz(theta) Rx(gamma)``, ``theta = phi1 + beta``. Its
+``x1`` is the input-yoke pin ``pa = R e1``, its ``x3`` the output-yoke pin ``pb = R e3``, its ``x2``
+is ``R e2 = -(pa x pb)``. ``gamma`` is the cross's roll about the input-yoke pin.
+
+Kinematics, with ``T = tan a``, ``c = cos theta``, ``s = sin theta``, ``D = 1 + T^2 c^2``
+------------------------------------------------------------------------------------------
+- Theorem 1 of the paper: ``tan a tan gamma cos theta = 1``; on the continuous branch
+  ``gamma = pi/2 - atan(T c)`` in ``(0, pi)``.
+- Cross quaternion, scalar first in the paper:
+  ``q = (cos th/2 cos g/2, cos th/2 sin g/2, sin th/2 sin g/2, sin th/2 cos g/2)``.
+  **This module returns it in geometry_msgs order (x, y, z, w).** It turns cross-frame
+  components into base-frame components and changes sign after one full turn (same rotation).
+- Output angle, zero at input zero, continuous over any number of turns:
+  ``phi2 = phi1 + k(theta) - k(beta)`` with
+  ``k(x) = atan2(sin x cos x (cos a - 1), cos^2 x + sin^2 x cos a)``, bounded and periodic, so a
+  wrapped ``phi1`` gives a ``phi2`` that wraps at the same samples.
+- Speed ratio ``f = cos a / (1 - sin^2 a sin^2 theta)`` in ``[cos a, 1/cos a]``;
+  ``omega2 = f omega1``, ``epsilon2 = f epsilon1 + f' omega1^2``,
+  ``f' = cos a sin^2 a sin 2theta / (1 - sin^2 a sin^2 theta)^2``.
+- Body angular velocity (cross frame) ``Omega = (gamma', omega1 sin gamma, omega1 cos gamma)``,
+  ``gamma' = T s omega1 / D``, and its derivative ``Omega'`` with
+  ``gamma'' = T [(c omega1^2 + s epsilon1) D + 2 T^2 c s^2 omega1^2] / D^2``. These hold for any
+  input acceleration; the paper's Theorem 3 is their ``epsilon1 = 0`` case.
+
+Dynamics
+--------
+- Euler moment on the cross (cross frame): ``M = I Omega' + Omega x (I Omega)``,
+  ``I = diag(I1, I2, I3)``: the total moment the two yokes apply to the cross. The paper's
+  Theorem 4 is its ``epsilon1 = 0`` case.
+- Output torque by the power balance ``T1 omega1 - T2 omega2 = dK/dt``, ``K = J omega1^2 / 2``:
+  ``T2 = (T1 - J epsilon1 - J' omega1^2 / 2) / f``. ``T1`` is the torque the input shaft applies
+  to the joint about ``+x3``; ``T2`` the torque the joint applies to the output shaft about ``+d``.
+- Yoke moments (base frame, ``Mf = R M``, ``n = pa x pb``): ``MA = x1 pb + x2 n`` (input yoke, no
+  moment about its pin), ``MB = y1 pa + y2 n`` (output yoke), ``x1 = Mf.pb``, ``y1 = Mf.pa``,
+  ``x2 = (T1 - x1 pb.e3) / (n.e3)``, ``y2 = Mf.n - x2``. The joint applies ``-MA`` to the input
+  shaft and ``-MB`` to the output shaft; their components across each shaft are the secondary
+  couples that load the shaft supports.
+
+Limits: no shaft inertia, friction or compliance; the joint locks as ``a -> pi/2``.
+
+Every quantity can be a Python float or a numpy array (broadcast together): one call serves one
+sample or a million. With float inputs the pure-Python ``math`` path is taken (the node's
+one-sample path); vectors come back as tuples then, and as arrays with a trailing axis of length
+3 (4 for the quaternion) otherwise.
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+#: Half of pi; the joint locks when the shaft angle reaches it.
+LOCK_ANGLE = 0.5 * math.pi
+
+
+class JointSolution(NamedTuple):
+    """
+    Everything the model gives for one or many samples.
+
+    Scalars are floats or arrays of shape ``(...)``; vectors are 3-tuples or arrays of shape
+    ``(..., 3)``; the quaternion is a 4-tuple or an array of shape ``(..., 4)`` in
+    ``(x, y, z, w)`` order.
+    """
+
+    #: cross roll angle gamma (rad), in (0, pi)
+    cross_roll: object
+    #: orientation of the cross frame in the base frame, (x, y, z, w)
+    cross_quaternion: object
+    #: output shaft angle phi2 (rad), about +d, zero at input zero
+    output_angle: object
+    #: output shaft speed omega2 (rad/s)
+    output_speed: object
+    #: output shaft acceleration epsilon2 (rad/s^2)
+    output_acceleration: object
+    #: body angular velocity of the cross Omega (rad/s), cross frame
+    body_rate: object
+    #: body angular acceleration Omega' (rad/s^2), cross frame
+    body_acceleration: object
+    #: Euler moment M the yokes apply to the cross (N*m), cross frame
+    cross_moment: object
+    #: kinetic energy of the cross (J)
+    kinetic_energy: object
+    #: output torque T2 (N*m) about +d, or None without an input torque
+    output_torque: object
+    #: moment the joint applies to the input shaft (N*m), base frame, or None
+    input_shaft_moment: object
+    #: moment the joint applies to the output shaft (N*m), base frame, or None
+    output_shaft_moment: object
+
+
+def validate_shaft_angle(shaft_angle):
+    """Raise ValueError unless every shaft angle is finite and in [0, pi/2) rad."""
+    a = np.asarray(shaft_angle, dtype=float)
+    bad = ~(np.isfinite(a) & (a >= 0.0) & (a < LOCK_ANGLE))
+    if bad.any():
+        raise ValueError(
+            f'shaft_angle must be in [0, pi/2) rad (the joint locks at pi/2 = {LOCK_ANGLE:.6f});'
+            f' got {_first_bad(a, bad)}')
+
+
+def validate_yoke_phase(yoke_phase):
+    """Raise ValueError unless every yoke phase is finite (rad)."""
+    b = np.asarray(yoke_phase, dtype=float)
+    bad = ~np.isfinite(b)
+    if bad.any():
+        raise ValueError(f'yoke_phase must be a finite angle in rad; got {_first_bad(b, bad)}')
+
+
+def validate_inertia(inertia):
+    """
+    Raise ValueError unless ``inertia`` holds principal inertias a rigid body can have.
+
+    ``inertia`` is ``(I1, I2, I3)`` in kg*m^2 (shape ``(3,)`` or ``(..., 3)``): each finite, not
+    negative, and at most the sum of the other two (the triangle inequality of rigid bodies).
+    Zeros are allowed: a massless cross.
+    """
+    i = np.asarray(inertia, dtype=float)
+    if i.ndim == 0 or i.shape[-1] != 3:
+        raise ValueError(
+            f'cross_inertia must be three principal inertias [I1, I2, I3] in kg*m^2; got {inertia!r}')
+    if not np.isfinite(i).all():
+        raise ValueError(f'cross_inertia must be finite; got {inertia!r}')
+    if (i < 0.0).any():
+        raise ValueError(f'cross_inertia must not be negative; got {inertia!r}')
+    total = i.sum(axis=-1, keepdims=True)
+    # I_k <= I_l + I_m  <=>  2 I_k <= I1 + I2 + I3; a relative slack forgives rounding.
+    if (2.0 * i > total * (1.0 + 1e-12)).any():
+        raise ValueError(
+            'cross_inertia is no rigid body: each principal inertia must be at most the sum of '
+            f'the other two; got {inertia!r}')
+
+
+def speed_ratio_bounds(shaft_angle):
+    """Return ``(cos a, 1 / cos a)``, the extremes of omega2 / omega1 at theta = 0 and pi/2."""
+    validate_shaft_angle(shaft_angle)
+    c = np.cos(shaft_angle)
+    return c, 1.0 / c
+
+
+class CardanJoint:
+    """
+    One Cardan joint: its geometry and the cross's inertia, checked once.
+
+    ``shaft_angle`` a (rad) in [0, pi/2), ``yoke_phase`` beta (rad), ``inertia`` (I1, I2, I3)
+    (kg*m^2) about the cross's own x1 (input-yoke pin), x2, x3 (output-yoke pin).
+    """
+
+    def __init__(self, shaft_angle, yoke_phase=0.0, inertia=(0.0, 0.0, 0.0)):
+        validate_shaft_angle(shaft_angle)
+        validate_yoke_phase(yoke_phase)
+        validate_inertia(inertia)
+        self.shaft_angle = float(shaft_angle)
+        self.yoke_phase = float(yoke_phase)
+        self.inertia = tuple(float(v) for v in inertia)
+        a = self.shaft_angle
+        self._geometry = _Geometry(math.cos(a), math.sin(a), math.tan(a), self.yoke_phase,
+                                   _output_correction(math, math.cos(a), self.yoke_phase))
+
+    def __repr__(self):
+        return (f'CardanJoint(shaft_angle={self.shaft_angle!r}, yoke_phase={self.yoke_phase!r},'
+                f' inertia={self.inertia!r})')
+
+    def solve(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True):
+        """
+        Evaluate the joint for input angle ``phi1`` (rad), speed ``omega1`` (rad/s), acceleration
+        ``epsilon1`` (rad/s^2) and optionally input torque ``torque1`` (N*m).
+
+        Floats take the pure-Python path; arrays broadcast. ``check=False`` skips the finiteness
+        check of the inputs, for callers (the node) that have checked them already.
+        Returns a :class:`JointSolution`.
+        """
+        scalar = _all_floats(phi1, omega1, epsilon1, torque1)
+        if check:
+            _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
+        if scalar:
+            return _solve(math, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1,
+                          _tuple)
+        return _solve(np, self._geometry, self.inertia, np.asarray(phi1, dtype=float),
+                      np.asarray(omega1, dtype=float), np.asarray(epsilon1, dtype=float),
+                      None if torque1 is None else np.asarray(torque1, dtype=float), _stack)
+
+
+def solve(shaft_angle, yoke_phase, inertia, phi1, omega1, epsilon1=0.0, torque1=None):
+    """
+    Evaluate a Cardan joint; every argument a float or an array (all broadcast together).
+
+    ``shaft_angle`` a (rad) in [0, pi/2), ``yoke_phase`` beta (rad), ``inertia`` (I1, I2, I3)
+    (kg*m^2, shape ``(3,)`` or ``(..., 3)``), ``phi1`` (rad), ``omega1`` (rad/s), ``epsilon1``
+    (rad/s^2), ``torque1`` (N*m) or None. Raises ValueError naming any bad value.
+    Returns a :class:`JointSolution`.
+    """
+    validate_shaft_angle(shaft_angle)
+    validate_yoke_phase(yoke_phase)
+    validate_inertia(inertia)
+    _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
+    a = np.asarray(shaft_angle, dtype=float)
+    b = np.asarray(yoke_phase, dtype=float)
+    inertia = np.asarray(inertia, dtype=float)
+    ca = np.cos(a)
+    geometry = _Geometry(ca, np.sin(a), np.tan(a), b, _output_correction(np, ca, b))
+    inertia = (inertia[..., 0], inertia[..., 1], inertia[..., 2])
+    return _solve(np, geometry, inertia, np.asarray(phi1, dtype=float),
+                  np.asarray(omega1, dtype=float), np.asarray(epsilon1, dtype=float),
+                  None if torque1 is None else np.asarray(torque1, dtype=float), _stack)
+
+
+class _Geometry(NamedTuple):
+    cos_a: object
+    sin_a: object
+    tan_a: object
+    beta: object
+    k_beta: object
+
+
+def _output_correction(xp, cos_a, x):
+    """Return k(x), the bounded periodic part of phi2(x) - x (rad)."""
+    s = xp.sin(x)
+    c = xp.cos(x)
+    return xp.atan2(s * c * (cos_a - 1.0), c * c + s * s * cos_a)
+
+
+def _solve(xp, g, inertia, phi1, w1, e1, t1, pack):
+    """
+    Evaluate the model with ``xp`` = math (floats) or numpy (arrays).
+
+    Written out component by component, so that one body of formulas serves both backends.
+    """
+    i1, i2, i3 = inertia
+    ca, sa, ta = g.cos_a, g.sin_a, g.tan_a
+    theta = phi1 + g.beta
+    s = xp.sin(theta)
+    c = xp.cos(theta)
+
+    # Theorem 1 on the continuous branch, gamma in (0, pi).
+    gamma = 0.5 * math.pi - xp.atan(ta * c)
+    sg = xp.sin(gamma)
+    cg = xp.cos(gamma)
+
+    # Quaternion qz(theta) * qx(gamma), scalar last.
+    sh = xp.sin(0.5 * theta)
+    ch = xp.cos(0.5 * theta)
+    sgh = xp.sin(0.5 * gamma)
+    cgh = xp.cos(0.5 * gamma)
+    quaternion = pack(ch * sgh, sh * sgh, sh * cgh, ch * cgh)
+
+    # Output angle and its derivatives.
+    phi2 = phi1 + _output_correction(xp, ca, theta) - g.k_beta
+    sa2 = sa * sa
+    den = 1.0 - sa2 * s * s
+    f = ca / den
+    df = ca * sa2 * 2.0 * s * c / (den * den)
+    w1sq = w1 * w1
+    w2 = f * w1
+    e2 = f * e1 + df * w1sq
+
+    # Body rate and acceleration of the cross (cross frame), for any input acceleration.
+    dd = 1.0 + ta * ta * c * c
+    g1 = ta * s / dd                       # gamma' / omega1
+    dg1 = ta * (c * dd + 2.0 * ta * ta * c * s * s) / (dd * dd)   # d g1 / d theta
+    rate1 = g1 * w1
+    rate2 = w1 * sg
+    rate3 = w1 * cg
+    acc1 = dg1 * w1sq + g1 * e1
+    acc2 = e1 * sg + w1 * rate1 * cg
+    acc3 = e1 * cg - w1 * rate1 * sg
+
+    # Euler's equations: M = I Omega' + Omega x (I Omega).
+    m1 = i1 * acc1 + (i3 - i2) * rate2 * rate3
+    m2 = i2 * acc2 + (i1 - i3) * rate3 * rate1
+    m3 = i3 * acc3 + (i2 - i1) * rate1 * rate2
+    energy = 0.5 * (i1 * rate1 * rate1 + i2 * rate2 * rate2 + i3 * rate3 * rate3)
+
+    solution = dict(
+        cross_roll=gamma, cross_quaternion=quaternion, output_angle=phi2, output_speed=w2,
+        output_acceleration=e2, body_rate=pack(rate1, rate2, rate3),
+        body_acceleration=pack(acc1, acc2, acc3), cross_moment=pack(m1, m2, m3),
+        kinetic_energy=energy, output_torque=None, input_shaft_moment=None,
+        output_shaft_moment=None)
+    if t1 is None:
+        return JointSolution(**solution)
+
+    # Power balance, written without dividing by omega1: J = g.I.g, J' = dJ/dtheta.
+    j = i1 * g1 * g1 + i2 * sg * sg + i3 * cg * cg
+    dj = 2.0 * g1 * (i1 * dg1 + (i2 - i3) * sg * cg)
+    t2 = (t1 - j * e1 - 0.5 * dj * w1sq) / f
+
+    # Yoke moments in the base frame. Pins: pa = R e1, pb = R e3, n = pa x pb = -R e2.
+    pa = (c, s, 0.0 * s)
+    pb = (s * sg, -c * sg, cg)
+    n = (s * cg, -c * cg, -sg)
+    # Mf = R M = m1 pa + m2 R e2 + m3 pb, so Mf.pb = m3, Mf.pa = m1, Mf.n = -m2.
+    x1 = m3
+    x2 = (t1 - x1 * cg) / (-sg)            # from MA.e3 = T1; sin gamma > 0 on the branch
+    y1 = m1
+    y2 = -m2 - x2
+    ma = [x1 * pb[k] + x2 * n[k] for k in range(3)]
+    mb = [y1 * pa[k] + y2 * n[k] for k in range(3)]
+    solution.update(
+        output_torque=t2,
+        input_shaft_moment=pack(-ma[0], -ma[1], -ma[2]),
+        output_shaft_moment=pack(-mb[0], -mb[1], -mb[2]))
+    return JointSolution(**solution)
+
+
+def _tuple(*components):
+    return components
+
+
+def _stack(*components):
+    return np.stack(np.broadcast_arrays(*components), axis=-1)
+
+
+def _all_floats(*values):
+    return all(v is None or type(v) is float or type(v) is int for v in values)
+
+
+def _check_finite(**values):
+    for name, value in values.items():
+        if value is None:
+            continue
+        if type(value) is float or type(value) is int:
+            if not math.isfinite(value):
+                raise ValueError(f'{name} must be finite; got {value!r}')
+            continue
+        v = np.asarray(value, dtype=float)
+        bad = ~np.isfinite(v)
+        if bad.any():
+            raise ValueError(f'{name} must be finite; got {_first_bad(v, bad)}')
+
+
+def _first_bad(values, bad):
+    if values.ndim == 0:
+        return repr(float(values))
+    index = tuple(int(k) for k in np.argwhere(bad)[0])
+    where = index[0] if len(index) == 1 else index
+    return f'{float(values[index])!r} at index {where}'
