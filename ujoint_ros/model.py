@@ -245,10 +245,14 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack):
     s = xp.sin(theta)
     c = xp.cos(theta)
 
-    # Theorem 1 on the continuous branch, gamma in (0, pi).
-    gamma = 0.5 * math.pi - xp.atan(ta * c)
-    sg = xp.sin(gamma)
-    cg = xp.cos(gamma)
+    # Theorem 1 on the continuous branch, gamma = pi/2 - atan(u) in (0, pi), u = T cos theta:
+    # sin gamma = 1 / sqrt(1 + u^2) and cos gamma = u / sqrt(1 + u^2), without two more trig calls.
+    u = ta * c
+    dd = 1.0 + u * u
+    root = xp.sqrt(dd)
+    gamma = 0.5 * math.pi - xp.atan(u)
+    sg = 1.0 / root
+    cg = u / root
 
     # Quaternion qz(theta) * qx(gamma), scalar last.
     sh = xp.sin(0.5 * theta)
@@ -258,7 +262,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack):
     quaternion = pack(ch * sgh, sh * sgh, sh * cgh, ch * cgh)
 
     # Output angle and its derivatives.
-    phi2 = phi1 + _output_correction(xp, ca, theta) - g.k_beta
+    phi2 = phi1 + xp.atan2(s * c * (ca - 1.0), c * c + s * s * ca) - g.k_beta
     sa2 = sa * sa
     den = 1.0 - sa2 * s * s
     f = ca / den
@@ -267,10 +271,10 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack):
     w2 = f * w1
     e2 = f * e1 + df * w1sq
 
-    # Body rate and acceleration of the cross (cross frame), for any input acceleration.
-    dd = 1.0 + ta * ta * c * c
+    # Body rate and acceleration of the cross (cross frame), for any input acceleration;
+    # D = 1 + T^2 cos^2 theta is dd above.
     g1 = ta * s / dd                       # gamma' / omega1
-    dg1 = ta * (c * dd + 2.0 * ta * ta * c * s * s) / (dd * dd)   # d g1 / d theta
+    dg1 = ta * c * (dd + 2.0 * ta * ta * s * s) / (dd * dd)   # d g1 / d theta
     rate1 = g1 * w1
     rate2 = w1 * sg
     rate3 = w1 * cg
@@ -283,37 +287,30 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack):
     m2 = i2 * acc2 + (i1 - i3) * rate3 * rate1
     m3 = i3 * acc3 + (i2 - i1) * rate1 * rate2
     energy = 0.5 * (i1 * rate1 * rate1 + i2 * rate2 * rate2 + i3 * rate3 * rate3)
-
-    solution = dict(
-        cross_roll=gamma, cross_quaternion=quaternion, output_angle=phi2, output_speed=w2,
-        output_acceleration=e2, body_rate=pack(rate1, rate2, rate3),
-        body_acceleration=pack(acc1, acc2, acc3), cross_moment=pack(m1, m2, m3),
-        kinetic_energy=energy, output_torque=None, input_shaft_moment=None,
-        output_shaft_moment=None)
+    rate = pack(rate1, rate2, rate3)
+    acceleration = pack(acc1, acc2, acc3)
+    moment = pack(m1, m2, m3)
     if t1 is None:
-        return JointSolution(**solution)
+        return JointSolution(gamma, quaternion, phi2, w2, e2, rate, acceleration, moment, energy,
+                             None, None, None)
 
     # Power balance, written without dividing by omega1: J = g.I.g, J' = dJ/dtheta.
     j = i1 * g1 * g1 + i2 * sg * sg + i3 * cg * cg
     dj = 2.0 * g1 * (i1 * dg1 + (i2 - i3) * sg * cg)
     t2 = (t1 - j * e1 - 0.5 * dj * w1sq) / f
 
-    # Yoke moments in the base frame. Pins: pa = R e1, pb = R e3, n = pa x pb = -R e2.
-    pa = (c, s, 0.0 * s)
-    pb = (s * sg, -c * sg, cg)
-    n = (s * cg, -c * cg, -sg)
-    # Mf = R M = m1 pa + m2 R e2 + m3 pb, so Mf.pb = m3, Mf.pa = m1, Mf.n = -m2.
-    x1 = m3
-    x2 = (t1 - x1 * cg) / (-sg)            # from MA.e3 = T1; sin gamma > 0 on the branch
-    y1 = m1
+    # Yoke moments in the base frame, with the pins pa = R e1 = (c, s, 0),
+    # pb = R e3 = (s sg, -c sg, cg) and n = pa x pb = -R e2 = (s cg, -c cg, -sg).
+    # Mf = R M = m1 pa + m2 R e2 + m3 pb, so Mf.pb = m3, Mf.pa = m1, Mf.n = -m2; the input yoke
+    # applies MA = m3 pb + x2 n (MA.e3 = T1 fixes x2; sin gamma > 0 on the branch), the output
+    # yoke MB = m1 pa + y2 n. The joint applies -MA and -MB to the shafts.
+    x2 = (m3 * cg - t1) / sg
     y2 = -m2 - x2
-    ma = [x1 * pb[k] + x2 * n[k] for k in range(3)]
-    mb = [y1 * pa[k] + y2 * n[k] for k in range(3)]
-    solution.update(
-        output_torque=t2,
-        input_shaft_moment=pack(-ma[0], -ma[1], -ma[2]),
-        output_shaft_moment=pack(-mb[0], -mb[1], -mb[2]))
-    return JointSolution(**solution)
+    input_moment = pack(-(m3 * s * sg + x2 * s * cg), m3 * c * sg + x2 * c * cg,
+                        x2 * sg - m3 * cg)
+    output_moment = pack(-(m1 * c + y2 * s * cg), y2 * c * cg - m1 * s, y2 * sg + 0.0 * s)
+    return JointSolution(gamma, quaternion, phi2, w2, e2, rate, acceleration, moment, energy, t2,
+                         input_moment, output_moment)
 
 
 def _tuple(*components):
