@@ -1,0 +1,614 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+ROS 2 CDR codec for the three message types the node exchanges, without rclpy.
+
+The live node subscribes with ``raw=True`` and publishes pre-encoded bytes, because building
+rclpy message objects costs too much CPU at 1 kHz; the offline replay uses the same encoders to
+fill MCAP files in bulk. Types handled: ``sensor_msgs/msg/JointState`` (decode and encode),
+``geometry_msgs/msg/QuaternionStamped`` and ``geometry_msgs/msg/WrenchStamped`` (decode and
+encode).
+
+Wire format (what rmw_fastrtps_cpp writes and reads)
+----------------------------------------------------
+- A 4-byte encapsulation header: representation ``00 01`` (CDR, little-endian), then two option
+  bytes, written as ``00 00`` and ignored on decode (DDS-XTypes lets a writer note its trailing
+  padding there).
+- Alignment is relative to the byte after the header: an ``n``-byte primitive starts at a body
+  offset that is a multiple of ``n``. Padding is written as zeros (rclpy leaves it
+  uninitialised, so compare decoded fields, never bytes).
+- ``builtin_interfaces/Time``: int32 ``sec`` then uint32 ``nanosec``.
+- A string: uint32 length counting the terminating NUL, the UTF-8 bytes, the NUL.
+- A sequence: uint32 count, then the elements, each aligned to its size. An empty sequence of
+  float64 is not followed by padding (Fast CDR and rosbags align only before a first element).
+- Bytes after the last field are ignored: Fast DDS hands out buffers with trailing slack.
+
+Byte offsets in :class:`CdrError` messages count from the start of the buffer (header
+included), so they can be read off a hex dump directly.
+"""
+
+import struct
+from typing import NamedTuple
+
+import numpy as np
+
+#: Encapsulation header this module writes: CDR little-endian, options zero.
+CDR_LE_HEADER = b'\x00\x01\x00\x00'
+
+_HEADER_SIZE = 4
+#: The first 4 header bytes read as a little-endian uint32, masked to the representation id.
+_CDR_LE_REPRESENTATION = 0x0100
+#: Largest sequence count whose float64 unpacker is kept (the node sees a handful of joints).
+_CACHED_COUNT_LIMIT = 64
+_INT32_MIN = -2 ** 31
+_INT32_MAX = 2 ** 31 - 1
+_UINT32_MAX = 2 ** 32 - 1
+
+# Header word, Time (sec, nanosec) and the frame_id length: the fixed start of every Header.
+_unpack_stamped_start = struct.Struct('<IiII').unpack_from
+_unpack_uint32 = struct.Struct('<I').unpack_from
+_pack_uint32 = struct.Struct('<I').pack
+_unpack_wrench = struct.Struct('<6d').unpack_from
+_unpack_quaternion = struct.Struct('<4d').unpack_from
+_float64_unpackers = {count: struct.Struct(f'<{count}d').unpack_from
+                      for count in range(1, _CACHED_COUNT_LIMIT + 1)}
+
+
+class CdrError(ValueError):
+    """A buffer that is not a valid CDR encoding of the expected message type."""
+
+
+class JointStateFields(NamedTuple):
+    """
+    The fields of one ``sensor_msgs/msg/JointState``.
+
+    The three arrays may each have any length, also one that differs from ``name``; the caller
+    decides what such a message means.
+    """
+
+    #: header.stamp.sec (s), int32
+    sec: int
+    #: header.stamp.nanosec (ns), uint32
+    nanosec: int
+    #: header.frame_id
+    frame_id: str
+    #: joint names
+    name: list
+    #: joint positions (rad or m), a tuple of floats
+    position: tuple
+    #: joint velocities (rad/s or m/s), a tuple of floats
+    velocity: tuple
+    #: joint efforts (N*m or N), a tuple of floats
+    effort: tuple
+
+
+class QuaternionStampedFields(NamedTuple):
+    """The fields of one ``geometry_msgs/msg/QuaternionStamped``, quaternion in (x, y, z, w)."""
+
+    #: header.stamp.sec (s), int32
+    sec: int
+    #: header.stamp.nanosec (ns), uint32
+    nanosec: int
+    #: header.frame_id
+    frame_id: str
+    #: quaternion x
+    x: float
+    #: quaternion y
+    y: float
+    #: quaternion z
+    z: float
+    #: quaternion w (scalar part)
+    w: float
+
+
+class WrenchStampedFields(NamedTuple):
+    """The fields of one ``geometry_msgs/msg/WrenchStamped``."""
+
+    #: header.stamp.sec (s), int32
+    sec: int
+    #: header.stamp.nanosec (ns), uint32
+    nanosec: int
+    #: header.frame_id
+    frame_id: str
+    #: force (fx, fy, fz) (N)
+    force: tuple
+    #: torque (tx, ty, tz) (N*m)
+    torque: tuple
+
+
+# --------------------------------------------------------------------------------------------
+# Decoding
+# --------------------------------------------------------------------------------------------
+
+def _as_bytes(buf):
+    """Return ``buf`` as bytes; only bytes-like objects are accepted (bytes(5) is 5 zeros)."""
+    if isinstance(buf, (bytearray, memoryview)):
+        return bytes(buf)
+    raise TypeError(f'expected a bytes-like CDR buffer, got {type(buf).__name__}')
+
+
+def _stamped_start(buf, type_name):
+    """
+    Check the encapsulation header and read the stamp and the frame_id length.
+
+    Returns ``(sec, nanosec, frame_id_length)``; the frame_id length field is at byte 12.
+    """
+    if len(buf) < 16:
+        raise CdrError(
+            f'{type_name}: buffer of {len(buf)} bytes ends before byte 16, where the'
+            ' encapsulation header, the stamp and the frame_id length end')
+    header_word, sec, nanosec, length = _unpack_stamped_start(buf, 0)
+    if header_word & 0xFFFF != _CDR_LE_REPRESENTATION:
+        raise CdrError(
+            f'{type_name}: encapsulation header {buf[:4].hex(" ")} at byte 0 is not'
+            ' CDR little-endian (00 01 xx xx)')
+    return sec, nanosec, length
+
+
+def _string_at(buf, offset, length, type_name, field):
+    """
+    Decode the string whose uint32 length (``length``, NUL included) sits at ``offset``.
+
+    Returns ``(text, offset just past the NUL)``.
+    """
+    start = offset + 4
+    stop = start + length
+    if not length:
+        raise CdrError(
+            f'{type_name}: {field} has length 0 at byte {offset}; a CDR string counts its NUL')
+    if stop > len(buf):
+        raise CdrError(
+            f'{type_name}: {field} of length {length} at byte {offset} runs past the end of'
+            f' the {len(buf)}-byte buffer')
+    if buf[stop - 1]:
+        raise CdrError(
+            f'{type_name}: {field} at byte {offset} does not end with a NUL (byte {stop - 1})')
+    raw = buf[start:stop - 1]
+    if b'\x00' in raw:
+        raise CdrError(
+            f'{type_name}: {field} at byte {offset} holds a NUL before its end (byte'
+            f' {start + raw.index(0)})')
+    try:
+        return raw.decode(), stop
+    except UnicodeDecodeError as exc:
+        raise CdrError(
+            f'{type_name}: {field} at byte {offset} is not UTF-8 (byte {start + exc.start})'
+        ) from None
+
+
+def _uint32_at(buf, offset, type_name, field):
+    """Read a uint32 (a count or a length) due at ``offset``; returns (value, its offset)."""
+    offset = (offset + 3) & -4
+    if offset + 4 > len(buf):
+        raise CdrError(
+            f'{type_name}: buffer of {len(buf)} bytes ends before the {field} at byte {offset}')
+    return _unpack_uint32(buf, offset)[0], offset
+
+
+def _float64_sequence_at(buf, offset, type_name, field):
+    """Decode a float64 sequence whose count is due at ``offset``; returns (values, next)."""
+    offset = (offset + 3) & -4
+    if offset + 4 > len(buf):
+        raise CdrError(
+            f'{type_name}: buffer of {len(buf)} bytes ends before the {field} count at byte'
+            f' {offset}')
+    count = _unpack_uint32(buf, offset)[0]
+    if not count:
+        return (), offset + 4
+    # 8-alignment relative to the body, which starts at byte 4: pad after a count at 4 mod 8.
+    start = offset + 4 + (offset & 4)
+    stop = start + 8 * count
+    if stop > len(buf):
+        raise CdrError(
+            f'{type_name}: {field} count {count} at byte {offset} needs {8 * count} bytes from'
+            f' byte {start}; the buffer has {len(buf)}')
+    unpack = _float64_unpackers.get(count)
+    if unpack is None:
+        unpack = struct.Struct(f'<{count}d').unpack_from
+    return unpack(buf, start), stop
+
+
+def _joint_state_names(buf, frame_id_length):
+    """
+    Decode frame_id and name of a JointState; returns ``(frame_id, name, next offset)``.
+
+    Also remembers the bytes they came from, see :func:`decode_joint_state`.
+    """
+    global _last_joint_state_names
+    frame_id, offset = _string_at(buf, 12, frame_id_length, 'JointState', 'header.frame_id')
+    count, offset = _uint32_at(buf, offset, 'JointState', 'name count')
+    # Each string takes at least 5 bytes: reject an absurd count before looping over it.
+    if offset + 4 + 5 * count > len(buf):
+        raise CdrError(
+            f'JointState: name count {count} at byte {offset} needs at least {5 * count} bytes'
+            f' after it; the buffer has {len(buf)}')
+    offset += 4
+    name = []
+    for index in range(count):
+        length, offset = _uint32_at(buf, offset, 'JointState', f'name[{index}] length')
+        text, offset = _string_at(buf, offset, length, 'JointState', f'name[{index}]')
+        name.append(text)
+    _last_joint_state_names = (buf[12:offset], frame_id, tuple(name), offset)
+    return frame_id, name, offset
+
+
+#: ``(bytes 12.. of the last decoded JointState up to the end of its names, frame_id, name,
+#: offset after them)``, or None. A publisher sends the same frame_id and names every time.
+_last_joint_state_names = None
+
+
+def decode_joint_state(buf):
+    """
+    Decode a CDR ``sensor_msgs/msg/JointState`` into a :class:`JointStateFields`.
+
+    ``buf`` is bytes (what rclpy hands a ``raw=True`` subscription), bytearray or memoryview.
+    Raises :class:`CdrError` for anything that is not a valid encoding.
+
+    The strings are the slow part, and a publisher repeats them: when the bytes from the
+    frame_id up to the end of the names equal those of the previous call, their decoded values
+    are reused (those bytes alone determine them, padding included).
+    """
+    if buf.__class__ is not bytes:
+        buf = _as_bytes(buf)
+    sec, nanosec, frame_id_length = _stamped_start(buf, 'JointState')
+    last = _last_joint_state_names
+    if last is not None and buf.startswith(last[0], 12):
+        _, frame_id, name, offset = last
+        name = list(name)
+    else:
+        frame_id, name, offset = _joint_state_names(buf, frame_id_length)
+    position, offset = _float64_sequence_at(buf, offset, 'JointState', 'position')
+    velocity, offset = _float64_sequence_at(buf, offset, 'JointState', 'velocity')
+    effort, _ = _float64_sequence_at(buf, offset, 'JointState', 'effort')
+    return JointStateFields(sec, nanosec, frame_id, name, position, velocity, effort)
+
+
+def _fixed_float64_start(buf, offset, count, type_name, field):
+    """Return the 8-aligned offset of ``count`` float64 from ``offset``, checking the end."""
+    start = ((offset - _HEADER_SIZE + 7) & -8) + _HEADER_SIZE
+    if start + 8 * count > len(buf):
+        raise CdrError(
+            f'{type_name}: buffer of {len(buf)} bytes ends before the {field} at bytes'
+            f' {start}..{start + 8 * count - 1}')
+    return start
+
+
+def decode_quaternion_stamped(buf):
+    """
+    Decode a CDR ``geometry_msgs/msg/QuaternionStamped`` into a :class:`QuaternionStampedFields`.
+
+    Raises :class:`CdrError` for anything that is not a valid encoding.
+    """
+    if buf.__class__ is not bytes:
+        buf = _as_bytes(buf)
+    sec, nanosec, length = _stamped_start(buf, 'QuaternionStamped')
+    frame_id, offset = _string_at(buf, 12, length, 'QuaternionStamped', 'header.frame_id')
+    start = _fixed_float64_start(buf, offset, 4, 'QuaternionStamped', 'quaternion')
+    x, y, z, w = _unpack_quaternion(buf, start)
+    return QuaternionStampedFields(sec, nanosec, frame_id, x, y, z, w)
+
+
+def decode_wrench_stamped(buf):
+    """
+    Decode a CDR ``geometry_msgs/msg/WrenchStamped`` into a :class:`WrenchStampedFields`.
+
+    Raises :class:`CdrError` for anything that is not a valid encoding.
+    """
+    if buf.__class__ is not bytes:
+        buf = _as_bytes(buf)
+    sec, nanosec, length = _stamped_start(buf, 'WrenchStamped')
+    frame_id, offset = _string_at(buf, 12, length, 'WrenchStamped', 'header.frame_id')
+    start = _fixed_float64_start(buf, offset, 6, 'WrenchStamped', 'wrench')
+    fx, fy, fz, tx, ty, tz = _unpack_wrench(buf, start)
+    return WrenchStampedFields(sec, nanosec, frame_id, (fx, fy, fz), (tx, ty, tz))
+
+
+# --------------------------------------------------------------------------------------------
+# Encoding
+# --------------------------------------------------------------------------------------------
+
+def _encode_text(text, field):
+    """Return the UTF-8 bytes of a string field, refusing a NUL (it would end the string)."""
+    if not isinstance(text, str):
+        raise TypeError(f'{field} must be a str, got {type(text).__name__}')
+    if '\x00' in text:
+        raise ValueError(f'{field} {text!r} contains a NUL character')
+    return text.encode()
+
+
+class _Layout:
+    """
+    A CDR message laid out once: runs of constant bytes and numeric fields at fixed offsets.
+
+    ``parts`` alternates constant ``bytes`` runs and ``(name, code, offset)`` fields; from it
+    come a ``struct`` format (constants as ``s`` items) and a numpy structured dtype (fields
+    only) that share the same offsets.
+    """
+
+    def __init__(self):
+        self.parts = [CDR_LE_HEADER]
+        self.size = _HEADER_SIZE
+
+    def constant(self, data):
+        """Append constant bytes, merged with a constant run before them."""
+        if not data:
+            return
+        if isinstance(self.parts[-1], bytes):
+            self.parts[-1] += data
+        else:
+            self.parts.append(bytes(data))
+        self.size += len(data)
+
+    def align(self, alignment):
+        """Pad with zeros to a body offset that is a multiple of ``alignment``."""
+        self.constant(bytes(-(self.size - _HEADER_SIZE) % alignment))
+
+    def uint32(self, value):
+        """Append a constant 4-byte unsigned count or length."""
+        self.align(4)
+        self.constant(_pack_uint32(value))
+
+    def string(self, encoded):
+        """Append a constant string given as its UTF-8 bytes (without NUL)."""
+        self.uint32(len(encoded) + 1)
+        self.constant(encoded + b'\x00')
+
+    def float64_sequence(self, values):
+        """Append a constant float64 sequence (count, padding only if non-empty, values)."""
+        values = [float(value) for value in values]
+        self.uint32(len(values))
+        if values:
+            self.align(8)
+            self.constant(struct.pack(f'<{len(values)}d', *values))
+
+    def field(self, name, code):
+        """Append a numeric field filled per message: 'i' int32, 'I' uint32, 'd' float64."""
+        size = struct.calcsize('<' + code)
+        self.align(size)
+        self.parts.append((name, code, self.size))
+        self.size += size
+
+    def constants(self):
+        """Return the constant runs in order."""
+        return [part for part in self.parts if isinstance(part, bytes)]
+
+    def finish(self):
+        """
+        Build what ``encode`` and ``encode_many`` use; returns the layout.
+
+        ``packer``: a ``struct.Struct`` whose arguments are the parts in order (constants as
+        ``s`` items). ``bulk_dtype``: a structured dtype of the numeric fields at their offsets.
+        ``template``: the message with every numeric field zero.
+        """
+        items = [f'{len(part)}s' if isinstance(part, bytes) else part[1] for part in self.parts]
+        self.packer = struct.Struct('<' + ''.join(items))
+        self.bulk_dtype = self._dtype()
+        self.template = self.packer.pack(
+            *[part if isinstance(part, bytes) else 0 for part in self.parts])
+        return self
+
+    def _dtype(self):
+        """Return a numpy structured dtype holding the numeric fields at their offsets."""
+        fields = [part for part in self.parts if not isinstance(part, bytes)]
+        return np.dtype({
+            'names': [name for name, _, _ in fields],
+            'formats': ['<' + {'i': 'i4', 'I': 'u4', 'd': 'f8'}[code] for _, code, _ in fields],
+            'offsets': [offset for _, _, offset in fields],
+            'itemsize': self.size,
+        })
+
+    def tobytes(self):
+        """Return the message when every part is constant."""
+        return b''.join(self.constants())
+
+
+def _stamped_layout(frame_id):
+    """Start a layout with a std_msgs/Header: stamp fields 'sec', 'nanosec', then frame_id."""
+    layout = _Layout()
+    layout.field('sec', 'i')
+    layout.field('nanosec', 'I')
+    layout.string(_encode_text(frame_id, 'frame_id'))
+    return layout
+
+
+def _encode_failed(exc, type_name):
+    """Turn a ``struct.error`` (out-of-range stamp, non-number) into a ValueError."""
+    return ValueError(
+        f'cannot encode {type_name}: {exc} (sec must be int32, nanosec uint32, values floats)')
+
+
+def _check_stamp_columns(sec, nanosec, count):
+    """Check the stamp columns of an ``encode_many`` call: length and int32/uint32 range."""
+    sec = np.asarray(sec)
+    nanosec = np.asarray(nanosec)
+    for column, name, low, high in ((sec, 'sec', _INT32_MIN, _INT32_MAX),
+                                    (nanosec, 'nanosec', 0, _UINT32_MAX)):
+        if column.shape != (count,):
+            raise ValueError(f'{name} has shape {column.shape}, expected ({count},)')
+        if column.dtype.kind not in 'iu':
+            raise ValueError(f'{name} must be an integer array, got dtype {column.dtype}')
+        if count and (int(column.min()) < low or int(column.max()) > high):
+            raise ValueError(f'{name} has values outside [{low}, {high}]')
+    return sec, nanosec
+
+
+def _float_column(values, name, count):
+    """Return a float64 column of ``count`` values."""
+    column = np.asarray(values, dtype=np.float64)
+    if column.shape != (count,):
+        raise ValueError(f'{name} has shape {column.shape}, expected ({count},)')
+    return column
+
+
+def _bulk_encode(layout, columns):
+    """
+    Encode one message per row: fill a structured array from ``columns`` and slice its bytes.
+
+    ``columns`` maps the layout's field names to arrays of equal length.
+    """
+    count = len(columns['sec'])
+    template = np.frombuffer(layout.template, dtype=np.uint8)
+    rows = np.empty(count, dtype=layout.bulk_dtype)
+    rows.view(np.uint8).reshape(count, layout.size)[:] = template
+    for name, column in columns.items():
+        rows[name] = column
+    blob = rows.tobytes()
+    size = layout.size
+    return [blob[start:start + size] for start in range(0, count * size, size)]
+
+
+class JointStateEncoder:
+    """
+    Encode one-joint ``sensor_msgs/msg/JointState`` messages for a fixed frame id and joint.
+
+    The strings and counts are laid out once; each message costs one ``struct.pack``.
+    """
+
+    def __init__(self, frame_id, joint_name):
+        """Lay out messages with this ``frame_id`` and the single joint ``joint_name``."""
+        self.frame_id = frame_id
+        self.joint_name = joint_name
+        self._layouts = {has_effort: self._layout(has_effort).finish()
+                         for has_effort in (False, True)}
+        without, with_effort = self._layouts[False], self._layouts[True]
+        # Parts: header, sec, nanosec, run, position, run, velocity, run[, effort].
+        self._pack_without_effort = without.packer.pack
+        self._pack_with_effort = with_effort.packer.pack
+        self._header, self._before_position, self._before_velocity, self._no_effort = (
+            without.constants())
+        self._before_effort = with_effort.constants()[3]
+
+    def _layout(self, has_effort):
+        layout = _stamped_layout(self.frame_id)
+        layout.uint32(1)
+        layout.string(_encode_text(self.joint_name, 'joint_name'))
+        layout.uint32(1)
+        layout.field('position', 'd')
+        layout.uint32(1)
+        layout.field('velocity', 'd')
+        layout.uint32(1 if has_effort else 0)
+        if has_effort:
+            layout.field('effort', 'd')
+        return layout
+
+    def encode(self, sec, nanosec, position, velocity, effort=None):
+        """
+        Return the CDR bytes of one message.
+
+        ``sec`` (s, int32) and ``nanosec`` (ns, uint32) are the stamp; ``position`` (rad),
+        ``velocity`` (rad/s) and ``effort`` (N*m) the joint's state. ``effort=None`` sends an
+        empty effort array.
+        """
+        try:
+            if effort is None:
+                return self._pack_without_effort(
+                    self._header, sec, nanosec, self._before_position, position,
+                    self._before_velocity, velocity, self._no_effort)
+            return self._pack_with_effort(
+                self._header, sec, nanosec, self._before_position, position,
+                self._before_velocity, velocity, self._before_effort, effort)
+        except struct.error as exc:
+            raise _encode_failed(exc, 'JointState') from None
+
+    def encode_many(self, sec, nanosec, position, velocity, effort=None):
+        """
+        Return one message per row of the columns (numpy arrays of equal length N).
+
+        ``sec`` int, ``nanosec`` uint32, ``position``/``velocity``/``effort`` float64; ``effort``
+        None gives every message an empty effort array.
+        """
+        count = len(position)
+        sec, nanosec = _check_stamp_columns(sec, nanosec, count)
+        columns = {'sec': sec, 'nanosec': nanosec,
+                   'position': _float_column(position, 'position', count),
+                   'velocity': _float_column(velocity, 'velocity', count)}
+        if effort is not None:
+            columns['effort'] = _float_column(effort, 'effort', count)
+        return _bulk_encode(self._layouts[effort is not None], columns)
+
+
+class QuaternionStampedEncoder:
+    """Encode ``geometry_msgs/msg/QuaternionStamped`` messages for a fixed frame id."""
+
+    def __init__(self, frame_id):
+        """Lay out messages with this ``frame_id``."""
+        self.frame_id = frame_id
+        layout = _stamped_layout(frame_id)
+        for name in ('x', 'y', 'z', 'w'):
+            layout.field(name, 'd')
+        self._layout = layout.finish()
+        self._pack = self._layout.packer.pack
+        self._header, self._frame = self._layout.constants()
+
+    def encode(self, sec, nanosec, x, y, z, w):
+        """Return the CDR bytes of one message: stamp (s int32, ns uint32), quaternion."""
+        try:
+            return self._pack(self._header, sec, nanosec, self._frame, x, y, z, w)
+        except struct.error as exc:
+            raise _encode_failed(exc, 'QuaternionStamped') from None
+
+    def encode_many(self, sec, nanosec, x, y, z, w):
+        """Return one message per row of the columns (numpy arrays of equal length N)."""
+        count = len(x)
+        sec, nanosec = _check_stamp_columns(sec, nanosec, count)
+        columns = {'sec': sec, 'nanosec': nanosec}
+        for name, values in (('x', x), ('y', y), ('z', z), ('w', w)):
+            columns[name] = _float_column(values, name, count)
+        return _bulk_encode(self._layout, columns)
+
+
+class WrenchStampedEncoder:
+    """Encode ``geometry_msgs/msg/WrenchStamped`` messages for a fixed frame id."""
+
+    _FIELDS = ('fx', 'fy', 'fz', 'tx', 'ty', 'tz')
+
+    def __init__(self, frame_id):
+        """Lay out messages with this ``frame_id``."""
+        self.frame_id = frame_id
+        layout = _stamped_layout(frame_id)
+        for name in self._FIELDS:
+            layout.field(name, 'd')
+        self._layout = layout.finish()
+        self._pack = self._layout.packer.pack
+        self._header, self._frame = self._layout.constants()
+
+    def encode(self, sec, nanosec, fx, fy, fz, tx, ty, tz):
+        """
+        Return the CDR bytes of one message.
+
+        Stamp ``sec`` (s, int32) and ``nanosec`` (ns, uint32), force (N), torque (N*m).
+        """
+        try:
+            return self._pack(self._header, sec, nanosec, self._frame, fx, fy, fz, tx, ty, tz)
+        except struct.error as exc:
+            raise _encode_failed(exc, 'WrenchStamped') from None
+
+    def encode_many(self, sec, nanosec, fx, fy, fz, tx, ty, tz):
+        """Return one message per row of the columns (numpy arrays of equal length N)."""
+        count = len(fx)
+        sec, nanosec = _check_stamp_columns(sec, nanosec, count)
+        columns = {'sec': sec, 'nanosec': nanosec}
+        for name, values in zip(self._FIELDS, (fx, fy, fz, tx, ty, tz)):
+            columns[name] = _float_column(values, name, count)
+        return _bulk_encode(self._layout, columns)
+
+
+def encode_joint_state(sec, nanosec, frame_id, names, position, velocity, effort):
+    """
+    Return the CDR bytes of a ``sensor_msgs/msg/JointState`` with any number of joints.
+
+    ``sec`` (s, int32), ``nanosec`` (ns, uint32), ``names`` a sequence of str; ``position``,
+    ``velocity`` and ``effort`` sequences of floats of any lengths (also empty, also lengths
+    that differ from ``names``).
+    """
+    if not (_INT32_MIN <= sec <= _INT32_MAX and 0 <= nanosec <= _UINT32_MAX):
+        raise ValueError(f'stamp ({sec}, {nanosec}) outside int32 sec / uint32 nanosec')
+    layout = _Layout()
+    layout.constant(struct.pack('<iI', sec, nanosec))
+    layout.string(_encode_text(frame_id, 'frame_id'))
+    layout.uint32(len(names))
+    for index, text in enumerate(names):
+        layout.string(_encode_text(text, f'names[{index}]'))
+    layout.float64_sequence(position)
+    layout.float64_sequence(velocity)
+    layout.float64_sequence(effort)
+    return layout.tobytes()
