@@ -1,0 +1,184 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+Test harness for real DDS: a node started as its own process, and an in-process probe node.
+
+Every participant is on loopback only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) and on a
+domain of its test's own, so tests neither see each other nor send traffic off the machine.
+"""
+
+import os
+import signal
+import subprocess
+import threading
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+os.environ.pop('ROS_STATIC_PEERS', None)
+
+RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                           reliability=ReliabilityPolicy.RELIABLE)
+
+
+def ros_env(domain_id, base=None):
+    """Return an environment for a ROS subprocess on ``domain_id``, discovery on localhost."""
+    env = dict(os.environ if base is None else base)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    env.pop('ROS_STATIC_PEERS', None)
+    return env
+
+
+class NodeProcess:
+    """
+    A ROS executable run as its own process, stopped with SIGINT as Ctrl-C would.
+
+    ``ready`` is a substring of a log line that says the node is up. Output goes to a file so
+    that a chatty node never blocks on a full pipe.
+    """
+
+    def __init__(self, command, env, ready='ready:', log_path=None, timeout=30.0):
+        self.command = list(command)
+        self.log_path = log_path
+        self._log = open(log_path, 'w+b') if log_path else None
+        self.process = subprocess.Popen(
+            self.command, env=env, stdout=self._log or subprocess.DEVNULL,
+            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        if ready:
+            self.wait_for_output(ready, timeout)
+
+    def output(self):
+        """Return everything the process printed so far."""
+        if self._log is None:
+            return ''
+        with open(self.log_path, 'rb') as stream:
+            return stream.read().decode(errors='replace')
+
+    def wait_for_output(self, text, timeout=30.0):
+        """Wait until ``text`` appears in the output; fail if the process ends first."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.output():
+                return
+            if self.process.poll() is not None:
+                raise AssertionError(
+                    f'{self.command} exited with {self.process.returncode} before printing '
+                    f'{text!r}:\n{self.output()}')
+            time.sleep(0.05)
+        raise AssertionError(f'{self.command} did not print {text!r} in {timeout} s:\n'
+                             f'{self.output()}')
+
+    def interrupt(self, timeout=15.0):
+        """Send SIGINT, wait for the exit, return the exit code."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+        try:
+            return self.process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+            raise AssertionError(f'{self.command} ignored SIGINT for {timeout} s:\n'
+                                 f'{self.output()}')
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+        if self._log:
+            self._log.close()
+
+
+class Probe:
+    """An in-process rclpy node of the test's own, in its own context and domain."""
+
+    def __init__(self, domain_id, name='probe'):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._lock = threading.Lock()
+
+    def collect(self, msg_type, topic, qos=RELIABLE_DEEP):
+        """Subscribe to ``topic`` and return the list that its messages are appended to."""
+        received = []
+        self.node.create_subscription(msg_type, topic, received.append, qos)
+        return received
+
+    def publisher(self, msg_type, topic, qos=RELIABLE_DEEP):
+        """Return a publisher on ``topic``."""
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def spin_for(self, seconds):
+        """Process callbacks for ``seconds``."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, predicate, timeout=10.0):
+        """Process callbacks until ``predicate()`` is true; return whether it became true."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.01)
+        return predicate()
+
+    def wait_for_subscribers(self, publisher, count=1, timeout=15.0):
+        """Wait until ``publisher`` is matched with ``count`` subscriptions."""
+        ok = self.spin_until(lambda: publisher.get_subscription_count() >= count, timeout)
+        assert ok, f'no subscriber on {publisher.topic_name} after {timeout} s'
+        # Discovery is two-sided: the writer can see the reader a moment before the reader
+        # accepts the writer, and a sample sent in that moment is lost even with reliable QoS.
+        self.spin_for(0.5)
+
+    def wait_for_publishers(self, topic, count=1, timeout=15.0):
+        """Wait until ``topic`` has ``count`` publishers."""
+        ok = self.spin_until(lambda: self.node.count_publishers(topic) >= count, timeout)
+        assert ok, f'no publisher on {topic} after {timeout} s'
+
+    def set_parameters(self, node_name, values, timeout=10.0):
+        """Set parameters on a remote node; return its SetParametersResult list."""
+        client = AsyncParameterClient(self.node, node_name)
+        assert client.wait_for_services(timeout_sec=timeout), f'{node_name}: no services'
+        future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        assert future.done(), f'{node_name}: set_parameters timed out'
+        return future.result().results
+
+    def get_parameters(self, node_name, names, timeout=10.0):
+        """Return {name: value} of a remote node's parameters."""
+        client = AsyncParameterClient(self.node, node_name)
+        assert client.wait_for_services(timeout_sec=timeout), f'{node_name}: no services'
+        future = client.get_parameters(list(names))
+        self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+        assert future.done(), f'{node_name}: get_parameters timed out'
+        return {name: Parameter.from_parameter_msg(
+                    _named(name, value)).value
+                for name, value in zip(names, future.result().values)}
+
+    def close(self):
+        """Destroy the node and shut the context down."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _named(name, value):
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    return ParameterMsg(name=name, value=value)

@@ -1,0 +1,317 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+The live node over real DDS, started as its own process from the colcon install.
+
+Each test starts the installed ``lib/ujoint_ros/ujoint_node`` (what ``ros2 run`` starts) on a
+domain of its own, drives it from an in-process probe node, and stops it with SIGINT, expecting
+exit code 0 and no traceback.
+"""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+
+from dds import NodeProcess, Probe, ros_env
+from ujoint_ros.model import CardanJoint
+
+CONFIG = 'config/ujoint.yaml'
+
+
+@pytest.fixture
+def start_node(colcon_install, colcon_install_env, tmp_path, request):
+    """Start the installed node with extra ``--ros-args``; stop it with SIGINT at the end."""
+    started = []
+
+    def start(domain_id, *ros_args, ready='ready:'):
+        executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
+        config = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'ujoint.yaml'
+        command = [str(executable), '--ros-args', '--params-file', str(config), *ros_args]
+        node = NodeProcess(command, ros_env(domain_id, colcon_install_env),
+                           ready=ready, log_path=tmp_path / f'node{len(started)}.log')
+        started.append(node)
+        return node
+
+    yield start
+    for node in started:
+        with node:
+            if node.process.poll() is None:
+                code = node.interrupt()
+                output = node.output()
+                assert code == 0, f'exit code {code} after SIGINT:\n{output}'
+                assert 'Traceback' not in output, output
+
+
+def joint_state(t_ns, names, position, velocity=(), effort=()):
+    """Return a JointState stamped ``t_ns`` (int ns)."""
+    message = JointState(name=list(names), position=[float(v) for v in position],
+                         velocity=[float(v) for v in velocity],
+                         effort=[float(v) for v in effort])
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+    return message
+
+
+def stamp_ns(message):
+    """Return a message's header stamp in ns."""
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
+def diagnostics_values(probe, messages, node_name, predicate=None, timeout=5.0):
+    """Wait for a /diagnostics status of ``node_name`` (satisfying ``predicate``); its values."""
+    def latest():
+        for array in reversed(messages):
+            for status in array.status:
+                if status.name == node_name:
+                    values = {kv.key: kv.value for kv in status.values}
+                    values['_level'], values['_message'] = status.level, status.message
+                    if predicate is None or predicate(values):
+                        return values
+        return None
+
+    assert probe.spin_until(lambda: latest() is not None, timeout), (
+        f'no matching /diagnostics from {node_name}; last: {messages[-1:]}')
+    return latest()
+
+
+def publish_all(probe, publisher, messages, period=0.002):
+    """Publish ``messages`` one by one, spinning between them."""
+    for message in messages:
+        publisher.publish(message)
+        probe.spin_for(period)
+
+
+def test_outputs_equal_the_model_at_constant_speed_assumption(start_node):
+    """A sine-speed input with velocity and effort; assume_constant_speed: model with eps = 0."""
+    domain = 21
+    alpha, beta, inertia = 0.6, 0.2, (2e-3, 3.5e-3, 1.8e-3)
+    start_node(domain, '-p', f'shaft_angle:={alpha}', '-p', f'yoke_phase:={beta}',
+               '-p', f'cross_inertia:={list(inertia)}', '-p', 'assume_constant_speed:=true',
+               '-p', 'output_joint:=out', '-p', 'base_frame:=b', '-p', 'cross_frame:=c')
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        orientations = probe.collect(QuaternionStamped, 'cross_orientation')
+        cross = probe.collect(WrenchStamped, 'cross_wrench')
+        input_wrench = probe.collect(WrenchStamped, 'input_shaft_wrench')
+        output_wrench = probe.collect(WrenchStamped, 'output_shaft_wrench')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        probe.wait_for_publishers('/output_shaft_wrench')
+
+        count = 300
+        t = np.arange(count) * 0.005
+        omega = 12.0 + 6.0 * np.sin(2.0 * math.pi * 1.5 * t)
+        phi = 12.0 * t - 6.0 / (2.0 * math.pi * 1.5) * (np.cos(2.0 * math.pi * 1.5 * t) - 1.0)
+        torque = 2.0 + np.cos(3.0 * t)
+        t0 = 1_700_000_000 * 1_000_000_000
+        stamps = [t0 + int(round(k * 5e6)) for k in range(count)]
+        publish_all(probe, publisher, [
+            joint_state(stamps[k], ['shaft'], [phi[k]], [omega[k]], [torque[k]])
+            for k in range(count)])
+        assert probe.spin_until(lambda: len(output_wrench) == count, 15.0), len(output_wrench)
+
+    expected = CardanJoint(alpha, beta, inertia).solve(phi, omega, 0.0, torque)
+    assert [stamp_ns(m) for m in states] == stamps
+    assert all(m.name == ['out'] for m in states)
+    assert all(m.header.frame_id == 'b' for m in orientations + input_wrench + output_wrench)
+    assert all(m.header.frame_id == 'c' for m in cross)
+    np.testing.assert_allclose([m.position[0] for m in states], expected.output_angle,
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose([m.velocity[0] for m in states], expected.output_speed,
+                               rtol=0, atol=1e-9)
+    quaternion = np.array([[m.quaternion.x, m.quaternion.y, m.quaternion.z, m.quaternion.w]
+                           for m in orientations])
+    np.testing.assert_allclose(quaternion, expected.cross_quaternion, rtol=0, atol=1e-9)
+
+    def torques(messages):
+        return np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]
+                         for m in messages])
+
+    for measured, model in ((np.array([m.effort[0] for m in states]), expected.output_torque),
+                            (torques(cross), expected.cross_moment),
+                            (torques(input_wrench), expected.input_shaft_moment),
+                            (torques(output_wrench), expected.output_shaft_moment)):
+        np.testing.assert_allclose(measured, model, rtol=0, atol=1e-6 * np.abs(model).max())
+    forces = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
+                       for m in cross + input_wrench + output_wrench])
+    assert not forces.any(), 'the joint applies pure couples: forces are zero'
+
+
+def test_constant_velocity_input_gives_zero_acceleration_torques(start_node):
+    """Velocity given and constant: epsilon1 is estimated as 0, torques are the model's."""
+    domain = 22
+    alpha, inertia = 0.4, (1e-3, 1.9e-3, 1e-3)
+    start_node(domain, '-p', f'shaft_angle:={alpha}', '-p', f'cross_inertia:={list(inertia)}')
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        cross = probe.collect(WrenchStamped, 'cross_wrench')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        count, omega = 200, 20.0
+        t = np.arange(count) * 0.001
+        publish_all(probe, publisher, [
+            joint_state(10**9 + k * 10**6, ['shaft'], [omega * t[k]], [omega], [1.5])
+            for k in range(count)])
+        assert probe.spin_until(lambda: len(cross) == count, 15.0), len(cross)
+    expected = CardanJoint(alpha, 0.0, inertia).solve(omega * t, omega, 0.0, 1.5)
+    model = expected.cross_moment
+    measured = np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]
+                         for m in cross])
+    np.testing.assert_allclose(measured, model, rtol=0, atol=1e-6 * np.abs(model).max())
+    np.testing.assert_allclose([m.effort[0] for m in states], expected.output_torque,
+                               rtol=0, atol=1e-6 * np.abs(expected.output_torque).max())
+
+
+def test_namespace_and_remap_with_multi_joint_input(start_node):
+    """Under a namespace, input remapped to /joint_states, only the configured joint is used."""
+    domain = 23
+    start_node(domain, '-r', '__ns:=/rear_axle', '-r', 'input_joint_states:=/joint_states',
+               '-p', 'input_joint:=drive_shaft', '-p', 'assume_constant_speed:=true')
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, '/rear_axle/output_joint_states')
+        publisher = probe.publisher(JointState, '/joint_states')
+        probe.wait_for_subscribers(publisher)
+        names = ['wheel_left', 'drive_shaft', 'wheel_right']
+        inputs = [joint_state(10**9 + k * 10**7, names, [9.0, 0.1 * k, -9.0], [5.0, 3.0, -5.0],
+                              []) for k in range(20)]
+        publish_all(probe, publisher, inputs)
+        assert probe.spin_until(lambda: len(states) == 20, 10.0), len(states)
+    expected = CardanJoint(math.radians(30.0)).solve(0.1 * np.arange(20), 3.0)
+    np.testing.assert_allclose([m.position[0] for m in states], expected.output_angle,
+                               atol=1e-12)
+    np.testing.assert_allclose([m.velocity[0] for m in states], expected.output_speed,
+                               atol=1e-12)
+    assert all(len(m.effort) == 0 for m in states), 'no effort in, no effort out'
+
+
+def test_parameters_change_at_run_time_and_bad_ones_are_rejected(start_node):
+    """shaft_angle, yoke_phase, cross_inertia change live; bad values keep the old ones."""
+    domain = 24
+    start_node(domain, '-p', 'assume_constant_speed:=true')
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+
+        def output_speed_at(k, phi=1.0, omega=2.0):
+            publisher.publish(joint_state(10**9 + k * 10**7, ['s'], [phi], [omega]))
+            assert probe.spin_until(lambda: len(states) == k + 1, 10.0)
+            return states[-1].velocity[0]
+
+        assert output_speed_at(0) == pytest.approx(
+            CardanJoint(math.radians(30)).solve(1.0, 2.0).output_speed, abs=1e-12)
+        results = probe.set_parameters('/ujoint', {'shaft_angle': 0.9, 'yoke_phase': 0.3})
+        assert all(r.successful for r in results), results
+        assert output_speed_at(1) == pytest.approx(
+            CardanJoint(0.9, 0.3).solve(1.0, 2.0).output_speed, abs=1e-12)
+
+        for bad, words in (({'shaft_angle': math.pi / 2}, 'shaft_angle'),
+                           ({'shaft_angle': -0.1}, 'shaft_angle'),
+                           ({'cross_inertia': [1.0, 1.0, 3.0]}, 'cross_inertia'),
+                           ({'cross_inertia': [-1.0, 1.0, 1.0]}, 'cross_inertia'),
+                           ({'cross_inertia': [1.0, 1.0]}, 'cross_inertia'),
+                           ({'estimator_bandwidth': -1.0}, 'estimator_bandwidth'),
+                           ({'qos_depth': 5}, 'read-only'),
+                           ({'shaft_angle': 'steep'}, 'shaft_angle')):
+            results = probe.set_parameters('/ujoint', bad)
+            assert not results[0].successful, bad
+            assert words in results[0].reason, (bad, results[0].reason)
+        values = probe.get_parameters('/ujoint', ['shaft_angle', 'cross_inertia'])
+        assert values['shaft_angle'] == 0.9
+        assert output_speed_at(2) == pytest.approx(
+            CardanJoint(0.9, 0.3).solve(1.0, 2.0).output_speed, abs=1e-12)
+
+        results = probe.set_parameters('/ujoint', {'cross_inertia': [0.0, 0.0, 0.0]})
+        assert results[0].successful, results[0].reason
+
+
+def test_every_input_case_is_counted_in_diagnostics(start_node):
+    """Each bad or repaired input is counted by reason; every good one is answered."""
+    domain = 25
+    start_node(domain, '-p', 'input_joint:=j', '-p', 'max_stamp_gap:=0.5')
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        wrenches = probe.collect(WrenchStamped, 'input_shaft_wrench')
+        diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        nan, s = float('nan'), 10**9
+        ms = 10**6
+        cases = [
+            joint_state(s + 0 * ms, ['j'], [0.0], [1.0], [1.0]),         # good
+            joint_state(s + 1 * ms, ['j'], [nan], [1.0], [1.0]),         # non_finite_position
+            joint_state(s + 2 * ms, [], [], [], []),                     # empty
+            joint_state(s + 3 * ms, ['j', 'k'], [0.0], [], []),          # length_mismatch
+            joint_state(s + 4 * ms, ['k'], [0.0], [1.0], []),            # joint_missing
+            joint_state(s + 5 * ms, ['j'], [0.005], [nan], [1.0]),       # non_finite_velocity
+            joint_state(s + 6 * ms, ['j'], [0.006], [1.0], [nan]),       # non_finite_effort
+            joint_state(s + 6 * ms, ['j'], [0.006], [1.0], [1.0]),       # duplicate_stamp
+            joint_state(s + 3 * ms, ['j'], [0.003], [1.0], [1.0]),       # stamp_backwards
+            joint_state(s + 900 * ms, ['j'], [0.9], [1.0], [1.0]),       # gap
+            joint_state(0, ['j'], [0.91], [1.0], [1.0]),                 # zero_stamp
+        ]
+        publish_all(probe, publisher, cases, period=0.02)
+        answered = 6   # good, both repairs (velocity, effort), backwards, gap, zero stamp
+        assert probe.spin_until(lambda: len(states) == answered, 10.0), [
+            stamp_ns(m) for m in states]
+        probe.spin_until(lambda: len(wrenches) == answered - 1, 5.0)
+        values = diagnostics_values(probe, diagnostics, '/ujoint',
+                                    lambda v: v['received'] == str(len(cases)), timeout=5.0)
+    assert len(wrenches) == answered - 1, 'no shaft wrenches without a finite effort'
+    assert states[-1].header.stamp.sec > 1_000_000, 'a zero stamp is replaced by receive time'
+    expected = {
+        'accepted': answered, 'dropped.non_finite_position': 1, 'dropped.empty': 1,
+        'dropped.length_mismatch': 1, 'dropped.joint_missing': 1,
+        'dropped.duplicate_stamp': 1, 'repaired.non_finite_velocity': 1,
+        'repaired.non_finite_effort': 1, 'repaired.stamp_backwards': 1,
+        # the zero-stamped input, stamped with the receive time, lies far after 1 s: a gap too
+        'repaired.gap': 2,
+        'repaired.zero_stamp': 1, 'dropped.malformed': 0, 'dropped.warmup': 0}
+    assert {k: int(values[k]) for k in expected} == expected, values
+    assert float(values['speed_ratio_min']) == pytest.approx(math.cos(math.radians(30)))
+    assert float(values['speed_ratio_max']) == pytest.approx(1 / math.cos(math.radians(30)))
+    assert values['_level'] == b'\x01', 'drops make the status a warning'
+
+
+def test_input_without_velocity_warms_up_then_answers(start_node):
+    """Positions only: the first sample is warm-up, every later one is answered."""
+    domain = 26
+    start_node(domain)
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        publish_all(probe, publisher, [
+            joint_state(10**9 + k * 10**6, ['s'], [0.01 * k]) for k in range(50)])
+        assert probe.spin_until(lambda: len(states) == 49, 10.0), len(states)
+        values = diagnostics_values(probe, diagnostics, '/ujoint',
+                                    lambda v: v['received'] == '50')
+    assert values['dropped.warmup'] == '1'
+    assert states[-1].velocity[0] == pytest.approx(
+        CardanJoint(math.radians(30)).solve(0.49, 10.0).output_speed, rel=1e-6)
+
+
+@pytest.mark.parametrize('argument, words', [
+    ('shaft_angle:=1.5707963267948966', 'shaft_angle'),
+    ('shaft_angle:=2.0', 'shaft_angle'),
+    ('cross_inertia:=[-1.0, 1.0, 1.0]', 'cross_inertia'),
+    ('cross_inertia:=[1.0, 1.0, 3.0]', 'cross_inertia'),
+    ('shaft_angle:=steep', 'shaft_angle'),
+    ('qos_depth:=many', 'qos_depth'),
+    ('qos_reliability:=sometimes', 'qos_reliability'),
+])
+def test_bad_start_up_parameter_exits_with_a_message(colcon_install, colcon_install_env,
+                                                     tmp_path, argument, words):
+    """A parameter the node cannot run with: one clear line naming it, exit code 1."""
+    executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
+    with NodeProcess([str(executable), '--ros-args', '-p', argument],
+                     ros_env(27, colcon_install_env), ready=None,
+                     log_path=tmp_path / 'bad.log') as node:
+        code = node.process.wait(30)
+        output = node.output()
+    assert code == 1, output
+    assert 'cannot start' in output and words in output, output
+    assert 'Traceback' not in output, output

@@ -1,0 +1,327 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+``ujoint_node``: the Cardan joint on live ROS 2 topics.
+
+A thin adapter: raw CDR in, :class:`ujoint_ros.pipeline.JointPipeline` (input rules, estimator,
+model), CDR out. Topics (all relative, so namespaces and remaps work):
+
+- subscribes ``input_joint_states`` (sensor_msgs/JointState)
+- publishes ``output_joint_states`` (sensor_msgs/JointState), ``cross_orientation``
+  (geometry_msgs/QuaternionStamped: the transform base_frame -> cross_frame),
+  ``cross_wrench`` (geometry_msgs/WrenchStamped, cross frame: the Euler moment on the cross),
+  ``input_shaft_wrench`` and ``output_shaft_wrench`` (WrenchStamped, base frame, only when the
+  input carries an effort), ``markers`` (visualization_msgs/MarkerArray, when enabled) and
+  ``/diagnostics`` at 1 Hz.
+
+The hot path takes raw bytes and publishes bytes that :mod:`ujoint_ros.cdr` encodes: building
+rclpy message objects would cost several times the whole per-message budget at 1 kHz.
+"""
+
+import math
+import sys
+import time
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+import rclpy
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import MarkerArray
+
+from ujoint_ros import cdr
+from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
+                                   JOINT_PARAMETERS, NODE_NAME, SPECS)
+from ujoint_ros.pipeline import DROP_MALFORMED, DROP_REASONS, JointPipeline, REPAIR_REASONS
+
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+class StartupError(Exception):
+    """A parameter given at start-up that the node cannot run with."""
+
+
+def qos_profile(reliability, depth):
+    """Return the QoS the node uses for its input and every output (volatile, keep last)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=(ReliabilityPolicy.BEST_EFFORT if reliability == 'best_effort'
+                     else ReliabilityPolicy.RELIABLE))
+
+
+def parameter_descriptor(spec):
+    """Return the rclpy ParameterDescriptor of a :class:`ujoint_ros.parameters.ParameterSpec`."""
+    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+    numeric = isinstance(spec.default, (float, list)) and not isinstance(spec.default, bool)
+    # Numbers accept integers too ("shaft_angle: 0" in YAML, "ros2 param set ... 1"); the
+    # parameter callback checks every type itself.
+    descriptor.dynamic_typing = numeric
+    if spec.bounds is not None and isinstance(spec.default, float):
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.bounds[0]), to_value=float(spec.bounds[1]), step=0.0)]
+    elif spec.bounds is not None and isinstance(spec.default, int):
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(spec.bounds[0]), to_value=int(spec.bounds[1]), step=0)]
+    if spec.choices is not None:
+        descriptor.additional_constraints = 'one of: ' + ', '.join(spec.choices)
+    return descriptor
+
+
+class UJointNode(Node):
+    """The live Cardan joint node; see the module docstring for its topics."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        for spec in SPECS:
+            try:
+                self.declare_parameter(spec.name, spec.default, parameter_descriptor(spec))
+            except ParameterException as error:
+                raise StartupError(f'parameter {spec.name}: {error}') from None
+        self._values = {spec.name: self.get_parameter(spec.name).value for spec in SPECS}
+        try:
+            joint, settings = check_parameters(self._values)
+        except ValueError as error:
+            raise StartupError(str(error)) from None
+        self.add_on_set_parameters_callback(self._check_parameter_change)
+        self.add_post_set_parameters_callback(self._apply_parameter_change)
+
+        values = self._values
+        self.pipeline = JointPipeline(joint, settings, values['input_joint'])
+        qos = qos_profile(values['qos_reliability'], values['qos_depth'])
+        base, cross = values['base_frame'], values['cross_frame']
+        self._encode_state = cdr.JointStateEncoder('', values['output_joint']).encode
+        self._encode_orientation = cdr.QuaternionStampedEncoder(base).encode
+        self._encode_cross_wrench = cdr.WrenchStampedEncoder(cross).encode
+        self._encode_base_wrench = cdr.WrenchStampedEncoder(base).encode
+
+        self.incompatible_qos_events = 0
+        self.lost_messages = 0
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=self._on_incompatible_qos, message_lost=self._on_message_lost)
+        self._subscription = self.create_subscription(
+            JointState, 'input_joint_states', self._on_input, qos, raw=True,
+            event_callbacks=events)
+        self._pub_state = self.create_publisher(JointState, 'output_joint_states', qos)
+        self._pub_orientation = self.create_publisher(
+            QuaternionStamped, 'cross_orientation', qos)
+        self._pub_cross_wrench = self.create_publisher(WrenchStamped, 'cross_wrench', qos)
+        self._pub_input_wrench = self.create_publisher(WrenchStamped, 'input_shaft_wrench', qos)
+        self._pub_output_wrench = self.create_publisher(
+            WrenchStamped, 'output_shaft_wrench', qos)
+        self._pub_markers = self.create_publisher(MarkerArray, 'markers', 10)
+        self._pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+        self.received = 0
+        self._received_at_last_report = 0
+        self._last_report = time.monotonic()
+        self._last_input = None
+        self._last_marker = -math.inf
+        self._last_output = None
+        self._diagnostics_timer = self.create_timer(1.0, self.publish_diagnostics)
+        self.get_logger().info(
+            f'ready: {self.get_fully_qualified_name()} shaft_angle={joint.shaft_angle:.6f} rad '
+            f'yoke_phase={joint.yoke_phase:.6f} rad, input '
+            f'{self._subscription.topic_name}')
+
+    # -- hot path ------------------------------------------------------------------------------
+
+    def _receive_time_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    def _on_input(self, data):
+        self.received += 1
+        self._last_input = time.monotonic()
+        try:
+            message = cdr.decode_joint_state(data)
+        except cdr.CdrError as error:
+            self.pipeline.drop(DROP_MALFORMED)
+            self.get_logger().warn(f'dropped a malformed JointState: {error}',
+                                   throttle_duration_sec=5.0)
+            return
+        drops = self.pipeline.drops.total()
+        out = self.pipeline.process(message.sec, message.nanosec, message.name,
+                                    message.position, message.velocity, message.effort,
+                                    self._receive_time_ns)
+        if out is None:
+            if self.pipeline.drops.total() != drops:
+                self._warn_drop()
+            return
+        sec, nanosec, s = out.sec, out.nanosec, out.solution
+        torque = s.output_torque
+        self._pub_state.publish(
+            self._encode_state(sec, nanosec, s.output_angle, s.output_speed, torque))
+        self._pub_orientation.publish(self._encode_orientation(sec, nanosec, *s.cross_quaternion))
+        self._pub_cross_wrench.publish(
+            self._encode_cross_wrench(sec, nanosec, *_ZERO3, *s.cross_moment))
+        if torque is not None:
+            self._pub_input_wrench.publish(
+                self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.input_shaft_moment))
+            self._pub_output_wrench.publish(
+                self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.output_shaft_moment))
+        self._last_output = out
+        if self._values['publish_markers']:
+            self._publish_markers(out)
+
+    def _warn_drop(self):
+        reason, count = self.pipeline.drops.most_common(1)[0]
+        self.get_logger().warn(
+            f'dropping inputs: {dict(self.pipeline.drops)} so far (latest reasons: {reason})',
+            throttle_duration_sec=5.0)
+
+    def _publish_markers(self, out):
+        now = time.monotonic()
+        if now - self._last_marker < 1.0 / self._values['marker_rate']:
+            return
+        self._last_marker = now
+        from ujoint_ros.markers import joint_markers   # only nodes that draw pay the import
+        stamp = Time(sec=out.sec, nanosec=out.nanosec)
+        self._pub_markers.publish(joint_markers(
+            self.pipeline.joint, out.solution, self._values['base_frame'], stamp,
+            torque_scale=self._values['marker_torque_scale']))
+
+    # -- events --------------------------------------------------------------------------------
+
+    def _on_incompatible_qos(self, info):
+        self.incompatible_qos_events += 1
+        self.get_logger().warn(
+            f'a publisher on {self._subscription.topic_name} offers incompatible QoS '
+            f'(policy {info.last_policy_kind}); its messages do not arrive',
+            throttle_duration_sec=5.0)
+
+    def _on_message_lost(self, info):
+        self.lost_messages += info.total_count_change
+        self.get_logger().warn(
+            f'{info.total_count_change} input messages lost before delivery '
+            f'({self.lost_messages} so far)', throttle_duration_sec=5.0)
+
+    # -- parameters ----------------------------------------------------------------------------
+
+    def _check_parameter_change(self, parameters):
+        candidate = dict(self._values)
+        for parameter in parameters:
+            if parameter.name not in candidate:
+                continue
+            candidate[parameter.name] = parameter.value
+        try:
+            check_parameters(candidate)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameter_change(self, parameters):
+        names = set()
+        for parameter in parameters:
+            if parameter.name in self._values:
+                self._values[parameter.name] = parameter.value
+                names.add(parameter.name)
+        joint, settings = check_parameters(self._values)
+        if names & set(JOINT_PARAMETERS):
+            self.pipeline.set_joint(joint)
+            self.get_logger().info(
+                f'joint changed: shaft_angle={joint.shaft_angle:.6f} rad '
+                f'yoke_phase={joint.yoke_phase:.6f} rad inertia={list(joint.inertia)} kg*m^2')
+        if names & set(ESTIMATOR_PARAMETERS):
+            self.pipeline.set_estimator_settings(estimator_settings(self._values))
+            self.get_logger().info('estimator restarted with new settings')
+
+    # -- diagnostics ---------------------------------------------------------------------------
+
+    def diagnostics_status(self):
+        """Return the node's DiagnosticStatus: rates, ages, counts, the joint's limits."""
+        now = time.monotonic()
+        period = max(now - self._last_report, 1e-9)
+        rate = (self.received - self._received_at_last_report) / period
+        self._last_report, self._received_at_last_report = now, self.received
+        pipeline, values = self.pipeline, self._values
+        alpha = pipeline.joint.shaft_angle
+        cos_a = math.cos(alpha)
+        age = None if self._last_input is None else now - self._last_input
+
+        level, problems = DiagnosticStatus.OK, []
+        if age is None:
+            level, problems = DiagnosticStatus.WARN, ['no input yet']
+        elif age > values['stale_timeout']:
+            level = DiagnosticStatus.WARN
+            problems.append(f'input stale for {age:.1f} s')
+        if alpha >= values['lock_warning_angle']:
+            level = DiagnosticStatus.WARN
+            problems.append(f'shaft angle {math.degrees(alpha):.1f} deg nears the lock at 90')
+        if self.incompatible_qos_events:
+            level = DiagnosticStatus.WARN
+            problems.append('incompatible QoS offered on the input')
+        real_drops = pipeline.drops.total() - pipeline.drops['warmup']
+        if real_drops or self.lost_messages:
+            level = max(level, DiagnosticStatus.WARN)
+            problems.append(f'{real_drops} inputs dropped, {self.lost_messages} lost')
+
+        pairs = [
+            ('input_rate_hz', f'{rate:.1f}'),
+            ('last_input_age_s', 'never' if age is None else f'{age:.3f}'),
+            ('received', str(self.received)),
+            ('accepted', str(pipeline.accepted)),
+        ]
+        pairs += [(f'dropped.{reason}', str(pipeline.drops[reason])) for reason in DROP_REASONS]
+        pairs += [(f'repaired.{reason}', str(pipeline.repairs[reason]))
+                  for reason in REPAIR_REASONS]
+        pairs += [
+            ('qos.incompatible_events', str(self.incompatible_qos_events)),
+            ('qos.lost_messages', str(self.lost_messages)),
+            ('shaft_angle_rad', f'{alpha:.9g}'),
+            ('speed_ratio_min', f'{cos_a:.9g}'),
+            ('speed_ratio_max', f'{1.0 / cos_a:.9g}'),
+        ]
+        return DiagnosticStatus(
+            level=bytes([level]) if isinstance(level, int) else level,
+            name=self.get_fully_qualified_name(),
+            message='; '.join(problems) if problems else 'OK',
+            hardware_id=values['input_joint'] or 'ujoint',
+            values=[KeyValue(key=k, value=v) for k, v in pairs])
+
+    def publish_diagnostics(self):
+        """Publish one DiagnosticArray on /diagnostics."""
+        array = DiagnosticArray(status=[self.diagnostics_status()])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._pub_diagnostics.publish(array)
+
+
+def spin(node):
+    """Spin ``node`` until shutdown, on the events executor when this rclpy has a working one."""
+    try:
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor()
+    except ImportError:   # pragma: no cover - older rclpy
+        executor = rclpy.executors.SingleThreadedExecutor()
+    executor.add_node(node)
+    # EventsExecutor.spin() never dispatches in the PyPI wheel: spin_once in an ok() loop does.
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+
+
+def main(args=None):
+    """Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = UJointNode()
+        spin(node)
+    except StartupError as error:
+        rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,227 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+The node's parameters, declared once: names, types, defaults, units, bounds, read-only flags.
+
+The live node turns these specs into rclpy parameter descriptors; the offline replay reads the
+same ``ros__parameters`` YAML through :func:`load_params_file` and checks it with the same
+:func:`check_parameters`, so that both run with identical settings. No rclpy import here.
+"""
+
+import array
+import math
+from typing import NamedTuple, Optional
+
+import yaml
+
+from ujoint_ros.estimator import EstimatorSettings
+from ujoint_ros.model import CardanJoint, LOCK_ANGLE
+
+#: Node name of the live node (``ros2 run ujoint_ros ujoint_node`` starts ``/ujoint``).
+NODE_NAME = 'ujoint'
+
+
+class ParameterSpec(NamedTuple):
+    """One declared parameter: its default fixes its type (float, int, bool, str, float list)."""
+
+    name: str
+    default: object
+    description: str
+    read_only: bool = False
+    #: inclusive numeric bounds (from, to) for FloatingPointRange / IntegerRange
+    bounds: Optional[tuple] = None
+    #: allowed values of a string parameter
+    choices: Optional[tuple] = None
+
+
+SPECS = (
+    ParameterSpec(
+        'shaft_angle', math.radians(30.0),
+        'Bend angle a between the input and output shafts (rad), 0 <= a < pi/2; the joint '
+        'locks at pi/2. May change at run time; the output angle may jump when it does.',
+        bounds=(0.0, LOCK_ANGLE)),
+    ParameterSpec(
+        'yoke_phase', 0.0,
+        'Yoke phase beta (rad): angle of the input-yoke pin from the normal to the shafts\' '
+        'plane at input angle 0, about +x3. 0 is the paper\'s first case; pi/2 puts the pin in '
+        'the plane (second joint of a double Cardan shaft).'),
+    ParameterSpec(
+        'cross_inertia', [2.0e-4, 3.8e-4, 2.0e-4],
+        'Principal inertias [I1, I2, I3] of the cross (kg*m^2) about its input-yoke pin, the '
+        'normal to the cross plane, and its output-yoke pin. Each >= 0 and at most the sum of '
+        'the other two. [0, 0, 0] is a massless cross.'),
+    ParameterSpec(
+        'input_joint', '',
+        'Name of the input shaft joint within the incoming JointState. Empty: each message '
+        'must hold exactly one joint.', read_only=True),
+    ParameterSpec(
+        'output_joint', 'output_shaft',
+        'Joint name written into output_joint_states.', read_only=True),
+    ParameterSpec(
+        'base_frame', 'ujoint_base',
+        'Fixed frame of the joint (x3 along the input shaft, output shaft in the x2-x3 '
+        'plane): frame of cross_orientation and of the shaft wrenches.', read_only=True),
+    ParameterSpec(
+        'cross_frame', 'ujoint_cross',
+        'Frame attached to the cross (x1 input-yoke pin, x3 output-yoke pin): frame of '
+        'cross_wrench; cross_orientation is the transform base_frame -> cross_frame.',
+        read_only=True),
+    ParameterSpec(
+        'qos_reliability', 'reliable',
+        'Reliability of the input subscription and of every output publisher.',
+        read_only=True, choices=('reliable', 'best_effort')),
+    ParameterSpec(
+        'qos_depth', 100,
+        'History depth (messages) of the input subscription and of every output publisher. '
+        'Depth 10 loses messages in bursts at 1 kHz.', read_only=True, bounds=(1, 100000)),
+    ParameterSpec(
+        'stale_timeout', 1.0,
+        'Age of the last input (s) after which /diagnostics warns that the input is stale.',
+        bounds=(0.001, 3600.0)),
+    ParameterSpec(
+        'lock_warning_angle', math.radians(75.0),
+        'Shaft angle (rad) from which /diagnostics warns that the joint nears its lock at '
+        'pi/2.', bounds=(0.0, LOCK_ANGLE)),
+    ParameterSpec(
+        'publish_markers', False,
+        'Publish visualization_msgs/MarkerArray on markers (shafts, yokes, cross, torques).'),
+    ParameterSpec(
+        'marker_rate', 30.0,
+        'Highest rate (Hz) of markers, whatever the input rate.', bounds=(0.1, 1000.0)),
+    ParameterSpec(
+        'marker_torque_scale', 0.05,
+        'Length of the torque arrows per unit torque (m per N*m).', bounds=(0.0, 1000.0)),
+) + (
+    ParameterSpec(
+        'estimator_bandwidth', EstimatorSettings._field_defaults['bandwidth_hz'],
+        'Bandwidth (Hz) of the causal filter that estimates the input speed (when the message '
+        'has no velocity) and acceleration: its three poles sit at -2 pi bandwidth. Higher '
+        'follows faster, lower smooths encoder quantization more.', bounds=(0.01, 1.0e5)),
+    ParameterSpec(
+        'max_stamp_gap', EstimatorSettings._field_defaults['max_gap'],
+        'Longest interval (s) between two input stamps; after a longer gap the estimator starts '
+        'again (counted as repaired.gap).', bounds=(1.0e-6, 1.0e6)),
+    ParameterSpec(
+        'assume_constant_speed', EstimatorSettings._field_defaults['assume_constant_speed'],
+        'Take the input acceleration as zero, as the paper\'s Theorems 3 and 4 do; the speed is '
+        'still measured or estimated.'),
+)
+
+#: Node parameter -> field of :class:`ujoint_ros.estimator.EstimatorSettings`.
+ESTIMATOR_PARAMETERS = {
+    'estimator_bandwidth': 'bandwidth_hz',
+    'max_stamp_gap': 'max_gap',
+    'assume_constant_speed': 'assume_constant_speed',
+}
+
+SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
+
+#: Parameters that change the joint itself; the node rebuilds its model when they change.
+JOINT_PARAMETERS = ('shaft_angle', 'yoke_phase', 'cross_inertia')
+
+
+def defaults():
+    """Return {name: default value} of every declared parameter."""
+    return {spec.name: spec.default for spec in SPECS}
+
+
+def check_parameters(values):
+    """
+    Check a complete set of parameter values together; raise ValueError naming the bad one.
+
+    Checks types, bounds, choices, the model's own rules (shaft angle below the lock, inertias
+    of a rigid body) and the estimator's. Returns ``(joint, estimator_settings)`` built from
+    the values.
+    """
+    for name, value in values.items():
+        spec = SPEC_BY_NAME.get(name)
+        if spec is None:
+            raise ValueError(f'unknown parameter {name!r}')
+        _check_one(spec, value)
+    try:
+        joint = CardanJoint(values['shaft_angle'], values['yoke_phase'], values['cross_inertia'])
+    except ValueError as error:
+        raise ValueError(str(error)) from None
+    estimator = estimator_settings(values)
+    return joint, estimator
+
+
+def estimator_settings(values):
+    """Build and validate the estimator's settings from the node's parameter values."""
+    settings = EstimatorSettings(**{
+        field: values[name] for name, field in ESTIMATOR_PARAMETERS.items() if name in values})
+    try:
+        settings.validate()
+    except ValueError as error:
+        for name, field in ESTIMATOR_PARAMETERS.items():
+            if str(error).startswith(field):
+                raise ValueError(name + str(error)[len(field):]) from None
+        raise
+    return settings
+
+
+def _check_one(spec, value):
+    expected = type(spec.default)
+    if expected is float:
+        ok = isinstance(value, (float, int)) and not isinstance(value, bool)
+        if ok and not math.isfinite(value):
+            raise ValueError(f'{spec.name} must be finite; got {value!r}')
+    elif expected is list:
+        # rclpy hands double arrays over as array.array('d')
+        ok = isinstance(value, (list, tuple, array.array)) and all(
+            isinstance(v, (float, int)) and not isinstance(v, bool) for v in value)
+    else:
+        ok = type(value) is expected
+    if not ok:
+        raise ValueError(
+            f'{spec.name} must be of type {_type_name(spec.default)}; got {value!r}')
+    if spec.bounds is not None:
+        low, high = spec.bounds
+        if not low <= value <= high:
+            raise ValueError(f'{spec.name} must be in [{low}, {high}]; got {value!r}')
+    if spec.choices is not None and value not in spec.choices:
+        raise ValueError(f'{spec.name} must be one of {list(spec.choices)}; got {value!r}')
+
+
+def _type_name(default):
+    if isinstance(default, list):
+        return 'double array'
+    return {float: 'double', int: 'integer', bool: 'bool', str: 'string'}[type(default)]
+
+
+def load_params_file(path, node_name=NODE_NAME, namespace=''):
+    """
+    Read a ``ros__parameters`` YAML file the way ROS does for one node.
+
+    Sections apply in the file's order: ``/**`` (every node), then the node's name, then its
+    fully qualified name; later keys win. Nested keys become dotted names
+    (``estimator: {x: 1}`` gives ``estimator.x``). Returns the merged defaults with the file's
+    values over them; raises ValueError naming the file for a file that is not such YAML.
+    """
+    try:
+        with open(path, encoding='utf-8') as stream:
+            document = yaml.safe_load(stream)
+    except (OSError, yaml.YAMLError) as error:
+        raise ValueError(f'{path}: cannot read parameters file: {error}') from None
+    if not isinstance(document, dict):
+        raise ValueError(f'{path}: a parameters file maps node names to ros__parameters')
+    full_name = namespace.rstrip('/') + '/' + node_name
+    wanted = {'/**', node_name, full_name, full_name.lstrip('/')}
+    values = defaults()
+    for key, section in document.items():
+        if key not in wanted:
+            continue
+        if not isinstance(section, dict) or 'ros__parameters' not in section:
+            raise ValueError(f'{path}: section {key!r} has no ros__parameters')
+        values.update(_flatten(section['ros__parameters']))
+    return values
+
+
+def _flatten(mapping, prefix=''):
+    flat = {}
+    for key, value in (mapping or {}).items():
+        name = prefix + str(key)
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat

@@ -1,0 +1,165 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+What happens to one input JointState, the same for the live node and the offline replay.
+
+:class:`JointPipeline` takes the decoded fields of one input message, applies the input rules
+(drops, repairs, estimator resets), estimates the missing speed and acceleration, calls the
+model, and counts what it did by reason. No rclpy here: the node and the replay are adapters
+around it, which is what makes their numbers identical.
+"""
+
+import collections
+import math
+from typing import NamedTuple
+
+from ujoint_ros.estimator import InputEstimator
+
+# Reasons an input is dropped (no outputs).
+DROP_MALFORMED = 'malformed'
+DROP_EMPTY = 'empty'
+DROP_LENGTH_MISMATCH = 'length_mismatch'
+DROP_JOINT_MISSING = 'joint_missing'
+DROP_NOT_SINGLE_JOINT = 'not_single_joint'
+DROP_NON_FINITE_POSITION = 'non_finite_position'
+DROP_DUPLICATE_STAMP = 'duplicate_stamp'
+DROP_WARMUP = 'warmup'
+DROP_REASONS = (DROP_MALFORMED, DROP_EMPTY, DROP_LENGTH_MISMATCH, DROP_JOINT_MISSING,
+                DROP_NOT_SINGLE_JOINT, DROP_NON_FINITE_POSITION, DROP_DUPLICATE_STAMP,
+                DROP_WARMUP)
+
+# Reasons an input is processed after a repair.
+REPAIR_NON_FINITE_VELOCITY = 'non_finite_velocity'
+REPAIR_NON_FINITE_EFFORT = 'non_finite_effort'
+REPAIR_ZERO_STAMP = 'zero_stamp'
+REPAIR_STAMP_BACKWARDS = 'stamp_backwards'
+REPAIR_GAP = 'gap'
+REPAIR_REASONS = (REPAIR_NON_FINITE_VELOCITY, REPAIR_NON_FINITE_EFFORT, REPAIR_ZERO_STAMP,
+                  REPAIR_STAMP_BACKWARDS, REPAIR_GAP)
+
+_RESET_REPAIRS = {'backwards': REPAIR_STAMP_BACKWARDS, 'gap': REPAIR_GAP}
+
+
+class PipelineOutput(NamedTuple):
+    """The outputs for one accepted input."""
+
+    #: output stamp, the input's header stamp (or the receive time for a zero stamp)
+    sec: int
+    nanosec: int
+    #: input angle, speed, acceleration and torque the model was fed (rad, rad/s, rad/s^2, N*m);
+    #: torque is None when the input carried no finite effort
+    phi1: float
+    omega1: float
+    epsilon1: float
+    torque1: object
+    #: the model's JointSolution (floats and tuples)
+    solution: object
+
+
+class JointPipeline:
+    """
+    The input rules and the model for one joint.
+
+    ``joint`` a :class:`ujoint_ros.model.CardanJoint`; ``estimator_settings`` an
+    :class:`ujoint_ros.estimator.EstimatorSettings`; ``input_joint`` the joint's name within
+    the message, or '' for messages that hold exactly one joint. ``drops`` and ``repairs`` count
+    by reason; ``accepted`` counts inputs answered with outputs.
+    """
+
+    def __init__(self, joint, estimator_settings, input_joint=''):
+        self.joint = joint
+        self.input_joint = input_joint
+        self.estimator = InputEstimator(estimator_settings)
+        self.drops = collections.Counter()
+        self.repairs = collections.Counter()
+        self.accepted = 0
+        self._last_stamp_ns = None
+        # The estimator works in float seconds since the first stamp: epoch seconds as floats
+        # would lose a quarter of a microsecond, 2e-4 of a 1 kHz sample interval.
+        self._origin_ns = None
+
+    def set_joint(self, joint):
+        """Use a new joint geometry from the next input on (the estimator keeps its state)."""
+        self.joint = joint
+
+    def set_estimator_settings(self, settings):
+        """Restart the estimator with new settings."""
+        self.estimator = InputEstimator(settings)
+        self._last_stamp_ns = None
+        self._origin_ns = None
+
+    def drop(self, reason):
+        """Count a drop the caller decided on (for example a message that did not decode)."""
+        self.drops[reason] += 1
+
+    def process(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
+        """
+        Apply the input rules to one message; return a :class:`PipelineOutput` or None.
+
+        ``name``, ``position``, ``velocity``, ``effort`` are the message's sequences;
+        ``receive_time_ns`` stands in for a zero header stamp: int ns, or a callable returning
+        it (the node reads its clock only when it has to).
+        """
+        count = len(name)
+        if count == 0 or len(position) == 0:
+            self.drops[DROP_EMPTY] += 1
+            return None
+        if (len(position) != count or (velocity and len(velocity) != count)
+                or (effort and len(effort) != count)):
+            self.drops[DROP_LENGTH_MISMATCH] += 1
+            return None
+        if self.input_joint:
+            try:
+                index = name.index(self.input_joint)
+            except ValueError:
+                self.drops[DROP_JOINT_MISSING] += 1
+                return None
+        elif count == 1:
+            index = 0
+        else:
+            self.drops[DROP_NOT_SINGLE_JOINT] += 1
+            return None
+
+        phi1 = position[index]
+        if not math.isfinite(phi1):
+            self.drops[DROP_NON_FINITE_POSITION] += 1
+            return None
+
+        if sec == 0 and nanosec == 0:
+            self.repairs[REPAIR_ZERO_STAMP] += 1
+            if callable(receive_time_ns):
+                receive_time_ns = receive_time_ns()
+            sec, nanosec = divmod(int(receive_time_ns), 1_000_000_000)
+        stamp_ns = sec * 1_000_000_000 + nanosec
+        if stamp_ns == self._last_stamp_ns:
+            self.drops[DROP_DUPLICATE_STAMP] += 1
+            return None
+        self._last_stamp_ns = stamp_ns
+
+        measured_speed = None
+        if velocity:
+            measured_speed = velocity[index]
+            if not math.isfinite(measured_speed):
+                self.repairs[REPAIR_NON_FINITE_VELOCITY] += 1
+                measured_speed = None
+        torque1 = None
+        if effort:
+            torque1 = effort[index]
+            if not math.isfinite(torque1):
+                self.repairs[REPAIR_NON_FINITE_EFFORT] += 1
+                torque1 = None
+
+        if self._origin_ns is None:
+            self._origin_ns = stamp_ns
+        estimate = self.estimator.update((stamp_ns - self._origin_ns) * 1e-9, phi1,
+                                         measured_speed)
+        reset = _RESET_REPAIRS.get(self.estimator.last_reset_reason)
+        if reset is not None:
+            self.repairs[reset] += 1
+        if estimate is None:
+            self.drops[DROP_WARMUP] += 1
+            return None
+        omega1, epsilon1 = estimate
+        solution = self.joint.solve(float(phi1), float(omega1), float(epsilon1),
+                                    None if torque1 is None else float(torque1), check=False)
+        self.accepted += 1
+        return PipelineOutput(sec, nanosec, phi1, omega1, epsilon1, torque1, solution)
