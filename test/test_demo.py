@@ -1,0 +1,67 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The README's main job, shortened: node and drive over DDS, summary checked against the model."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dds import ros_env
+from ujoint_ros.demo import main as demo_main
+from ujoint_ros.drive import profile_state, ProfileSettings
+from ujoint_ros.model import CardanJoint
+from ujoint_ros.parameters import check_parameters, defaults
+
+
+def test_demo_summary_agrees_with_the_model(tmp_path):
+    """A 2 s sine run: ratio extremes at cos a and 1/cos a, peaks as the model gives them."""
+    summary_file = tmp_path / 'summary.json'
+    rate, duration, speed = 200.0, 2.0, 3.0
+    completed = subprocess.run(
+        [sys.executable, '-m', 'ujoint_ros.demo', '--duration', str(duration), '--rate',
+         str(rate), '--speed', str(speed), '--summary-json', str(summary_file)],
+        env=ros_env(32), capture_output=True, text=True, timeout=120)
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert 'Summary' in completed.stdout and 'Traceback' not in completed.stderr
+    summary = json.loads(summary_file.read_text())
+
+    joint, _ = check_parameters(defaults())
+    alpha = joint.shaft_angle
+    assert summary['inputs'] == summary['outputs'] > 0.5 * rate * duration
+    # theta = 0 is the first sample; theta = pi/2 is passed within one 15 mrad sample step.
+    assert math.cos(alpha) - 1e-12 <= summary['ratio_min'] <= math.cos(alpha) * (1 + 1e-4)
+    assert (1 / math.cos(alpha)) * (1 - 1e-4) <= summary['ratio_max'] <= 1 / math.cos(alpha)
+
+    # The drive's sine profile as the demo sets it up, sampled as published.
+    settings = ProfileSettings(speed=speed, amplitude=1.0, frequency=0.5)
+    t = np.arange(summary['inputs']) / rate
+    phi, omega, epsilon = profile_state('sine', t, settings)
+    # The node estimates epsilon from the velocities; the torques' inertial part is tiny
+    # beside T1 tan a, so the peaks agree to well under a percent.
+    expected = joint.solve(phi, omega, epsilon, np.full_like(t, 2.0))
+    d = np.array([0.0, math.sin(alpha), math.cos(alpha)])
+    across_in = np.hypot(expected.input_shaft_moment[:, 0], expected.input_shaft_moment[:, 1])
+    out = expected.output_shaft_moment
+    across_out = np.linalg.norm(out - np.outer(out @ d, d), axis=1)
+    assert summary['peak_input_torque'] == pytest.approx(2.0)
+    assert summary['peak_output_torque'] == pytest.approx(np.abs(expected.output_torque).max(),
+                                                          rel=5e-3)
+    assert summary['peak_input_secondary_couple'] == pytest.approx(across_in.max(), rel=5e-3)
+    assert summary['peak_output_secondary_couple'] == pytest.approx(across_out.max(), rel=5e-3)
+    # Massless-cross classics bound them: T1 tan a and T2 tan a.
+    assert summary['peak_input_secondary_couple'] <= 2.0 * math.tan(alpha) * 1.01
+
+
+def test_offline_demo_prints_one_revolution(capsys):
+    """Without ROS: one revolution of the shipped config, extremes at cos a and 1/cos a."""
+    assert demo_main(['--offline']) == 0
+    text = capsys.readouterr().out
+    rows = [line.split() for line in text.splitlines()[2:-1]]
+    ratios = [float(row[2]) for row in rows]
+    alpha = math.radians(30.0)
+    assert min(ratios) == pytest.approx(math.cos(alpha), abs=1e-5)
+    assert max(ratios) == pytest.approx(1 / math.cos(alpha), abs=1e-5)
+    assert CardanJoint(alpha).shaft_angle == alpha

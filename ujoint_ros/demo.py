@@ -1,0 +1,268 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+``ujoint_demo``: the node at work on a simulated input shaft, with a live readout and a summary.
+
+Starts ``ujoint_node`` (with ``config/ujoint.yaml``) and ``ujoint_drive`` as their own
+processes, the way a launch file would, listens to their topics, prints a one-line readout, and
+on exit a summary: the observed extremes of omega2/omega1 beside cos a and 1/cos a, the peak
+torques and the peak secondary couples (the shaft moments' components across each shaft).
+``--offline`` prints the joint's state over one revolution from the model alone, without ROS.
+"""
+
+import argparse
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from ujoint_ros.model import CardanJoint
+from ujoint_ros.parameters import check_parameters, load_params_file
+
+
+def config_path():
+    """Return the installed ``share/ujoint_ros/config/ujoint.yaml``, else the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory('ujoint_ros')) / 'config' / 'ujoint.yaml'
+        if installed.is_file():
+            return installed
+    except (ImportError, LookupError, OSError, ValueError):   # no ament index, or not installed
+        pass
+    return Path(__file__).resolve().parent.parent / 'config' / 'ujoint.yaml'
+
+
+def print_revolution(joint, speed=1.0, torque=1.0, steps=12, stream=None):
+    """Print the joint over one input revolution at constant ``speed`` (rad/s), ``torque`` (N*m)."""
+    stream = stream or sys.stdout
+    phi1 = np.linspace(0.0, 2.0 * math.pi, steps + 1)
+    s = joint.solve(phi1, speed, 0.0, torque)
+    alpha = joint.shaft_angle
+    print(f'Cardan joint, shaft angle {math.degrees(alpha):.1f} deg, yoke phase '
+          f'{joint.yoke_phase:.3f} rad, inertia {list(joint.inertia)} kg*m^2, '
+          f'omega1 = {speed} rad/s, T1 = {torque} N*m', file=stream)
+    print(f'{"phi1 deg":>9} {"phi2 deg":>9} {"w2/w1":>8} {"gamma deg":>9} '
+          f'{"T2 N*m":>8} {"|Min| N*m":>9} {"|Mout| N*m":>10}', file=stream)
+    d = np.array([0.0, math.sin(alpha), math.cos(alpha)])
+    for k in range(steps + 1):
+        m_in = s.input_shaft_moment[k]
+        m_out = s.output_shaft_moment[k]
+        across_in = math.hypot(m_in[0], m_in[1])
+        across_out = np.linalg.norm(m_out - np.dot(m_out, d) * d)
+        print(f'{math.degrees(phi1[k]):9.1f} {math.degrees(s.output_angle[k]):9.2f} '
+              f'{s.output_speed[k] / speed:8.5f} {math.degrees(s.cross_roll[k]):9.3f} '
+              f'{s.output_torque[k]:8.4f} {across_in:9.4f} {across_out:10.4f}', file=stream)
+    print(f'omega2/omega1 stays within [cos a, 1/cos a] = [{math.cos(alpha):.5f}, '
+          f'{1.0 / math.cos(alpha):.5f}]; |Min|, |Mout| are the secondary couples.', file=stream)
+
+
+class Summary:
+    """Running extremes over the demo's topics."""
+
+    def __init__(self, joint):
+        self.joint = joint
+        self.inputs = {}
+        self.ratio_min = math.inf
+        self.ratio_max = -math.inf
+        self.peak = dict.fromkeys(
+            ('input_torque', 'output_torque', 'cross_moment', 'input_secondary_couple',
+             'output_secondary_couple'), 0.0)
+        self.counts = dict.fromkeys(('inputs', 'outputs'), 0)
+        self.last = None
+        alpha = joint.shaft_angle
+        self._d = (0.0, math.sin(alpha), math.cos(alpha))
+
+    def on_input(self, message):
+        """Keep the input speed by stamp, to pair it with its output."""
+        self.counts['inputs'] += 1
+        if message.velocity:
+            self.inputs[_stamp_ns(message)] = (message.position[0], message.velocity[0])
+        if message.effort:
+            self.peak['input_torque'] = max(self.peak['input_torque'], abs(message.effort[0]))
+
+    def on_output(self, message):
+        """Pair an output with its input and update the speed-ratio extremes."""
+        self.counts['outputs'] += 1
+        entry = self.inputs.pop(_stamp_ns(message), None)
+        if entry is not None and abs(entry[1]) > 1e-9:
+            ratio = message.velocity[0] / entry[1]
+            self.ratio_min = min(self.ratio_min, ratio)
+            self.ratio_max = max(self.ratio_max, ratio)
+            self.last = (entry[0], entry[1], message.position[0], message.velocity[0], ratio,
+                         message.effort[0] if message.effort else math.nan)
+        if message.effort:
+            self.peak['output_torque'] = max(self.peak['output_torque'], abs(message.effort[0]))
+
+    def on_cross(self, message):
+        """Peak magnitude of the Euler moment on the cross."""
+        t = message.wrench.torque
+        self.peak['cross_moment'] = max(self.peak['cross_moment'], math.sqrt(
+            t.x * t.x + t.y * t.y + t.z * t.z))
+
+    def on_input_wrench(self, message):
+        """Peak secondary couple on the input shaft: the moment's part across x3."""
+        t = message.wrench.torque
+        self.peak['input_secondary_couple'] = max(
+            self.peak['input_secondary_couple'], math.hypot(t.x, t.y))
+
+    def on_output_wrench(self, message):
+        """Peak secondary couple on the output shaft: the moment's part across d."""
+        t = message.wrench.torque
+        d = self._d
+        along = t.x * d[0] + t.y * d[1] + t.z * d[2]
+        across = (t.x - along * d[0], t.y - along * d[1], t.z - along * d[2])
+        self.peak['output_secondary_couple'] = max(
+            self.peak['output_secondary_couple'], math.sqrt(sum(c * c for c in across)))
+
+    def readout(self, elapsed):
+        """Return the live one-line readout."""
+        if self.last is None:
+            return f't={elapsed:5.1f} s  waiting for outputs...'
+        phi1, w1, phi2, w2, ratio, t2 = self.last
+        return (f't={elapsed:5.1f} s  phi1={phi1:8.3f} rad  w1={w1:7.3f}  w2={w2:7.3f} rad/s  '
+                f'w2/w1={ratio:7.5f}  T2={t2:7.4f} N*m  outputs={self.counts["outputs"]}')
+
+    def as_dict(self):
+        """Return the summary as plain numbers."""
+        alpha = self.joint.shaft_angle
+        return {
+            'shaft_angle': alpha, 'cos_alpha': math.cos(alpha),
+            'inverse_cos_alpha': 1.0 / math.cos(alpha),
+            'ratio_min': self.ratio_min, 'ratio_max': self.ratio_max,
+            **{f'peak_{k}': v for k, v in self.peak.items()}, **self.counts}
+
+    def report(self, stream=None):
+        """Print the summary."""
+        stream = stream or sys.stdout
+        s = self.as_dict()
+        print('\nSummary', file=stream)
+        print(f'  inputs {s["inputs"]}, outputs {s["outputs"]}', file=stream)
+        print(f'  omega2/omega1 observed in [{s["ratio_min"]:.6f}, {s["ratio_max"]:.6f}]; '
+              f'cos a = {s["cos_alpha"]:.6f}, 1/cos a = {s["inverse_cos_alpha"]:.6f}',
+              file=stream)
+        print(f'  peak torques: input {s["peak_input_torque"]:.4f} N*m, output '
+              f'{s["peak_output_torque"]:.4f} N*m, on the cross {s["peak_cross_moment"]:.6f} N*m',
+              file=stream)
+        print(f'  peak secondary couples: input shaft {s["peak_input_secondary_couple"]:.4f} '
+              f'N*m, output shaft {s["peak_output_secondary_couple"]:.4f} N*m', file=stream)
+
+
+def _stamp_ns(message):
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
+def run_live(args):
+    """Run node and drive as processes; read out their topics until the drive ends."""
+    env = dict(os.environ)
+    # Loopback only unless the user asked for more: a demo should not talk to the lab's robots.
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.update(env)
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    config = config_path()
+    joint, _ = check_parameters(load_params_file(config))
+    summary = Summary(joint)
+    python = sys.executable
+    node_cmd = [python, '-m', 'ujoint_ros.node', '--ros-args', '--params-file', str(config),
+                '-p', 'publish_markers:=true']
+    drive_cmd = [python, '-m', 'ujoint_ros.drive', '--ros-args', '-p', f'profile:={args.profile}',
+                 '-p', f'rate:={float(args.rate)}', '-p', f'duration:={float(args.duration)}',
+                 '-p', f'speed:={float(args.speed)}', '-p', 'amplitude:=1.0',
+                 '-p', 'frequency:=0.5', '-p', 'ramp_time:=2.0', '-p', 'reversal_period:=4.0',
+                 '-p', 'torque:=2.0', '-p', 'wait_for_subscribers:=2']
+    print(f'config {config}\nstarting: {" ".join(node_cmd[1:])}\nstarting: '
+          f'{" ".join(drive_cmd[1:])}', flush=True)
+    rclpy.init()
+    listener = rclpy.create_node('ujoint_demo')
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                     reliability=ReliabilityPolicy.RELIABLE)
+    listener.create_subscription(JointState, 'input_joint_states', summary.on_input, qos)
+    listener.create_subscription(JointState, 'output_joint_states', summary.on_output, qos)
+    listener.create_subscription(WrenchStamped, 'cross_wrench', summary.on_cross, qos)
+    listener.create_subscription(WrenchStamped, 'input_shaft_wrench', summary.on_input_wrench,
+                                 qos)
+    listener.create_subscription(WrenchStamped, 'output_shaft_wrench',
+                                 summary.on_output_wrench, qos)
+    log = None if args.verbose else subprocess.DEVNULL
+    node = subprocess.Popen(node_cmd, env=env, stdout=log, stderr=log)
+    drive = subprocess.Popen(drive_cmd, env=env, stdout=log, stderr=log)
+    tty = sys.stdout.isatty()
+    started = time.monotonic()
+    last_print = 0.0
+    code = 0
+    try:
+        while rclpy.ok() and drive.poll() is None:
+            rclpy.spin_once(listener, timeout_sec=0.02)
+            now = time.monotonic()
+            if now - last_print >= (0.1 if tty else 1.0):
+                last_print = now
+                line = summary.readout(now - started)
+                print('\r' + line.ljust(110) if tty else line, end='' if tty else '\n',
+                      flush=True)
+            if node.poll() is not None:
+                print(f'\nujoint_node exited with code {node.returncode}', file=sys.stderr)
+                code = 1
+                break
+        # Let the last outputs arrive.
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline and summary.inputs:
+            rclpy.spin_once(listener, timeout_sec=0.02)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for process in (drive, node):
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        for process in (drive, node):
+            try:
+                process.wait(10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+        listener.destroy_node()
+        rclpy.try_shutdown()
+    summary.report()
+    if args.summary_json:
+        Path(args.summary_json).write_text(json.dumps(summary.as_dict(), indent=2) + '\n')
+    if summary.counts['outputs'] == 0:
+        print('no outputs arrived: is DDS working on this machine?', file=sys.stderr)
+        code = 1
+    return code
+
+
+def main(argv=None):
+    """Run the demo; see ``--help``."""
+    parser = argparse.ArgumentParser(
+        prog='ujoint_demo', description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--duration', type=float, default=10.0,
+                        help='seconds of simulated input (default 10)')
+    parser.add_argument('--profile', default='sine',
+                        choices=('constant', 'ramp', 'sine', 'reversal'),
+                        help='input speed profile (default sine)')
+    parser.add_argument('--rate', type=float, default=200.0,
+                        help='input rate in Hz (default 200)')
+    parser.add_argument('--speed', type=float, default=3.0,
+                        help='mean input speed in rad/s (default 3)')
+    parser.add_argument('--offline', action='store_true',
+                        help='print one revolution from the model alone; no ROS needed')
+    parser.add_argument('--summary-json', metavar='FILE',
+                        help='also write the summary as JSON to FILE')
+    parser.add_argument('--verbose', action='store_true',
+                        help='show the node\'s and the drive\'s own log output')
+    args = parser.parse_args(argv)
+    if args.offline:
+        joint, _ = check_parameters(load_params_file(config_path()))
+        print_revolution(joint)
+        return 0
+    return run_live(args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
