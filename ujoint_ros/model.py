@@ -130,18 +130,29 @@ def validate_inertia(inertia):
     """
     i = np.asarray(inertia, dtype=float)
     if i.ndim == 0 or i.shape[-1] != 3:
-        raise ValueError(
-            f'cross_inertia must be three principal inertias [I1, I2, I3] in kg*m^2; got {inertia!r}')
-    if not np.isfinite(i).all():
-        raise ValueError(f'cross_inertia must be finite; got {inertia!r}')
-    if (i < 0.0).any():
-        raise ValueError(f'cross_inertia must not be negative; got {inertia!r}')
+        raise ValueError('cross_inertia must be three principal inertias [I1, I2, I3] in '
+                         f'kg*m^2; got {_short_repr(inertia)}')
+    bad = ~np.isfinite(i)
+    if bad.any():
+        raise ValueError(f'cross_inertia must be finite; got {_first_bad(i, bad)}')
+    bad = i < 0.0
+    if bad.any():
+        raise ValueError(f'cross_inertia must not be negative; got {_first_bad(i, bad)}')
     total = i.sum(axis=-1, keepdims=True)
     # I_k <= I_l + I_m  <=>  2 I_k <= I1 + I2 + I3; a relative slack forgives rounding.
-    if (2.0 * i > total * (1.0 + 1e-12)).any():
+    bad = (2.0 * i > total * (1.0 + 1e-12)).any(axis=-1)
+    if bad.any():
+        row = np.argwhere(np.atleast_1d(bad))[0]
+        values = i[tuple(row)] if i.ndim > 1 else i
+        where = f' at index {tuple(int(k) for k in row)}' if i.ndim > 1 else ''
         raise ValueError(
             'cross_inertia is no rigid body: each principal inertia must be at most the sum of '
-            f'the other two; got {inertia!r}')
+            f'the other two; got {values.tolist()}{where}')
+
+
+def _short_repr(value):
+    text = repr(value)
+    return text if len(text) <= 200 else text[:200] + '...'
 
 
 def speed_ratio_bounds(shaft_angle):

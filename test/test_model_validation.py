@@ -1,0 +1,267 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+The model's interface: float and array paths agree, arrays broadcast, bad values are refused.
+
+The float path (``math``) and the array path (numpy) are separate evaluations of the same
+formulas, so agreement to 1e-13 checks that neither backend drifts; the geometry, kinematics
+and dynamics files check the values themselves.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from test_model_reference import random_rigid_inertia
+
+from ujoint_ros.model import CardanJoint, JointSolution, LOCK_ANGLE, solve
+
+
+SCALAR_FIELDS = ('cross_roll', 'output_angle', 'output_speed', 'output_acceleration',
+                 'kinetic_energy', 'output_torque')
+VECTOR_FIELDS = ('body_rate', 'body_acceleration', 'cross_moment', 'input_shaft_moment',
+                 'output_shaft_moment')
+
+
+def assert_close(actual, expected, field):
+    """Assert ``actual`` equals ``expected`` within 1e-13, relative above magnitude 1."""
+    actual, expected = np.asarray(actual, dtype=float), np.asarray(expected, dtype=float)
+    assert actual.shape == expected.shape, field
+    tolerance = 1e-13 * np.maximum(1.0, np.abs(expected))
+    assert np.all(np.abs(actual - expected) <= tolerance), field
+
+
+def float_solution(a, beta, inertia, phi1, omega1, epsilon1, torque1):
+    """Return the float path's solution for one sample, every argument turned to a float."""
+    joint = CardanJoint(float(a), float(beta), tuple(float(v) for v in inertia))
+    return joint.solve(float(phi1), float(omega1), float(epsilon1),
+                       None if torque1 is None else float(torque1))
+
+
+def random_arguments(seed, count):
+    """Return seeded random arrays for every argument of :func:`solve`."""
+    rng = np.random.default_rng(seed)
+    return {'shaft_angle': rng.uniform(0.0, 1.4, count),
+            'yoke_phase': rng.uniform(-math.pi, math.pi, count),
+            'inertia': random_rigid_inertia(rng, count),
+            'phi1': rng.uniform(-30.0, 30.0, count), 'omega1': rng.uniform(-20.0, 20.0, count),
+            'epsilon1': rng.uniform(-50.0, 50.0, count),
+            'torque1': rng.uniform(-100.0, 100.0, count)}
+
+
+@pytest.mark.parametrize('with_torque', [True, False])
+def test_float_path_equals_the_array_path_for_every_field(with_torque):
+    """CardanJoint.solve on floats equals solve() on arrays element-wise, every field."""
+    arguments = random_arguments(41, 60)
+    if not with_torque:
+        arguments['torque1'] = None
+    arrays = solve(**arguments)
+    assert isinstance(arrays, JointSolution)
+    for n in range(60):
+        one = float_solution(*(None if v is None else v[n] for v in arguments.values()))
+        assert all(type(getattr(one, f)) is float for f in SCALAR_FIELDS[:5])
+        assert type(one.cross_quaternion) is tuple and len(one.cross_quaternion) == 4
+        for field in SCALAR_FIELDS + VECTOR_FIELDS + ('cross_quaternion',):
+            value = getattr(one, field)
+            if value is None:
+                assert not with_torque and getattr(arrays, field) is None, field
+                continue
+            if field in VECTOR_FIELDS:
+                assert type(value) is tuple and len(value) == 3, field
+            assert_close(value, getattr(arrays, field)[n], field)
+
+
+def test_joint_solve_on_arrays_equals_solve():
+    """CardanJoint.solve with arrays equals the module-level solve with the same joint."""
+    arguments = random_arguments(42, 200)
+    joint = CardanJoint(0.8, -1.2, (1.0, 2.0, 2.5))
+    from_joint = joint.solve(arguments['phi1'], arguments['omega1'], arguments['epsilon1'],
+                             arguments['torque1'])
+    from_function = solve(0.8, -1.2, (1.0, 2.0, 2.5), arguments['phi1'], arguments['omega1'],
+                          arguments['epsilon1'], arguments['torque1'])
+    for field in JointSolution._fields:
+        assert_close(getattr(from_joint, field), getattr(from_function, field), field)
+
+
+def test_integer_inputs_take_the_float_path():
+    """Python ints are accepted as floats and give the same answer."""
+    joint = CardanJoint(1, 0, (1, 1, 1))
+    ints = joint.solve(2, 3, 0, 1)
+    floats = CardanJoint(1.0, 0.0, (1.0, 1.0, 1.0)).solve(2.0, 3.0, 0.0, 1.0)
+    assert ints == floats
+
+
+def test_geometry_and_inputs_broadcast_together():
+    """Geometry a (3,1,1), beta (1,4,1), inertia (3,1,1,3), inputs (5,) broadcast to (3,4,5)."""
+    rng = np.random.default_rng(43)
+    a = rng.uniform(0.0, 1.4, (3, 1, 1))
+    beta = rng.uniform(-math.pi, math.pi, (1, 4, 1))
+    inertia = random_rigid_inertia(rng, (3, 1, 1))
+    phi1 = rng.uniform(-30.0, 30.0, 5)
+    epsilon1 = rng.uniform(-50.0, 50.0, (4, 1))
+    torque1 = rng.uniform(-100.0, 100.0, 5)
+    result = solve(a, beta, inertia, phi1, 2.5, epsilon1, torque1)
+    for field in SCALAR_FIELDS:
+        assert np.shape(getattr(result, field)) == (3, 4, 5), field
+    for field in VECTOR_FIELDS:
+        assert np.shape(getattr(result, field)) == (3, 4, 5, 3), field
+    assert np.shape(result.cross_quaternion) == (3, 4, 5, 4)
+    for i in range(3):
+        for j in range(4):
+            for k in range(5):
+                one = float_solution(a[i, 0, 0], beta[0, j, 0], inertia[i, 0, 0], phi1[k], 2.5,
+                                     epsilon1[j, 0], torque1[k])
+                for field in JointSolution._fields:
+                    assert_close(getattr(one, field), getattr(result, field)[i, j, k], field)
+
+
+def test_one_joint_broadcasts_over_a_grid_of_inputs():
+    """A (7,1) input angle against a (1,6) input speed gives (7,6) answers."""
+    joint = CardanJoint(0.6, 0.2, (1.0, 1.5, 2.0))
+    phi1 = np.linspace(-3.0, 3.0, 7)[:, None]
+    omega1 = np.linspace(-4.0, 4.0, 6)[None, :]
+    result = joint.solve(phi1, omega1, 0.5, 2.0)
+    assert np.shape(result.output_speed) == (7, 6)
+    assert np.shape(result.input_shaft_moment) == (7, 6, 3)
+    for field in JointSolution._fields:
+        # Fields that depend on the angle alone may come back unbroadcast: (7, 1).
+        value = np.asarray(getattr(result, field))
+        trailing = value.shape[2:]
+        grid = np.broadcast_to(value, (7, 6) + trailing)
+        for i in range(7):
+            for j in range(6):
+                one = joint.solve(float(phi1[i, 0]), float(omega1[0, j]), 0.5, 2.0)
+                assert_close(getattr(one, field), grid[i, j], field)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    'model defect: cross_roll, cross_quaternion and output_angle are not broadcast against '
+    'omega1/epsilon1/torque1, so fields of one JointSolution have different shapes'))
+def test_every_field_has_the_broadcast_shape_of_all_inputs():
+    """Every field of one solution has the shape of all the inputs broadcast together."""
+    joint = CardanJoint(0.6, 0.2, (1.0, 1.5, 2.0))
+    result = joint.solve(np.zeros((7, 1)), np.ones((1, 6)), 0.5, 2.0)
+    for field in SCALAR_FIELDS:
+        assert np.shape(getattr(result, field)) == (7, 6), field
+    for field in VECTOR_FIELDS:
+        assert np.shape(getattr(result, field)) == (7, 6, 3), field
+    assert np.shape(result.cross_quaternion) == (7, 6, 4)
+
+
+# Refused values: each message must name the argument and show the bad value.
+
+GEOMETRY_CASES = [
+    ('shaft_angle', -0.1, ['shaft_angle', '-0.1']),
+    ('shaft_angle', -1e-300, ['shaft_angle', '-1e-300']),
+    ('shaft_angle', LOCK_ANGLE, ['shaft_angle', repr(0.5 * math.pi)]),
+    ('shaft_angle', 2.0, ['shaft_angle', '2.0']),
+    ('shaft_angle', math.nan, ['shaft_angle', 'nan']),
+    ('shaft_angle', math.inf, ['shaft_angle', 'inf']),
+    ('yoke_phase', math.nan, ['yoke_phase', 'nan']),
+    ('yoke_phase', math.inf, ['yoke_phase', 'inf']),
+    ('yoke_phase', -math.inf, ['yoke_phase', '-inf']),
+    ('inertia', (-1.0, 1.0, 1.0), ['inertia', '-1.0']),
+    ('inertia', (1.0, math.nan, 1.0), ['inertia', 'nan']),
+    ('inertia', (1.0, 1.0, math.inf), ['inertia', 'inf']),
+    ('inertia', (1.0, 1.0), ['inertia', '(1.0, 1.0)']),
+    ('inertia', (1.0, 1.0, 1.0, 1.0), ['inertia', '(1.0, 1.0, 1.0, 1.0)']),
+    ('inertia', 1.0, ['inertia', '1.0']),
+    ('inertia', (1.0, 1.0, 3.0), ['inertia', 'sum of the other two', '3.0']),
+    ('inertia', (3.5, 1.0, 2.0), ['inertia', 'sum of the other two', '3.5']),
+]
+
+
+@pytest.mark.parametrize('name, value, words', GEOMETRY_CASES)
+def test_joint_refuses_bad_geometry(name, value, words):
+    """CardanJoint(...) raises ValueError naming the argument and its value."""
+    arguments = {'shaft_angle': 0.5, 'yoke_phase': 0.0, 'inertia': (1.0, 1.0, 1.0)}
+    arguments[name] = value
+    with pytest.raises(ValueError) as error:
+        CardanJoint(**arguments)
+    for word in words:
+        assert word in str(error.value)
+
+
+@pytest.mark.parametrize('name, value, words', GEOMETRY_CASES)
+def test_solve_refuses_bad_geometry(name, value, words):
+    """solve(...) raises the same ValueError as the constructor."""
+    arguments = {'shaft_angle': 0.5, 'yoke_phase': 0.0, 'inertia': (1.0, 1.0, 1.0)}
+    arguments[name] = value
+    with pytest.raises(ValueError) as error:
+        solve(phi1=0.1, omega1=1.0, **arguments)
+    for word in words:
+        assert word in str(error.value)
+
+
+@pytest.mark.parametrize('name, value, words', [
+    ('shaft_angle', [0.1, 0.2, 1.6], ['shaft_angle', '1.6', 'index 2']),
+    ('shaft_angle', [[0.1, -0.2]], ['shaft_angle', '-0.2', 'index (0, 1)']),
+    ('yoke_phase', [0.0, math.nan], ['yoke_phase', 'nan', 'index 1']),
+    ('inertia', [[1.0, 1.0, 1.0], [1.0, -2.0, 1.0]], ['inertia', '-2.']),
+    ('inertia', [[1.0, 1.0, 1.0], [1.0, 1.0, 2.5]], ['inertia', 'sum of the other two']),
+])
+def test_solve_refuses_bad_geometry_arrays(name, value, words):
+    """Array geometry: the message names the argument, the bad value and where it is."""
+    arguments = {'shaft_angle': 0.5, 'yoke_phase': 0.0, 'inertia': (1.0, 1.0, 1.0)}
+    arguments[name] = np.array(value)
+    with pytest.raises(ValueError) as error:
+        solve(phi1=0.1, omega1=1.0, **arguments)
+    for word in words:
+        assert word in str(error.value)
+
+
+def test_inertia_message_names_the_bad_value_of_a_long_array():
+    """A bad row in a long per-sample inertia array is still named in the message."""
+    inertia = np.ones((2000, 3))
+    inertia[500, 1] = -2.0
+    with pytest.raises(ValueError) as error:
+        solve(0.5, 0.0, inertia, 0.1, 1.0)
+    assert '-2.' in str(error.value)
+
+
+INPUT_NAMES = ('phi1', 'omega1', 'epsilon1', 'torque1')
+BAD_NUMBERS = (math.nan, math.inf, -math.inf)
+
+
+@pytest.mark.parametrize('name', INPUT_NAMES)
+@pytest.mark.parametrize('bad', BAD_NUMBERS)
+def test_joint_solve_refuses_non_finite_floats(name, bad):
+    """A nan or infinite float input is refused by name and value."""
+    arguments = {'phi1': 0.1, 'omega1': 1.0, 'epsilon1': 0.0, 'torque1': 1.0}
+    arguments[name] = bad
+    with pytest.raises(ValueError) as error:
+        CardanJoint(0.5).solve(**arguments)
+    assert name in str(error.value) and repr(bad) in str(error.value)
+
+
+@pytest.mark.parametrize('name', INPUT_NAMES)
+@pytest.mark.parametrize('bad', BAD_NUMBERS)
+def test_inputs_refuse_non_finite_array_elements(name, bad):
+    """A nan or infinite element is refused by name, value and index, by both entry points."""
+    arguments = {'phi1': np.zeros(4), 'omega1': np.ones(4), 'epsilon1': np.zeros(4),
+                 'torque1': np.ones(4)}
+    arguments[name] = np.array([0.0, 1.0, bad, 2.0])
+    with pytest.raises(ValueError) as error:
+        CardanJoint(0.5).solve(**arguments)
+    message = str(error.value)
+    assert name in message and repr(bad) in message and 'index 2' in message
+    with pytest.raises(ValueError) as error:
+        solve(0.5, 0.0, (1.0, 1.0, 1.0), **arguments)
+    assert str(error.value) == message
+
+
+@pytest.mark.parametrize('name', INPUT_NAMES)
+def test_solve_refuses_non_finite_floats(name):
+    """The module-level solve refuses a nan float input by name."""
+    arguments = {'phi1': 0.1, 'omega1': 1.0, 'epsilon1': 0.0, 'torque1': 1.0}
+    arguments[name] = math.nan
+    with pytest.raises(ValueError, match=name):
+        solve(0.5, 0.0, (1.0, 1.0, 1.0), **arguments)
+
+
+def test_edge_values_are_accepted():
+    """Valid: a = 0, a just below pi/2, a massless cross, a flat cross (I3 = I1 + I2)."""
+    for a in (0.0, LOCK_ANGLE - 1e-9):
+        assert math.isfinite(CardanJoint(a).solve(0.3, 1.0).output_speed)
+    for inertia in ((0.0, 0.0, 0.0), (1.0, 1.0, 2.0), (0.3, 0.1, 0.2)):
+        solution = CardanJoint(0.5, 0.0, inertia).solve(0.3, 1.0, 0.2, 1.0)
+        assert math.isfinite(solution.output_torque)
