@@ -1,0 +1,1052 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+Read and write ROS 2 bags stored as MCAP, the way ``ros2 bag record`` (Jazzy) writes them.
+
+All bag I/O of the package goes through this module. Messages stay raw CDR bytes here;
+decoding them is the job of ``ujoint_ros.cdr``. Times are integer nanoseconds (ns) since the
+epoch of the recording clock, exactly as stored in the file.
+
+Reading (:class:`BagReader`) accepts a bare ``.mcap`` file or a rosbag2 directory whose
+``metadata.yaml`` lists its ``.mcap`` files. Messages stream out in log-time order, one chunk
+at a time, so a bag never has to fit in memory. A file whose end is cut off (a power loss while
+recording) or that holds a corrupt chunk still yields every message that can be trusted, and
+only then raises :class:`BagError`, so a replay keeps what came before the damage.
+
+Writing (:class:`BagWriter`) produces one ``.mcap`` file laid out like the one rosbag2's MCAP
+storage plugin (``rosbag2_storage_mcap``) writes: profile ``ros2``; schemas with encoding
+``ros2msg`` whose text is the ``.msg`` file followed by every dependency; channels with
+encoding ``cdr`` and the metadata ``offered_qos_profiles`` and ``topic_type_hash``; and a
+metadata record named ``rosbag2`` holding the serialized bag metadata (version 9, as Jazzy).
+"""
+
+from array import array
+from collections import defaultdict
+import functools
+import heapq
+import importlib.metadata
+import importlib.util
+import io
+import itertools
+import json
+import mmap
+import operator
+import os
+from pathlib import Path
+import re
+import struct
+import sys
+from typing import Dict, FrozenSet, Iterable, Iterator, List, NamedTuple, Optional, Tuple, Union
+import zlib
+
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.reader import make_reader
+from mcap.records import Channel, Schema
+from mcap.writer import CompressionType, Writer
+import yaml
+
+PathLike = Union[str, os.PathLike]
+
+MESSAGE_ENCODING = 'cdr'
+SCHEMA_ENCODING = 'ros2msg'
+PROFILE = 'ros2'
+# rosbag2's metadata format of Jazzy; version 9 stores QoS enums as strings.
+METADATA_VERSION = 9
+# Written into the rosbag2 metadata record; the distro whose messages this package targets.
+ROS_DISTRO = os.environ.get('ROS_DISTRO') or 'jazzy'
+# The default chunk size of the MCAP C++ writer that rosbag2 uses (McapWriterOptions).
+DEFAULT_CHUNK_SIZE = 768 * 1024
+
+_MAGIC = b'\x89MCAP0\r\n'
+_RECORD = struct.Struct('<BQ')  # opcode, record length
+_MESSAGE = struct.Struct('<HIQQ')  # channel id, sequence, log time, publish time
+_CHUNK = struct.Struct('<QQQII')  # start, end, uncompressed size, CRC, compression length
+_U64 = struct.Struct('<Q')
+_FOOTER = struct.Struct('<QQI')  # summary start, summary offset start, summary CRC
+_FOOTER_LENGTH = 9 + _FOOTER.size
+_OP_FOOTER = int(Opcode.FOOTER)
+_OP_SCHEMA = int(Opcode.SCHEMA)
+_OP_CHANNEL = int(Opcode.CHANNEL)
+_OP_MESSAGE = int(Opcode.MESSAGE)
+_OP_CHUNK = int(Opcode.CHUNK)
+_OP_DATA_END = int(Opcode.DATA_END)
+# Larger chunks are not something any writer produces; a header claiming one is corrupt.
+_MAX_CHUNK_SIZE = 4 << 30
+_UINT64_LIMIT = 1 << 64
+
+# rmw's RMW_DURATION_INFINITE, which rosbag2 writes for unset deadlines and lifespans.
+_INFINITE_DURATION = {'sec': 9223372036, 'nsec': 854775807}
+_RELIABILITIES = ('reliable', 'best_effort')
+
+_COMPRESSION = {
+    'zstd': CompressionType.ZSTD,
+    'lz4': CompressionType.LZ4,
+    'none': CompressionType.NONE,
+    '': CompressionType.NONE,
+    None: CompressionType.NONE,
+}
+
+# rosbag2 (LocalMessageDefinitionSource) finds the dependencies of a .msg with this pattern:
+# the first word of a line, optionally followed by an array suffix, then whitespace.
+_MSG_FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
+# rosidl's primitive types (rosbag2's list, plus wstring which it lacks).
+_PRIMITIVE_TYPES = frozenset((
+    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
+    'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'))
+_MSGTYPE = re.compile(r'^([a-zA-Z][a-zA-Z0-9_]*)/(?:msg/)?([a-zA-Z][a-zA-Z0-9_]*)$')
+_DEFINITION_SEPARATOR = '=' * 80 + '\n'
+
+_log_time = operator.itemgetter(3)
+
+
+class BagError(Exception):
+    """
+    A bag cannot be read or written, for a reason the user can act on.
+
+    ``str(err)`` is one line: the file, a colon, and the problem. ``path`` and ``problem``
+    hold the two parts.
+    """
+
+    def __init__(self, path: PathLike, problem: str):
+        self.path = os.fspath(path)
+        self.problem = ' '.join(str(problem).split())
+        super().__init__(f'{self.path}: {self.problem}')
+
+
+class TopicInfo(NamedTuple):
+    """
+    What a bag holds on one topic.
+
+    ``offered_qos`` is the ``offered_qos_profiles`` YAML string of the channel, or None.
+    """
+
+    msgtype: str
+    message_count: int
+    offered_qos: Optional[str]
+
+
+class BagMessage(NamedTuple):
+    """
+    One message of a bag.
+
+    ``msgtype`` is like 'sensor_msgs/msg/JointState', ``data`` the CDR bytes, ``log_time``
+    (when it was recorded) and ``publish_time`` (when it was sent) are ns.
+    """
+
+    topic: str
+    msgtype: str
+    data: bytes
+    log_time: int
+    publish_time: int
+
+
+class _ChannelInfo(NamedTuple):
+    topic: str
+    msgtype: str
+    encoding: str
+    offered_qos: Optional[str]
+
+
+class _ChunkRef(NamedTuple):
+    start: int  # earliest log time in the chunk, ns
+    end: int  # latest log time in the chunk, ns
+    offset: int  # byte offset of the chunk record
+    channel_ids: Optional[FrozenSet[int]]  # None when the file does not say
+
+
+class _Corrupt(Exception):
+    """A chunk cannot be trusted; the message says why."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading
+
+
+class _McapFile:
+    """
+    One MCAP file, memory-mapped, with what its summary (or a scan of it) says it holds.
+
+    A file with a valid footer, summary, statistics and chunk index is read through the index.
+    Any other file (truncated, damaged summary, no summary, unchunked) is scanned once from the
+    start; a scan that hits damage keeps what came before and remembers the problem, which
+    :meth:`messages` raises after the last good message.
+    """
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.channels: Dict[int, _ChannelInfo] = {}
+        self.counts: Dict[int, int] = {}
+        self.chunks: List[_ChunkRef] = []
+        self.start_time: Optional[int] = None
+        self.end_time: Optional[int] = None
+        self.damage: Optional[str] = None
+        self._loose_times = array('Q')  # messages outside chunks: log times, ns
+        self._loose_offsets = array('Q')  # and their record offsets
+        self._mm: Optional[mmap.mmap] = None
+        self._file = None
+        self._zstd = None
+        try:
+            self._file = open(path, 'rb')
+        except FileNotFoundError:
+            raise BagError(path, 'no such file') from None
+        except OSError as err:
+            raise BagError(path, f'cannot open it: {err.strerror or err}') from None
+        try:
+            self._open()
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        if self._mm is not None:
+            self._mm.close()
+            self._mm = None
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    # -- opening ------------------------------------------------------------------------------
+
+    def _open(self) -> None:
+        try:
+            self._size = os.fstat(self._file.fileno()).st_size
+            head = self._file.read(len(_MAGIC))
+        except OSError as err:
+            raise BagError(self.path, f'cannot read it: {err.strerror or err}') from None
+        if self._size == 0:
+            raise BagError(self.path, 'the file is empty (0 bytes): no MCAP data was ever '
+                           'written to it')
+        if head != _MAGIC[:len(head)]:
+            raise BagError(self.path, 'not an MCAP file: it does not start with the MCAP magic')
+        if len(head) < len(_MAGIC):
+            raise BagError(self.path, f'truncated: the file is only {self._size} bytes long')
+        try:
+            self._mm = mmap.mmap(self._file.fileno(), 0, access=mmap.ACCESS_READ)
+        except (OSError, ValueError) as err:
+            raise BagError(self.path, f'cannot map it into memory: {err}') from None
+        if self._size < len(_MAGIC) + 9:
+            raise BagError(self.path, 'truncated: the file ends right after the MCAP magic')
+        if self._mm[len(_MAGIC)] != int(Opcode.HEADER):
+            raise BagError(self.path, 'not an MCAP file: no Header record after the magic')
+        indexed, problem = self._load_summary()
+        if not indexed:
+            self._scan(problem)
+
+    def _load_summary(self) -> Tuple[bool, Optional[str]]:
+        """
+        Take schemas, channels, counts and chunks from the summary section if it is usable.
+
+        Returns whether it was, and what is wrong with the end of the file (None if nothing).
+        """
+        mm, size = self._mm, self._size
+        footer_at = size - len(_MAGIC) - _FOOTER_LENGTH
+        if footer_at < len(_MAGIC) or mm[size - len(_MAGIC):] != _MAGIC:
+            return False, (f'truncated: the file ({size} bytes) ends without the MCAP footer, '
+                           'so the recording was cut off')
+        opcode, length = _RECORD.unpack_from(mm, footer_at)
+        if opcode != _OP_FOOTER or length != _FOOTER.size:
+            return False, f'damaged: no valid footer before the final magic at byte {footer_at}'
+        summary_start, _, summary_crc = _FOOTER.unpack_from(mm, footer_at + 9)
+        if summary_start == 0:
+            return False, None  # a complete file without a summary section
+        if not len(_MAGIC) < summary_start <= footer_at:
+            return False, f'damaged: the footer points to a summary at byte {summary_start}'
+        if summary_crc and zlib.crc32(mm[summary_start:footer_at + 25]) != summary_crc:
+            return False, 'damaged: the summary section fails its CRC check'
+        try:
+            self._file.seek(0)
+            summary = make_reader(self._file).get_summary()
+        except Exception as err:  # noqa: B902 - any parse failure means a damaged summary
+            return False, f'damaged: the summary section cannot be parsed ({err})'
+        stats = summary.statistics if summary is not None else None
+        if stats is None:
+            return False, None
+        if stats.message_count and not summary.chunk_indexes:
+            return False, None  # unchunked: the scan finds where the messages are
+        known = summary.channels
+        if any(cid not in known for cid in stats.channel_message_counts):
+            return False, None
+        for index in summary.chunk_indexes:
+            if any(cid not in known for cid in index.message_index_offsets):
+                return False, None
+        self.channels = {
+            cid: self._channel_info(channel, summary.schemas) for cid, channel in known.items()}
+        self.counts = {cid: stats.channel_message_counts.get(cid, 0) for cid in known}
+        self.chunks = sorted(
+            _ChunkRef(index.message_start_time, index.message_end_time,
+                      index.chunk_start_offset,
+                      frozenset(index.message_index_offsets) or None)
+            for index in summary.chunk_indexes)
+        if stats.message_count:
+            self.start_time = stats.message_start_time
+            self.end_time = stats.message_end_time
+        return True, None
+
+    @staticmethod
+    def _channel_info(channel: Channel, schemas: Dict[int, Schema]) -> _ChannelInfo:
+        schema = schemas.get(channel.schema_id)
+        return _ChannelInfo(channel.topic, schema.name if schema is not None else '',
+                            channel.message_encoding,
+                            channel.metadata.get('offered_qos_profiles'))
+
+    def _scan(self, footer_problem: Optional[str]) -> None:
+        """
+        Walk the data section record by record, up to its end or to the first damage.
+
+        Chunks are decompressed once here to learn their channels and message counts; only
+        log times and offsets are kept, never message data.
+        """
+        mm, size = self._mm, self._size
+        schemas: Dict[int, Schema] = {}
+        channels: Dict[int, Channel] = {}
+        counts: Dict[int, int] = defaultdict(int)
+        chunks = []
+        problem = None
+        pos = len(_MAGIC)
+        while True:
+            if pos + 9 > size:
+                problem = footer_problem or f'truncated: the file ends at byte {size}'
+                break
+            opcode, length = _RECORD.unpack_from(mm, pos)
+            stop = pos + 9 + length
+            if opcode == 0:
+                problem = (f'truncated: zero bytes where a record should start at byte {pos} '
+                           '(typical of a power loss while recording)')
+                break
+            if stop > size:
+                problem = (f'truncated: a record at byte {pos} needs {length} bytes but the '
+                           f'file ends at byte {size}, so the recording was cut off')
+                break
+            try:
+                if opcode == _OP_CHUNK:
+                    record_counts: Dict[int, int] = defaultdict(int)
+                    times = self._scan_records(self._chunk_data(pos), schemas, channels,
+                                               record_counts)
+                    if times is not None:
+                        chunks.append(_ChunkRef(times[0], times[1], pos,
+                                                frozenset(record_counts)))
+                elif opcode in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
+                    record_counts = defaultdict(int)
+                    times = self._scan_records(mm[pos:stop], schemas, channels, record_counts)
+                    if times is not None:
+                        self._loose_times.append(times[0])
+                        self._loose_offsets.append(pos)
+                elif opcode in (_OP_DATA_END, _OP_FOOTER):
+                    problem = footer_problem
+                    break
+                else:
+                    record_counts = {}
+            except _Corrupt as err:
+                kind = 'chunk' if opcode == _OP_CHUNK else 'record'
+                problem = f'corrupt {kind} at byte {pos} ({err}); the file is damaged'
+                break
+            for cid, count in record_counts.items():
+                counts[cid] += count
+            pos = stop
+        self.damage = problem
+        self.channels = {cid: self._channel_info(ch, schemas) for cid, ch in channels.items()}
+        self.counts = dict(counts)
+        self.chunks = sorted(chunks)
+        starts = [c.start for c in chunks] + list(self._loose_times)
+        ends = [c.end for c in chunks] + list(self._loose_times)
+        if starts:
+            self.start_time, self.end_time = min(starts), max(ends)
+
+    @staticmethod
+    def _scan_records(buf, schemas, channels, counts) -> Optional[Tuple[int, int]]:
+        """Register the schemas and channels in ``buf``; count its messages; time range."""
+        first = last = None
+        pos, size = 0, len(buf)
+        try:
+            while pos < size:
+                opcode, length = _RECORD.unpack_from(buf, pos)
+                body = pos + 9
+                pos = body + length
+                if pos > size:
+                    raise _Corrupt(f'a record overruns its chunk by {pos - size} bytes')
+                if opcode == _OP_MESSAGE:
+                    if length < _MESSAGE.size:
+                        raise _Corrupt(f'a message record of only {length} bytes')
+                    cid, _, log_time, _ = _MESSAGE.unpack_from(buf, body)
+                    if cid not in channels:
+                        raise _Corrupt(f'a message refers to unknown channel {cid}')
+                    counts[cid] += 1
+                    first = log_time if first is None else min(first, log_time)
+                    last = log_time if last is None else max(last, log_time)
+                elif opcode == _OP_SCHEMA:
+                    schema = Schema.read(ReadDataStream(io.BytesIO(buf[body:pos])))
+                    schemas[schema.id] = schema
+                elif opcode == _OP_CHANNEL:
+                    channel = Channel.read(ReadDataStream(io.BytesIO(buf[body:pos])))
+                    channels[channel.id] = channel
+        except _Corrupt:
+            raise
+        except Exception as err:  # noqa: B902 - struct, unicode and mcap parse errors alike
+            raise _Corrupt(f'unparsable record: {err}') from None
+        return None if first is None else (first, last)
+
+    # -- chunks -------------------------------------------------------------------------------
+
+    def _chunk_data(self, offset: int) -> bytes:
+        """Return the decompressed, CRC-checked records of the chunk at ``offset``."""
+        mm = self._mm
+        if mm is None:
+            raise ValueError(f'{self.path}: the BagReader is closed')
+        try:
+            opcode, length = _RECORD.unpack_from(mm, offset)
+            if opcode != _OP_CHUNK:
+                raise _Corrupt('the index points to a record that is not a chunk')
+            stop = offset + 9 + length
+            _, _, raw_size, crc, name_length = _CHUNK.unpack_from(mm, offset + 9)
+            pos = offset + 9 + _CHUNK.size
+            compression = mm[pos:pos + name_length].decode()
+            pos += name_length
+            (data_length,) = _U64.unpack_from(mm, pos)
+            pos += 8
+        except (struct.error, UnicodeDecodeError) as err:
+            raise _Corrupt(f'unparsable chunk header: {err}') from None
+        if stop > self._size or pos + data_length > stop:
+            raise _Corrupt('the chunk runs past the end of the file')
+        if raw_size > _MAX_CHUNK_SIZE:
+            raise _Corrupt(f'the chunk claims an uncompressed size of {raw_size} bytes')
+        data = mm[pos:pos + data_length]
+        if compression == '':
+            raw = data
+        elif compression == 'zstd':
+            raw = self._decompress_zstd(data, raw_size)
+        elif compression == 'lz4':
+            raw = _decompress_lz4(data)
+        else:
+            raise BagError(self.path, f'chunk at byte {offset} uses compression '
+                           f'{compression!r}; only zstd and lz4 are supported')
+        if len(raw) != raw_size:
+            raise _Corrupt(f'it decompresses to {len(raw)} bytes instead of {raw_size}')
+        if crc and zlib.crc32(raw) != crc:
+            raise _Corrupt('CRC mismatch')
+        return raw
+
+    def _decompress_zstd(self, data: bytes, raw_size: int) -> bytes:
+        if self._zstd is None:
+            import zstandard
+            self._zstd = (zstandard.ZstdDecompressor(), zstandard.ZstdError)
+        decompressor, error = self._zstd
+        try:
+            return decompressor.decompress(data, max_output_size=raw_size)
+        except error as err:
+            raise _Corrupt(f'zstd cannot decompress it: {err}') from None
+
+    def _chunk_messages(self, ref: _ChunkRef, wanted: Dict[int, Tuple[str, str]]) -> list:
+        """Return the wanted messages of one chunk, sorted by log time (stable)."""
+        try:
+            raw = self._chunk_data(ref.offset)
+        except _Corrupt as err:
+            raise BagError(self.path, f'corrupt chunk at byte {ref.offset} ({err}); the file is '
+                           'damaged, the messages before it were read') from None
+        known = self.channels
+        out = []
+        append = out.append
+        unpack_record = _RECORD.unpack_from
+        unpack_message = _MESSAGE.unpack_from
+        make = tuple.__new__
+        previous = -1
+        ordered = True
+        pos, size = 0, len(raw)
+        try:
+            while pos < size:
+                opcode, length = unpack_record(raw, pos)
+                body = pos + 9
+                pos = body + length
+                if opcode == _OP_MESSAGE:
+                    if length < 22:
+                        raise _Corrupt(f'a message record of only {length} bytes')
+                    cid, _, log_time, publish_time = unpack_message(raw, body)
+                    names = wanted.get(cid)
+                    if names is None:
+                        if cid not in known:
+                            raise _Corrupt(f'a message refers to unknown channel {cid}')
+                        continue
+                    if log_time < previous:
+                        ordered = False
+                    previous = log_time
+                    append(make(BagMessage, (names[0], names[1], raw[body + 22:pos],
+                                             log_time, publish_time)))
+            if pos != size:
+                raise _Corrupt(f'its last record overruns it by {pos - size} bytes')
+        except (_Corrupt, struct.error) as err:
+            raise BagError(self.path, f'corrupt chunk at byte {ref.offset} ({err}); the file is '
+                           'damaged, the messages before it were read') from None
+        if not ordered:
+            out.sort(key=_log_time)
+        if out and (out[0].log_time < ref.start or out[-1].log_time > ref.end):
+            raise BagError(self.path, f'corrupt chunk at byte {ref.offset} (its messages lie '
+                           'outside the time range it declares); the file is damaged')
+        return out
+
+    # -- messages -----------------------------------------------------------------------------
+
+    def messages(self, wanted: Dict[int, Tuple[str, str]]) -> Iterator[BagMessage]:
+        """Yield the messages of the wanted channels in log-time order; then raise any damage."""
+        refs = [ref for ref in self.chunks
+                if ref.channel_ids is None or not ref.channel_ids.isdisjoint(wanted)]
+        stream = self._chunked_messages(refs, wanted)
+        if len(self._loose_times):
+            loose = self._loose_messages(wanted)
+            stream = heapq.merge(stream, loose, key=_log_time) if refs else loose
+        yield from stream
+        if self.damage:
+            raise BagError(self.path, f'{self.damage}; the messages before the damage were read')
+
+    def _chunked_messages(self, refs: List[_ChunkRef], wanted) -> Iterator[BagMessage]:
+        """
+        Merge chunks into log-time order, holding only chunks whose time ranges overlap.
+
+        ``refs`` is sorted by start time. A message can go out once no chunk still
+        unread can hold an earlier one, that is, once its log time is below the next chunk's
+        start. Ties go in file order, as the mcap library orders them.
+        """
+        pending: list = []
+        push, pop = heapq.heappush, heapq.heappop
+        for k, ref in enumerate(refs):
+            batch = self._chunk_messages(ref, wanted)
+            following = refs[k + 1].start if k + 1 < len(refs) else None
+            if not pending and (following is None or ref.end < following):
+                yield from batch
+                continue
+            for index, message in enumerate(batch):
+                push(pending, (message.log_time, ref.offset, index, message))
+            while pending and (following is None or pending[0][0] < following):
+                yield pop(pending)[3]
+
+    def _loose_messages(self, wanted) -> Iterator[BagMessage]:
+        """Yield messages stored outside chunks (unchunked files), in log-time order."""
+        times, offsets = self._loose_times, self._loose_offsets
+        order: Iterable[int] = range(len(times))
+        if any(times[i] > times[i + 1] for i in range(len(times) - 1)):
+            order = sorted(order, key=times.__getitem__)
+        for i in order:
+            mm = self._mm
+            if mm is None:
+                raise ValueError(f'{self.path}: the BagReader is closed')
+            pos = offsets[i]
+            _, length = _RECORD.unpack_from(mm, pos)
+            cid, _, log_time, publish_time = _MESSAGE.unpack_from(mm, pos + 9)
+            names = wanted.get(cid)
+            if names is not None:
+                yield BagMessage(names[0], names[1], mm[pos + 9 + 22:pos + 9 + length],
+                                 log_time, publish_time)
+
+
+def _decompress_lz4(data: bytes) -> bytes:
+    import lz4.frame
+    try:
+        return lz4.frame.decompress(data)
+    except (RuntimeError, ValueError) as err:
+        raise _Corrupt(f'lz4 cannot decompress it: {err}') from None
+
+
+class BagReader:
+    """
+    Read a bag: a bare ``.mcap`` file, or a rosbag2 directory with ``metadata.yaml``.
+
+    Use it as a context manager (or call :meth:`close`)::
+
+        with BagReader('run1') as bag:
+            for message in bag.messages(['/joint_states']):
+                ...
+
+    Every problem with the bag raises :class:`BagError`: at construction for a missing,
+    unreadable or non-MCAP path or a bad ``metadata.yaml``; from :meth:`messages` for a
+    truncated file or a corrupt chunk, after the messages that precede the damage.
+    """
+
+    def __init__(self, path: PathLike):
+        self.path = Path(path)
+        self._files: List[_McapFile] = []
+        try:
+            if self.path.is_dir():
+                for file_path in self._directory_files():
+                    self._files.append(_McapFile(file_path))
+            elif self.path.exists():
+                self._files.append(_McapFile(self.path))
+            else:
+                raise BagError(self.path, 'no such file or directory')
+        except BaseException:
+            self.close()
+            raise
+        topics: Dict[str, TopicInfo] = {}
+        for bag_file in self._files:
+            for cid, channel in bag_file.channels.items():
+                count = bag_file.counts.get(cid, 0)
+                known = topics.get(channel.topic)
+                if known is None:
+                    topics[channel.topic] = TopicInfo(channel.msgtype, count, channel.offered_qos)
+                else:
+                    topics[channel.topic] = known._replace(
+                        message_count=known.message_count + count,
+                        offered_qos=known.offered_qos or channel.offered_qos)
+        self._topics = topics
+
+    def _directory_files(self) -> List[Path]:
+        """Return the ``.mcap`` files that the directory's ``metadata.yaml`` lists, in order."""
+        metadata_path = self.path / 'metadata.yaml'
+        if not metadata_path.is_file():
+            found = sorted(p.name for p in self.path.glob('*.mcap'))
+            hint = (f'; to read a single file, pass it, e.g. {self.path / found[0]}'
+                    if found else ' and holds no .mcap file')
+            raise BagError(self.path, f'a directory without metadata.yaml is not a rosbag2 '
+                           f'bag{hint}')
+        try:
+            document = yaml.safe_load(metadata_path.read_text(encoding='utf-8'))
+        except (OSError, UnicodeDecodeError) as err:
+            raise BagError(metadata_path, f'cannot read it: {err}') from None
+        except yaml.YAMLError as err:
+            raise BagError(metadata_path, f'not valid YAML: {err}') from None
+        info = document.get('rosbag2_bagfile_information') if isinstance(document, dict) else None
+        if not isinstance(info, dict):
+            raise BagError(metadata_path, 'no rosbag2_bagfile_information mapping; this is not '
+                           'rosbag2 metadata')
+        version = info.get('version')
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise BagError(metadata_path, f'version is {version!r}, expected an integer '
+                           '(Jazzy writes 8 or 9)')
+        storage = info.get('storage_identifier')
+        if storage != 'mcap':
+            raise BagError(metadata_path, f'storage_identifier is {storage!r}; only mcap bags '
+                           'can be read (convert others with ros2 bag convert)')
+        if info.get('compression_mode') or info.get('compression_format'):
+            raise BagError(metadata_path, 'the bag uses rosbag2 file or message compression; '
+                           'decompress it first (ros2 bag convert), chunk compression is fine')
+        names = info.get('relative_file_paths')
+        if (not isinstance(names, list) or not names
+                or not all(isinstance(n, str) and n for n in names)):
+            raise BagError(metadata_path, 'relative_file_paths must be a non-empty list of file '
+                           f'names, found {names!r}')
+        files = []
+        for name in names:
+            candidate = self.path / name
+            if not candidate.is_file():
+                # Old rosbag2 versions prefixed the names with the bag directory.
+                candidate = self.path / Path(name).name
+            if not candidate.is_file():
+                raise BagError(metadata_path, f'lists {name!r}, which does not exist in '
+                               f'{self.path}')
+            files.append(candidate)
+        return files
+
+    def close(self) -> None:
+        """Release the files; iterators still running raise ValueError afterwards."""
+        for bag_file in self._files:
+            bag_file.close()
+
+    def __enter__(self) -> 'BagReader':
+        return self
+
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        self.close()
+
+    def topics(self) -> Dict[str, TopicInfo]:
+        """Return the topics of the bag, with type, message count and offered QoS."""
+        return dict(self._topics)
+
+    @property
+    def message_count(self) -> int:
+        """Total number of messages in the bag (in its intact part, if damaged)."""
+        return sum(info.message_count for info in self._topics.values())
+
+    def messages(self, topics: Union[str, Iterable[str], None] = None) -> Iterator[BagMessage]:
+        """
+        Return an iterator over the messages of ``topics`` (all if None), in log-time order.
+
+        Messages stream out chunk by chunk. Asking for a topic the bag does not have, or one
+        whose messages are not CDR, raises :class:`BagError` at once; damage in a file raises
+        it after the last message that precedes the damage.
+        """
+        if isinstance(topics, str):
+            topics = [topics]
+        selected = None if topics is None else set(topics)
+        if selected is not None and not selected <= self._topics.keys():
+            missing = ', '.join(sorted(selected - self._topics.keys()))
+            have = ', '.join(sorted(self._topics)) or 'none'
+            raise BagError(self.path, f'no topic {missing} in the bag (it has: {have})')
+        streams = []
+        for bag_file in self._files:
+            wanted = {}
+            for cid, channel in bag_file.channels.items():
+                if selected is not None and channel.topic not in selected:
+                    continue
+                if channel.encoding != MESSAGE_ENCODING:
+                    raise BagError(bag_file.path, f'topic {channel.topic} is encoded as '
+                                   f'{channel.encoding!r}; only {MESSAGE_ENCODING!r} (ROS 2) '
+                                   'messages can be read')
+                if not channel.msgtype:
+                    raise BagError(bag_file.path, f'topic {channel.topic} has no schema, so '
+                                   'its message type is unknown')
+                wanted[cid] = (channel.topic, channel.msgtype)
+            streams.append((bag_file, bag_file.messages(wanted)))
+        if len(streams) == 1:
+            return streams[0][1]
+        timed = [(f.start_time, f.end_time) for f, _ in streams if f.start_time is not None]
+        if all(earlier[1] <= later[0] for earlier, later in zip(timed, timed[1:])):
+            # Split files follow each other in time: no merging needed.
+            return itertools.chain.from_iterable(stream for _, stream in streams)
+        return heapq.merge(*(stream for _, stream in streams), key=_log_time)
+
+
+# ---------------------------------------------------------------------------------------------
+# Writing
+
+
+def _normalize_msgtype(msgtype: str) -> Tuple[str, str]:
+    """Split ``pkg/msg/Type`` (or ``pkg/Type``) into package and type name."""
+    match = _MSGTYPE.match(msgtype) if isinstance(msgtype, str) else None
+    if match is None:
+        raise ValueError(f'message type {msgtype!r} is not of the form pkg/msg/Type')
+    return match.group(1), match.group(2)
+
+
+def _share_directories(package: str) -> List[Path]:
+    """
+    Return the candidate ``share/<package>`` directories, most specific first.
+
+    The ament index comes first (it honours overlays, and it is what rosbag2 uses); then the
+    prefix the package's Python module is installed under (``<prefix>/lib/pythonX/
+    site-packages/<package>`` next to ``<prefix>/share/<package>``), then ``sys.prefix``.
+    """
+    found: List[Path] = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        found.append(Path(get_package_share_directory(package)))
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        spec = None
+    locations = list(spec.submodule_search_locations or []) if spec is not None else []
+    for location in locations:
+        for parent in Path(location).resolve().parents:
+            if (parent / 'share' / package / 'msg').is_dir():
+                found.append(parent / 'share' / package)
+                break
+    found.append(Path(sys.prefix) / 'share' / package)
+    unique = []
+    for directory in found:
+        if directory not in unique:
+            unique.append(directory)
+    return unique
+
+
+def _find_msg_file(package: str, name: str, suffix: str) -> Optional[Path]:
+    for directory in _share_directories(package):
+        candidate = directory / 'msg' / f'{name}{suffix}'
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def _msg_dependencies(text: str, package: str) -> List[str]:
+    """
+    Return the message types a ``.msg`` text refers to, sorted, as rosbag2 names them.
+
+    A type without a package belongs to the package of the ``.msg`` (as rosidl resolves it):
+    ``Wrench`` in geometry_msgs is ``geometry_msgs/Wrench``; qualified names stay as written.
+    """
+    dependencies = set()
+    for match in _MSG_FIELD_TYPE.finditer(text):
+        field_type = match.group(1)
+        if field_type in _PRIMITIVE_TYPES:
+            continue
+        dependencies.add(field_type if '/' in field_type else f'{package}/{field_type}')
+    return sorted(dependencies)
+
+
+@functools.lru_cache(maxsize=None)
+def message_definition(msgtype: str) -> Tuple[str, str]:
+    """
+    Return the ``ros2msg`` schema text of ``msgtype`` and its RIHS01 type hash ('' if unknown).
+
+    The text is built as rosbag2 builds it: the type's ``.msg`` file, then for each dependency
+    not yet written (depth first, sorted at each level) a line of 80 ``=``, a line
+    ``MSG: <dependency as written in the .msg>`` and that dependency's ``.msg`` text.
+    Raises LookupError when a ``.msg`` file cannot be found. Results are cached
+    (``message_definition.cache_clear()`` forgets them).
+    """
+    package, name = _normalize_msgtype(msgtype)
+    key = f'{package}/msg/{name}'
+    written = set()
+
+    def full_text(dep_package: str, dep_name: str, depth: int) -> str:
+        if depth <= 0:
+            raise LookupError(f'the definition of {key} nests too deeply')
+        msg_file = _find_msg_file(dep_package, dep_name, '.msg')
+        if msg_file is None:
+            places = ', '.join(str(d / 'msg') for d in _share_directories(dep_package))
+            raise LookupError(f'no {dep_name}.msg of {dep_package} (looked in {places})')
+        text = msg_file.read_text(encoding='utf-8')
+        parts = [text]
+        for dependency in _msg_dependencies(text, dep_package):
+            if dependency in written:
+                continue
+            written.add(dependency)
+            sub_package, sub_name = _normalize_msgtype(dependency)
+            parts.append(f'\n{_DEFINITION_SEPARATOR}MSG: {dependency}\n')
+            parts.append(full_text(sub_package, sub_name, depth - 1))
+        return ''.join(parts)
+
+    text = full_text(package, name, 50)
+    type_hash = ''
+    hash_file = _find_msg_file(package, name, '.json')
+    if hash_file is not None:
+        try:
+            hashes = json.loads(hash_file.read_text(encoding='utf-8'))['type_hashes']
+            type_hash = next(h['hash_string'] for h in hashes if h['type_name'] == key)
+        except (OSError, ValueError, KeyError, TypeError, StopIteration):
+            type_hash = ''
+    return text, type_hash
+
+
+def _qos_profile(reliability: str, depth: int) -> dict:
+    """Return one offered QoS profile as rosbag2 (metadata version 9) serializes it."""
+    return {
+        'history': 'keep_last',
+        'depth': depth,
+        'reliability': reliability,
+        'durability': 'volatile',
+        'deadline': dict(_INFINITE_DURATION),
+        'lifespan': dict(_INFINITE_DURATION),
+        'liveliness': 'automatic',
+        'liveliness_lease_duration': dict(_INFINITE_DURATION),
+        'avoid_ros_namespace_conventions': False,
+    }
+
+
+def _qos_yaml(profiles: List[dict]) -> str:
+    """Emit QoS profiles as yaml-cpp's ``YAML::Dump`` does for rosbag2's channel metadata."""
+    lines = []
+    for profile in profiles:
+        prefix = '- '
+        for key, value in profile.items():
+            if isinstance(value, dict):
+                lines.append(f'{prefix}{key}:')
+                lines.extend(f'    {k}: {v}' for k, v in value.items())
+            else:
+                text = ('true' if value else 'false') if isinstance(value, bool) else value
+                lines.append(f'{prefix}{key}: {text}')
+            prefix = '  '
+    return '\n'.join(lines)
+
+
+def _check_time(value, what: str) -> int:
+    try:
+        value = operator.index(value)
+    except TypeError:
+        raise TypeError(f'{what} must be an integer number of ns, got {value!r}') from None
+    if not 0 <= value < _UINT64_LIMIT:
+        raise ValueError(f'{what} must be in [0, 2**64) ns, got {value}')
+    return value
+
+
+def _library_name() -> str:
+    try:
+        ours = importlib.metadata.version('ujoint_ros')
+    except importlib.metadata.PackageNotFoundError:
+        ours = 'source'
+    try:
+        mcap_version = importlib.metadata.version('mcap')
+    except importlib.metadata.PackageNotFoundError:
+        mcap_version = 'unknown'
+    return f'ujoint_ros {ours} (mcap-python {mcap_version})'
+
+
+class _Topic:
+    __slots__ = ('name', 'msgtype', 'channel_id', 'qos', 'type_hash', 'count')
+
+    def __init__(self, name, msgtype, channel_id, qos, type_hash):
+        self.name = name
+        self.msgtype = msgtype
+        self.channel_id = channel_id
+        self.qos = qos
+        self.type_hash = type_hash
+        self.count = 0
+
+
+class BagWriter:
+    """
+    Write a bare ``.mcap`` bag that ``ros2 bag info`` and ``ros2 bag play`` accept.
+
+    ``compression`` is 'zstd', 'lz4' or 'none' (chunk compression); ``chunk_size`` is the
+    uncompressed chunk size in bytes. An existing ``path`` raises :class:`BagError` unless
+    ``overwrite`` is True. Use it as a context manager: the file is finished (summary, index,
+    statistics) on exit, also when the with-block raises, so whatever was written stays a
+    valid MCAP.
+    """
+
+    def __init__(self, path: PathLike, compression: Optional[str] = 'zstd',
+                 chunk_size: int = DEFAULT_CHUNK_SIZE, overwrite: bool = False):
+        self.path = Path(path)
+        if compression not in _COMPRESSION:
+            raise ValueError(f"compression must be 'zstd', 'lz4' or 'none', got {compression!r}")
+        if not isinstance(chunk_size, int) or chunk_size <= 0:
+            raise ValueError(f'chunk_size must be a positive number of bytes, got {chunk_size!r}')
+        if self.path.is_dir():
+            raise BagError(self.path, 'is a directory; BagWriter writes a single .mcap file')
+        try:
+            self._stream = open(self.path, 'wb' if overwrite else 'xb')
+        except FileExistsError:
+            raise BagError(self.path, 'already exists; refusing to overwrite it (pass '
+                           'overwrite=True to replace it)') from None
+        except FileNotFoundError:
+            raise BagError(self.path, f'cannot create it: no directory {self.path.parent}'
+                           ) from None
+        except OSError as err:
+            raise BagError(self.path, f'cannot create it: {err.strerror or err}') from None
+        self._topics: Dict[str, _Topic] = {}
+        self._channels: Dict[int, _Topic] = {}
+        self._schema_ids: Dict[str, int] = {}
+        self._message_count = 0
+        self._start_time: Optional[int] = None
+        self._end_time: Optional[int] = None
+        try:
+            self._writer: Optional[Writer] = Writer(
+                self._stream, chunk_size=chunk_size, compression=_COMPRESSION[compression])
+            self._writer.start(profile=PROFILE, library=_library_name())
+            # rosbag2 writes its metadata record on open and again on close; readers take the
+            # last one, and a file cut off before the close still carries the first.
+            self._write_rosbag2_metadata(self._writer)
+        except OSError as err:
+            self._stream.close()
+            raise BagError(self.path, f'cannot write it: {err.strerror or err}') from None
+
+    def __enter__(self) -> 'BagWriter':
+        return self
+
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        self.close()
+
+    def _require_open(self) -> Writer:
+        if self._writer is None:
+            raise ValueError(f'{self.path}: the BagWriter is closed')
+        return self._writer
+
+    def add_topic(self, topic: str, msgtype: str, qos: str = 'reliable',
+                  depth: int = 100) -> int:
+        """
+        Declare ``topic`` of type ``msgtype`` (e.g. 'sensor_msgs/msg/JointState'); return its id.
+
+        ``qos`` ('reliable' or 'best_effort') and ``depth`` (history depth, messages) are
+        recorded as the offered QoS, which ``ros2 bag play`` offers again when replaying.
+        """
+        writer = self._require_open()
+        if not isinstance(topic, str) or not topic:
+            raise ValueError(f'topic must be a non-empty string, got {topic!r}')
+        if qos not in _RELIABILITIES:
+            raise ValueError(f"qos must be 'reliable' or 'best_effort', got {qos!r}")
+        if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
+            raise ValueError(f'depth must be a positive integer, got {depth!r}')
+        package, name = _normalize_msgtype(msgtype)
+        msgtype = f'{package}/msg/{name}'
+        profile = _qos_profile(qos, depth)
+        known = self._topics.get(topic)
+        if known is not None:
+            if known.msgtype != msgtype or known.qos != profile:
+                raise ValueError(f'topic {topic} was already added as {known.msgtype} with '
+                                 f"{known.qos['reliability']} QoS of depth {known.qos['depth']}")
+            return known.channel_id
+        try:
+            text, type_hash = message_definition(msgtype)
+        except (LookupError, ValueError, OSError) as err:
+            raise BagError(self.path, f'cannot find the message definition of {msgtype}: '
+                           f'{err}') from None
+        try:
+            schema_id = self._schema_ids.get(msgtype)
+            if schema_id is None:
+                schema_id = writer.register_schema(msgtype, SCHEMA_ENCODING, text.encode())
+                self._schema_ids[msgtype] = schema_id
+            channel_id = writer.register_channel(
+                topic, MESSAGE_ENCODING, schema_id,
+                {'offered_qos_profiles': _qos_yaml([profile]), 'topic_type_hash': type_hash})
+        except OSError as err:
+            raise BagError(self.path, f'write failed: {err.strerror or err}') from None
+        record = _Topic(topic, msgtype, channel_id, profile, type_hash)
+        self._topics[topic] = record
+        self._channels[channel_id] = record
+        return channel_id
+
+    def write(self, channel_id: int, data: bytes, log_time: int,
+              publish_time: Optional[int] = None) -> None:
+        """
+        Append one CDR-serialized message to the channel ``channel_id``.
+
+        ``log_time`` (ns) is when it was received; ``publish_time`` (ns, default: log_time)
+        when it was sent. Messages need not come in time order.
+        """
+        writer = self._require_open()
+        record = self._channels.get(channel_id)
+        if record is None:
+            raise ValueError(f'unknown channel id {channel_id!r}; use the ids add_topic() '
+                             'returns')
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise TypeError(f'data must be bytes (serialized CDR), got {type(data).__name__}')
+        log_time = _check_time(log_time, 'log_time')
+        publish_time = log_time if publish_time is None else _check_time(
+            publish_time, 'publish_time')
+        record.count += 1
+        try:
+            writer.add_message(channel_id, log_time, bytes(data), publish_time,
+                               sequence=record.count & 0xFFFFFFFF)
+        except OSError as err:
+            raise BagError(self.path, f'write failed: {err.strerror or err}') from None
+        self._message_count += 1
+        if self._start_time is None or log_time < self._start_time:
+            self._start_time = log_time
+        if self._end_time is None or log_time > self._end_time:
+            self._end_time = log_time
+
+    def close(self) -> None:
+        """Finish the file (summary, indexes, statistics, metadata) and close it. Idempotent."""
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        try:
+            try:
+                self._write_rosbag2_metadata(writer)
+                writer.finish()
+            finally:
+                self._stream.close()
+        except OSError as err:
+            raise BagError(self.path, f'cannot finish the file: {err.strerror or err}') from None
+
+    def _bag_metadata(self) -> dict:
+        """Return the bag metadata in rosbag2's layout (``rosbag2_storage::BagMetadata``)."""
+        start = self._start_time if self._start_time is not None else 0
+        duration = self._end_time - start if self._end_time is not None else 0
+        return {
+            'version': METADATA_VERSION,
+            'storage_identifier': 'mcap',
+            'duration': {'nanoseconds': duration},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': self._message_count,
+            'topics_with_message_count': [
+                {'topic_metadata': {'name': t.name,
+                                    'type': t.msgtype,
+                                    'serialization_format': MESSAGE_ENCODING,
+                                    'offered_qos_profiles': [t.qos],
+                                    'type_description_hash': t.type_hash},
+                 'message_count': t.count}
+                for t in self._topics.values()],
+            'compression_format': '',
+            'compression_mode': '',
+            'relative_file_paths': [self.path.name],
+            'files': [{'path': self.path.name,
+                       'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': duration},
+                       'message_count': self._message_count}],
+            'custom_data': None,
+            'ros_distro': ROS_DISTRO,
+        }
+
+    def _write_rosbag2_metadata(self, writer: Writer) -> None:
+        serialized = yaml.safe_dump(self._bag_metadata(), sort_keys=False,
+                                    default_flow_style=False)
+        writer.add_metadata('rosbag2', {'serialized_metadata': serialized,
+                                        'ROS_DISTRO': ROS_DISTRO})
