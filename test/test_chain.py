@@ -9,11 +9,10 @@ while the middle shaft fluctuates; with both yokes at 0 the fluctuations add up 
 
 import math
 
+from dds import Probe
 import numpy as np
 from sensor_msgs.msg import JointState
-
-from dds import Probe
-from test_node import joint_state, start_node, stamp_ns  # noqa: F401 (fixture)
+from test_node import joint_state, stamp_ns, start_node  # noqa: F401 (start_node: a fixture)
 
 ALPHA = 0.5
 
@@ -35,7 +34,7 @@ def speeds_by_stamp(messages, stamps):
     return np.array([by_stamp[s] for s in stamps])
 
 
-def test_double_cardan_end_shaft_turns_at_input_speed(start_node):
+def test_double_cardan_end_shaft_turns_at_input_speed(start_node):  # noqa: F811
     """Right phasing: end speed = input speed within 1e-6; wrong phasing doubles the ripple."""
     domain = 28
     common = ('-p', f'shaft_angle:={ALPHA}', '-p', 'cross_inertia:=[0.0, 0.0, 0.0]')
@@ -50,7 +49,10 @@ def test_double_cardan_end_shaft_turns_at_input_speed(start_node):
         publisher = probe.publisher(JointState, '/front/input_joint_states')
         probe.wait_for_subscribers(publisher)
         probe.wait_for_publishers('/rear/output_joint_states')
-        probe.spin_for(0.5)   # the rear node's subscription to /front must be matched too
+        # The rear node must be subscribed to the front one's output before the first sample.
+        assert probe.spin_until(
+            lambda: probe.node.count_subscribers('/front/output_joint_states') >= 2, 15.0)
+        probe.spin_for(0.5)
 
         stamps = drive_one_turn(probe, publisher, 10**9, omega)
         assert probe.spin_until(lambda: len(end) == len(stamps), 15.0), len(end)

@@ -6,10 +6,9 @@ import math
 import subprocess
 import sys
 
+from dds import ros_env
 import numpy as np
 import pytest
-
-from dds import ros_env
 from ujoint_ros.demo import main as demo_main
 from ujoint_ros.drive import profile_state, ProfileSettings
 from ujoint_ros.model import CardanJoint

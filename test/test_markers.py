@@ -16,11 +16,10 @@ from builtin_interfaces.msg import Time
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from visualization_msgs.msg import Marker
-
 from ujoint_ros.markers import joint_markers
 from ujoint_ros.markers import MARKER_IDS
 from ujoint_ros.model import CardanJoint
+from visualization_msgs.msg import Marker
 
 E1 = np.array([1.0, 0.0, 0.0])
 E3 = np.array([0.0, 0.0, 1.0])

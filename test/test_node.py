@@ -9,13 +9,12 @@ exit code 0 and no traceback.
 
 import math
 
+from dds import NodeProcess, Probe, ros_env
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
-
-from dds import NodeProcess, Probe, ros_env
 from ujoint_ros.model import CardanJoint
 
 CONFIG = 'config/ujoint.yaml'

@@ -21,7 +21,6 @@ import time
 
 import numpy as np
 
-from ujoint_ros.model import CardanJoint
 from ujoint_ros.parameters import check_parameters, load_params_file
 
 
@@ -38,7 +37,7 @@ def config_path():
 
 
 def print_revolution(joint, speed=1.0, torque=1.0, steps=12, stream=None):
-    """Print the joint over one input revolution at constant ``speed`` (rad/s), ``torque`` (N*m)."""
+    """Print the joint over one input turn at constant ``speed`` (rad/s) and ``torque`` (N*m)."""
     stream = stream or sys.stdout
     phi1 = np.linspace(0.0, 2.0 * math.pi, steps + 1)
     s = joint.solve(phi1, speed, 0.0, torque)
@@ -255,7 +254,7 @@ def main(argv=None):
     parser.add_argument('--summary-json', metavar='FILE',
                         help='also write the summary as JSON to FILE')
     parser.add_argument('--verbose', action='store_true',
-                        help='show the node\'s and the drive\'s own log output')
+                        help="show the node's and the drive's own log output")
     args = parser.parse_args(argv)
     if args.offline:
         joint, _ = check_parameters(load_params_file(config_path()))

@@ -3,7 +3,7 @@
 Closed-form quaternion model of a Cardan (Hooke, universal) joint.
 
 Pure Python and numpy, no ROS. The node, the offline replay and the benchmarks all call this
-module. The model follows Mityushov & Misyura (2020) as restated in ``shared/design/model.md``.
+module. The model follows Mityushov & Misyura (2020), restated in ``shared/design/model.md``.
 
 Frames (REP 103 units: rad, rad/s, rad/s^2, N*m, kg*m^2)
 ---------------------------------------------------------
@@ -13,8 +13,8 @@ the input-yoke pin when the input angle and the yoke phase are zero); ``x2`` com
 right-handed frame. The output shaft axis is ``d = (0, sin a, cos a)`` with ``a`` the shaft angle.
 
 Cross frame: the base frame turned by ``R = Rz(theta) Rx(gamma)``, ``theta = phi1 + beta``. Its
-``x1`` is the input-yoke pin ``pa = R e1``, its ``x3`` the output-yoke pin ``pb = R e3``, its ``x2``
-is ``R e2 = -(pa x pb)``. ``gamma`` is the cross's roll about the input-yoke pin.
+``x1`` is the input-yoke pin ``pa = R e1``, its ``x3`` the output-yoke pin ``pb = R e3``, its
+``x2`` is ``R e2 = -(pa x pb)``. ``gamma`` is the cross's roll about the input-yoke pin.
 
 Kinematics, with ``T = tan a``, ``c = cos theta``, ``s = sin theta``, ``D = 1 + T^2 c^2``
 ------------------------------------------------------------------------------------------
@@ -187,11 +187,12 @@ class CardanJoint:
 
     def solve(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True):
         """
-        Evaluate the joint for input angle ``phi1`` (rad), speed ``omega1`` (rad/s), acceleration
-        ``epsilon1`` (rad/s^2) and optionally input torque ``torque1`` (N*m).
+        Evaluate the joint at one or many input samples.
 
-        Floats take the pure-Python path; arrays broadcast. ``check=False`` skips the finiteness
-        check of the inputs, for callers (the node) that have checked them already.
+        ``phi1`` input angle (rad), ``omega1`` speed (rad/s), ``epsilon1`` acceleration
+        (rad/s^2), optionally ``torque1`` input torque (N*m). Floats take the pure-Python path;
+        arrays broadcast. ``check=False`` skips the finiteness check of the inputs, for callers
+        (the node) that have checked them already.
         Returns a :class:`JointSolution`.
         """
         scalar = _all_floats(phi1, omega1, epsilon1, torque1)
@@ -200,9 +201,13 @@ class CardanJoint:
         if scalar:
             return _solve(math, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1,
                           _tuple)
-        return _solve(np, self._geometry, self.inertia, np.asarray(phi1, dtype=float),
-                      np.asarray(omega1, dtype=float), np.asarray(epsilon1, dtype=float),
-                      None if torque1 is None else np.asarray(torque1, dtype=float), _stack)
+        phi1 = np.asarray(phi1, dtype=float)
+        omega1 = np.asarray(omega1, dtype=float)
+        epsilon1 = np.asarray(epsilon1, dtype=float)
+        torque1 = None if torque1 is None else np.asarray(torque1, dtype=float)
+        if _in_blocks(phi1, omega1, epsilon1, torque1):
+            return _solve_blocks(self._geometry, self.inertia, phi1, omega1, epsilon1, torque1)
+        return _solve(np, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1, _stack)
 
 
 def solve(shaft_angle, yoke_phase, inertia, phi1, omega1, epsilon1=0.0, torque1=None):
@@ -322,6 +327,261 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack):
     output_moment = pack(-(m1 * c + y2 * s * cg), y2 * c * cg - m1 * s, y2 * sg + 0.0 * s)
     return JointSolution(gamma, quaternion, phi2, w2, e2, rate, acceleration, moment, energy, t2,
                          input_moment, output_moment)
+
+
+#: Samples per block of :func:`_solve_blocks`: its 20 scratch rows and the block's outputs stay
+#: in a core's L2 cache (2 MiB here), while numpy's per-call overhead (~0.3 us for each of ~150
+#: calls) stays small beside the block's arithmetic.
+_BLOCK = 8192
+_SCRATCH_ROWS = 20
+
+
+def _in_blocks(phi1, omega1, epsilon1, torque1):
+    """
+    Return whether :func:`_solve_blocks` serves these arrays.
+
+    It does when ``phi1`` has at least one sample and every other input is a single value or
+    has the shape of ``phi1``: then every field of :func:`_solve` has that shape too. Other
+    broadcasts take :func:`_solve`, which keeps their (partly unbroadcast) field shapes.
+    """
+    if phi1.ndim == 0 or phi1.size == 0:
+        return False
+    shape = phi1.shape
+    return all(v is None or v.ndim == 0 or v.shape == shape
+               for v in (omega1, epsilon1, torque1))
+
+
+def _flat_or_float(value):
+    return float(value) if value.ndim == 0 else value.reshape(-1)
+
+
+def _solve_blocks(g, inertia, phi1, w1, e1, t1):
+    """
+    Evaluate :func:`_solve`'s formulas over arrays, block by block, into preallocated outputs.
+
+    A million samples at once make each of the ~150 intermediate arrays 8 MB, so every numpy
+    operation streams through main memory; blocks of :data:`_BLOCK` samples keep them in cache.
+    Every operation is :func:`_solve`'s, in its order, so the results are bit for bit those of
+    :func:`_solve` (and of the float path), except for the quaternion: its four half-angle sines
+    and cosines (four scalar libm calls, ~20 ns each per sample) come from one SIMD ``tan``
+    instead, within 2e-15 of :func:`_solve`'s.
+    """
+    shape = phi1.shape
+    count = phi1.size
+    vector = shape + (3,)
+    p = phi1.reshape(-1)
+    w1, e1 = _flat_or_float(w1), _flat_or_float(e1)
+    t1 = None if t1 is None else _flat_or_float(t1)
+    w1_block, e1_block, t1_block = (type(v) is not float for v in (w1, e1, t1))
+    gamma, phi2, w2, e2, energy = (np.empty(count) for _ in range(5))
+    quaternion = np.empty((count, 4))
+    rate, acceleration, moment = (np.empty((count, 3)) for _ in range(3))
+    if t1 is not None:
+        t2 = np.empty(count)
+        input_moment, output_moment = np.empty((count, 3)), np.empty((count, 3))
+    scratch = np.empty((_SCRATCH_ROWS, min(_BLOCK, count)))
+
+    i1, i2, i3 = inertia
+    i32, i13, i21, i23 = i3 - i2, i1 - i3, i2 - i1, i2 - i3
+    ca, sa, ta, beta, k_beta = g
+    sa2 = sa * sa
+    ca_m1 = ca - 1.0
+    df_scale = ca * sa2 * 2.0
+    two_ta2 = 2.0 * ta * ta
+    half_pi = 0.5 * math.pi
+    mul, add, sub, div = np.multiply, np.add, np.subtract, np.divide
+    for start in range(0, count, _BLOCK):
+        stop = min(start + _BLOCK, count)
+        n = stop - start
+        th, s, c, x, y, z, u, dd, sg, cg, f, w1sq, g1, dg1, r1, r2, r3, a1, a2, a3 = (
+            row[:n] for row in scratch)
+        pb = p[start:stop]
+        wb = w1[start:stop] if w1_block else w1
+        eb = e1[start:stop] if e1_block else e1
+
+        add(pb, beta, out=th)
+        np.sin(th, out=s)
+        np.cos(th, out=c)
+        # Theorem 1 on the continuous branch, as in _solve; x = sqrt(D).
+        mul(c, ta, out=u)
+        mul(u, u, out=dd)
+        add(dd, 1.0, out=dd)
+        np.sqrt(dd, out=x)
+        np.arctan(u, out=y)
+        sub(half_pi, y, out=gamma[start:stop])
+        div(1.0, x, out=sg)
+        div(u, x, out=cg)
+
+        # Quaternion. gamma / 2 = pi/4 - psi with tan psi = w = u / (1 + sqrt(D)) (|w| < 1),
+        # so cos(gamma/2), sin(gamma/2) = (1 +- w) / sqrt(2 (1 + w^2)); with t = tan(theta/4),
+        # sin(theta/2) = 2 t / (1 + t^2) and cos(theta/2) = (1 - t)(1 + t) / (1 + t^2).
+        add(x, 1.0, out=x)
+        div(u, x, out=x)
+        mul(x, x, out=y)
+        add(y, 1.0, out=y)
+        div(0.5, y, out=y)
+        np.sqrt(y, out=y)
+        sub(1.0, x, out=z)
+        mul(z, y, out=z)                      # sin(gamma / 2)
+        add(x, 1.0, out=x)
+        mul(x, y, out=x)                      # cos(gamma / 2)
+        mul(th, 0.25, out=th)
+        np.tan(th, out=th)
+        mul(th, th, out=y)
+        add(y, 1.0, out=y)
+        div(2.0, y, out=y)
+        mul(th, y, out=a1)                    # sin(theta / 2)
+        sub(1.0, th, out=a2)
+        add(th, 1.0, out=th)
+        mul(a2, th, out=a2)
+        mul(a2, y, out=a2)
+        mul(a2, 0.5, out=a2)                  # cos(theta / 2)
+        q = quaternion[start:stop]
+        mul(a2, z, out=q[:, 0])
+        mul(a1, z, out=q[:, 1])
+        mul(a1, x, out=q[:, 2])
+        mul(a2, x, out=q[:, 3])
+
+        # Output angle and its derivatives; x = den, then f'.
+        mul(s, c, out=x)
+        mul(x, ca_m1, out=x)
+        mul(c, c, out=y)
+        mul(s, s, out=z)
+        mul(z, ca, out=z)
+        add(y, z, out=y)
+        np.arctan2(x, y, out=x)
+        add(pb, x, out=x)
+        sub(x, k_beta, out=phi2[start:stop])
+        mul(s, sa2, out=x)
+        mul(x, s, out=x)
+        sub(1.0, x, out=x)
+        div(ca, x, out=f)
+        mul(s, df_scale, out=y)
+        mul(y, c, out=y)
+        mul(x, x, out=x)
+        div(y, x, out=x)
+        mul(wb, wb, out=w1sq)
+        mul(f, wb, out=w2[start:stop])
+        mul(f, eb, out=y)
+        mul(x, w1sq, out=x)
+        add(y, x, out=e2[start:stop])
+
+        # Body rate and acceleration of the cross; z = omega1 * rate1.
+        mul(s, ta, out=g1)
+        div(g1, dd, out=g1)
+        mul(s, two_ta2, out=dg1)
+        mul(dg1, s, out=dg1)
+        add(dd, dg1, out=dg1)
+        mul(u, dg1, out=dg1)
+        mul(dd, dd, out=x)
+        div(dg1, x, out=dg1)
+        mul(g1, wb, out=r1)
+        mul(wb, sg, out=r2)
+        mul(wb, cg, out=r3)
+        mul(dg1, w1sq, out=a1)
+        mul(g1, eb, out=x)
+        add(a1, x, out=a1)
+        mul(wb, r1, out=z)
+        mul(eb, sg, out=a2)
+        mul(z, cg, out=x)
+        add(a2, x, out=a2)
+        mul(eb, cg, out=a3)
+        mul(z, sg, out=x)
+        sub(a3, x, out=a3)
+        block_rate, block_acceleration = rate[start:stop], acceleration[start:stop]
+        block_rate[:, 0], block_rate[:, 1], block_rate[:, 2] = r1, r2, r3
+        block_acceleration[:, 0], block_acceleration[:, 1], block_acceleration[:, 2] = (
+            a1, a2, a3)
+
+        # Euler's equations and the kinetic energy.
+        block_moment = moment[start:stop]
+        m1, m2, m3 = block_moment[:, 0], block_moment[:, 1], block_moment[:, 2]
+        for m, inertia_k, acc, difference, rate_a, rate_b in (
+                (m1, i1, a1, i32, r2, r3), (m2, i2, a2, i13, r3, r1), (m3, i3, a3, i21, r1, r2)):
+            mul(acc, inertia_k, out=m)
+            mul(rate_a, difference, out=x)
+            mul(x, rate_b, out=x)
+            add(m, x, out=m)
+        mul(r1, i1, out=x)
+        mul(x, r1, out=x)
+        mul(r2, i2, out=y)
+        mul(y, r2, out=y)
+        add(x, y, out=x)
+        mul(r3, i3, out=y)
+        mul(y, r3, out=y)
+        add(x, y, out=x)
+        mul(x, 0.5, out=energy[start:stop])
+        if t1 is None:
+            continue
+
+        # Power balance: x = J, z = J', then T2.
+        tb = t1[start:stop] if t1_block else t1
+        mul(g1, i1, out=x)
+        mul(x, g1, out=x)
+        mul(sg, i2, out=y)
+        mul(y, sg, out=y)
+        add(x, y, out=x)
+        mul(cg, i3, out=y)
+        mul(y, cg, out=y)
+        add(x, y, out=x)
+        mul(sg, i23, out=y)
+        mul(y, cg, out=y)
+        mul(dg1, i1, out=z)
+        add(z, y, out=z)
+        mul(g1, 2.0, out=y)
+        mul(y, z, out=z)
+        mul(x, eb, out=x)
+        sub(tb, x, out=x)
+        mul(z, 0.5, out=z)
+        mul(z, w1sq, out=z)
+        sub(x, z, out=x)
+        div(x, f, out=t2[start:stop])
+
+        # Yoke moments: x = x2, y = y2; f is free again.
+        mul(m3, cg, out=x)
+        sub(x, tb, out=x)
+        div(x, sg, out=x)
+        np.negative(m2, out=y)
+        sub(y, x, out=y)
+        block_input = input_moment[start:stop]
+        mul(m3, s, out=z)
+        mul(z, sg, out=z)
+        mul(x, s, out=f)
+        mul(f, cg, out=f)
+        add(z, f, out=z)
+        np.negative(z, out=block_input[:, 0])
+        mul(m3, c, out=z)
+        mul(z, sg, out=z)
+        mul(x, c, out=f)
+        mul(f, cg, out=f)
+        add(z, f, out=block_input[:, 1])
+        mul(x, sg, out=z)
+        mul(m3, cg, out=f)
+        sub(z, f, out=block_input[:, 2])
+        block_output = output_moment[start:stop]
+        mul(m1, c, out=z)
+        mul(y, s, out=f)
+        mul(f, cg, out=f)
+        add(z, f, out=z)
+        np.negative(z, out=block_output[:, 0])
+        mul(y, c, out=z)
+        mul(z, cg, out=z)
+        mul(m1, s, out=f)
+        sub(z, f, out=block_output[:, 1])
+        mul(s, 0.0, out=z)
+        mul(y, sg, out=f)
+        add(f, z, out=block_output[:, 2])
+
+    if t1 is None:
+        t2 = input_moment = output_moment = None
+    else:
+        t2 = t2.reshape(shape)
+        input_moment, output_moment = input_moment.reshape(vector), output_moment.reshape(vector)
+    return JointSolution(
+        gamma.reshape(shape), quaternion.reshape(shape + (4,)), phi2.reshape(shape),
+        w2.reshape(shape), e2.reshape(shape), rate.reshape(vector),
+        acceleration.reshape(vector), moment.reshape(vector), energy.reshape(shape), t2,
+        input_moment, output_moment)
 
 
 def _tuple(*components):

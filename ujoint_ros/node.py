@@ -33,12 +33,11 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from visualization_msgs.msg import MarkerArray
-
 from ujoint_ros import cdr
 from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
                                    JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import DROP_MALFORMED, DROP_REASONS, JointPipeline, REPAIR_REASONS
+from visualization_msgs.msg import MarkerArray
 
 _ZERO3 = (0.0, 0.0, 0.0)
 

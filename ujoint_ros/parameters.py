@@ -11,10 +11,9 @@ import array
 import math
 from typing import NamedTuple, Optional
 
-import yaml
-
 from ujoint_ros.estimator import EstimatorSettings
 from ujoint_ros.model import CardanJoint, LOCK_ANGLE
+import yaml
 
 #: Node name of the live node (``ros2 run ujoint_ros ujoint_node`` starts ``/ujoint``).
 NODE_NAME = 'ujoint'
@@ -41,8 +40,8 @@ SPECS = (
         bounds=(0.0, LOCK_ANGLE)),
     ParameterSpec(
         'yoke_phase', 0.0,
-        'Yoke phase beta (rad): angle of the input-yoke pin from the normal to the shafts\' '
-        'plane at input angle 0, about +x3. 0 is the paper\'s first case; pi/2 puts the pin in '
+        'Yoke phase beta (rad): angle of the input-yoke pin from the normal to the shafts '
+        "plane at input angle 0, about +x3. 0 is the paper's first case; pi/2 puts the pin in "
         'the plane (second joint of a double Cardan shaft).'),
     ParameterSpec(
         'cross_inertia', [2.0e-4, 3.8e-4, 2.0e-4],
@@ -102,7 +101,7 @@ SPECS = (
         'again (counted as repaired.gap).', bounds=(1.0e-6, 1.0e6)),
     ParameterSpec(
         'assume_constant_speed', EstimatorSettings._field_defaults['assume_constant_speed'],
-        'Take the input acceleration as zero, as the paper\'s Theorems 3 and 4 do; the speed is '
+        "Take the input acceleration as zero, as the paper's Theorems 3 and 4 do; the speed is "
         'still measured or estimated.'),
 )
 
