@@ -40,9 +40,9 @@ SPECS = (
         bounds=(0.0, LOCK_ANGLE)),
     ParameterSpec(
         'yoke_phase', 0.0,
-        'Yoke phase beta (rad): angle of the input-yoke pin from the normal to the shafts '
-        "plane at input angle 0, about +x3. 0 is the paper's first case; pi/2 puts the pin in "
-        'the plane (second joint of a double Cardan shaft).'),
+        'Yoke phase beta (rad): angle of the input-yoke pin from the normal to the plane of '
+        "the shafts at input angle 0, about +x3. 0 is the paper's first case; pi/2 puts the "
+        'pin in the plane (second joint of a double Cardan shaft).'),
     ParameterSpec(
         'cross_inertia', [2.0e-4, 3.8e-4, 2.0e-4],
         'Principal inertias [I1, I2, I3] of the cross (kg*m^2) about its input-yoke pin, the '
