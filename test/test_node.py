@@ -8,14 +8,17 @@ exit code 0 and no traceback.
 """
 
 import math
+import time
 
 from dds import NodeProcess, Probe, ros_env
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 import numpy as np
 import pytest
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from ujoint_ros.model import CardanJoint
+from visualization_msgs.msg import MarkerArray
 
 CONFIG = 'config/ujoint.yaml'
 
@@ -314,3 +317,47 @@ def test_bad_start_up_parameter_exits_with_a_message(colcon_install, colcon_inst
     assert code == 1, output
     assert 'cannot start' in output and words in output, output
     assert 'Traceback' not in output, output
+
+
+def test_markers_are_published_at_a_bounded_rate(start_node):
+    """1 kHz of input, marker_rate 5 Hz: about five MarkerArrays a second, the joint's parts."""
+    domain = 29
+    start_node(domain, '-p', 'publish_markers:=true', '-p', 'marker_rate:=5.0',
+               '-p', 'base_frame:=axle')
+    with Probe(domain) as probe:
+        markers = probe.collect(MarkerArray, 'markers')
+        states = probe.collect(JointState, 'output_joint_states')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        started = time.monotonic()
+        for k in range(1500):
+            publisher.publish(joint_state(10**9 + k * 10**6, ['s'], [0.002 * k], [2.0], [1.0]))
+            probe.spin_for(0.001)
+        elapsed = time.monotonic() - started
+        probe.spin_until(lambda: len(states) == 1500, 10.0)
+    assert len(states) == 1500
+    # At most one per 1/marker_rate of the node's wall time, which is at most the probe's.
+    assert 1 <= len(markers) <= 5.0 * elapsed + 2, (len(markers), elapsed)
+    assert all(m.header.frame_id == 'axle' for array in markers for m in array.markers)
+    assert len(markers[-1].markers) >= 7
+
+
+def test_zero_stamps_take_the_simulated_clock_with_use_sim_time(start_node):
+    """use_sim_time: a zero-stamped input is answered with the /clock time."""
+    domain = 30
+    start_node(domain, '-p', 'use_sim_time:=true')
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        clock = probe.publisher(Clock, '/clock')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        probe.wait_for_subscribers(clock)
+        for k in range(5):
+            tick = Clock()
+            tick.clock.sec, tick.clock.nanosec = 4242 + k, 0
+            clock.publish(tick)
+            probe.spin_for(0.2)
+            publisher.publish(joint_state(0, ['s'], [0.1 * k], [1.0]))
+            probe.spin_for(0.2)
+        assert probe.spin_until(lambda: len(states) == 5, 10.0), len(states)
+    assert [m.header.stamp.sec for m in states] == [4242, 4243, 4244, 4245, 4246]
