@@ -1,0 +1,510 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+``ujoint_plot BAG -o FILE.png``: one picture of what a Cardan joint bag holds.
+
+Reads a bag (a live recording, a regression fixture or an ``ujoint_replay`` output) through
+:class:`ujoint_ros.bag.BagReader` and draws six panels over a shared time axis (s from the first
+message, by header stamp):
+
+1. input and output shaft speeds omega1, omega2 (rad/s);
+2. their ratio omega2 / omega1 between the Cardan bounds cos a and 1 / cos a (the ratio is left
+   out where the input nearly stands still, below 2 % of its peak speed);
+3. the cross roll angle gamma (deg), the turn of the cross about the input-yoke pin, from the
+   cross orientation ``q = qz(theta) qx(gamma)``: ``gamma = 2 atan2(|(qx, qy)|, |(qz, qw)|)``;
+4. the shaft torques T1 (input effort) and T2 (output effort) (N*m);
+5. the cross torques, the components of ``cross_wrench`` in the cross frame (N*m);
+6. the secondary couples, the components of the shaft wrenches across each shaft (N*m):
+   about x1 and x2 for the input shaft (axis x3), about x1 and ``n = (0, cos a, -sin a)`` for
+   the output shaft (axis ``d = (0, sin a, cos a)``).
+
+The input speed is the input's velocity field; without one, the slope of a local quadratic fit
+over 21 positions; in a bag without the input topic (an ``ujoint_replay`` output), the rate of
+``theta = 2 atan2(qz, qw)`` of the cross orientation. The shaft angle a comes from the bag's
+recorded parameters (``--params-file``, else ``<bag>.yaml`` beside a ``.mcap``, as the
+regression fixtures have), else from ``--shaft-angle``, else it is estimated from the ratio's
+extremes (``cos^2 a = min / max``) and the title says so.
+
+Exit status 0 on success, 1 with one line naming the file when the bag cannot be read or holds
+no ``ujoint_node`` outputs, 2 for a bad command line.
+"""
+
+import argparse
+import math
+import os
+from pathlib import Path
+import sys
+from typing import NamedTuple, Optional
+
+import numpy as np
+
+from ujoint_ros import cdr
+from ujoint_ros.bag import BagError, BagReader
+from ujoint_ros.parameters import load_params_file
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+QUATERNION_STAMPED = 'geometry_msgs/msg/QuaternionStamped'
+WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
+#: Size of the picture: 10 x 12 in at 100 dpi, 1000 x 1200 pixels.
+FIGURE_SIZE = (10.0, 12.0)
+DPI = 100
+#: Below this share of the peak input speed the ratio is not drawn (0 / 0 at a reversal).
+STANDSTILL = 0.02
+#: Positions in the local fit that gives the input speed when the input has no velocity.
+FIT_WINDOW = 21
+
+
+class PlotError(Exception):
+    """A bag that cannot be plotted; ``str()`` is one line that names the file."""
+
+
+class Series(NamedTuple):
+    """One topic decoded into arrays; ``stamps`` are header stamps (int ns)."""
+
+    stamps: np.ndarray
+    values: np.ndarray
+
+
+class JointData(NamedTuple):
+    """What the plot draws, decoded from one bag."""
+
+    bag: Path
+    namespace: str
+    input_topic: Optional[str]
+    #: input speed (rad/s) at the output stamps, and how it was obtained
+    omega1: np.ndarray
+    omega1_source: str
+    #: output stamps (int ns) and columns: angle (rad), speed (rad/s), torque (N*m or NaN)
+    output: Series
+    #: input torque T1 (N*m) at the output stamps, or None
+    torque1: Optional[np.ndarray]
+    #: cross orientation (x, y, z, w) at the output stamps
+    quaternion: np.ndarray
+    cross_moment: Series
+    input_shaft: Optional[Series]
+    output_shaft: Optional[Series]
+    #: first stamp of the bag's input and outputs (ns)
+    start_ns: int
+
+
+def _stamp(fields):
+    return fields.sec * 1_000_000_000 + fields.nanosec
+
+
+def _normalize_namespace(namespace):
+    namespace = namespace.strip()
+    return '' if namespace in ('', '/') else '/' + namespace.strip('/')
+
+
+def _find_namespace(bag, topics, namespace):
+    """Return the node's namespace: the one given, or the only one with outputs in the bag."""
+    if namespace is not None:
+        namespace = _normalize_namespace(namespace)
+        if topics.get(namespace + '/output_joint_states', (None,))[0] != JOINT_STATE:
+            raise PlotError(f'{bag}: no ujoint_node outputs under namespace {namespace or "/"} '
+                            f'(no {namespace}/output_joint_states); it has: '
+                            f'{", ".join(sorted(topics)) or "no topics"}')
+        return namespace
+    suffix = '/output_joint_states'
+    found = sorted(topic[:-len(suffix)] for topic, info in topics.items()
+                   if topic.endswith(suffix) and info[0] == JOINT_STATE
+                   and topic[:-len(suffix)] + '/cross_orientation' in topics)
+    if not found:
+        raise PlotError(f'{bag}: no ujoint_node outputs (no <namespace>/output_joint_states '
+                        f'with cross_orientation); it has: '
+                        f'{", ".join(sorted(topics)) or "no topics"}')
+    if len(found) > 1:
+        raise PlotError(f'{bag}: outputs of several nodes ({", ".join(n or "/" for n in found)}'
+                        '); choose one with --namespace')
+    return found[0]
+
+
+def _find_input_topic(bag, topics, namespace, input_topic):
+    """Return the input topic: the one given, or the node's usual one if the bag has it."""
+    if input_topic is not None:
+        if topics.get(input_topic, (None,))[0] != JOINT_STATE:
+            raise PlotError(f'{bag}: no JointState topic {input_topic}; it has: '
+                            f'{", ".join(sorted(topics))}')
+        return input_topic
+    for candidate in (namespace + '/input_joint_states', '/joint_states'):
+        if topics.get(candidate, (None,))[0] == JOINT_STATE:
+            return candidate
+    outputs = {namespace + '/output_joint_states'}
+    others = [t for t, info in topics.items() if info[0] == JOINT_STATE and t not in outputs]
+    return others[0] if len(others) == 1 else None
+
+
+def _read(bag, topics_wanted):
+    """Return {topic: [CDR bytes]} of the wanted topics, in log-time order."""
+    data = {topic: [] for topic in topics_wanted}
+    with BagReader(bag) as reader:
+        for message in reader.messages(list(topics_wanted)):
+            data[message.topic].append(message.data)
+    return data
+
+
+def _decode_wrenches(raws):
+    fields = [cdr.decode_wrench_stamped(raw) for raw in raws]
+    return Series(np.array([_stamp(f) for f in fields], dtype=np.int64),
+                  np.array([f.torque for f in fields], dtype=float).reshape(-1, 3))
+
+
+def _at(stamps, series_stamps, values, what, bag):
+    """Return ``values`` at ``stamps``, which must all be among ``series_stamps``."""
+    order = np.argsort(series_stamps, kind='stable')
+    rows = np.searchsorted(series_stamps[order], stamps)
+    rows = np.clip(rows, 0, max(len(order) - 1, 0))
+    if len(order) == 0 or not np.array_equal(series_stamps[order][rows], stamps):
+        raise PlotError(f'{bag}: {what} does not carry the stamps of output_joint_states')
+    return values[order][rows]
+
+
+def _fitted_speed(t, angle, window=FIT_WINDOW):
+    """Return the slope (rad/s) of a quadratic fit over ``window`` positions around each one."""
+    count = len(t)
+    half = min(window, count if count % 2 else count - 1) // 2
+    speed = np.full(count, np.nan)
+    if half < 1:
+        return speed
+    for k in range(count):
+        start = min(max(k - half, 0), count - 2 * half - 1)
+        window_t = t[start:start + 2 * half + 1] - t[k]
+        speed[k] = np.polyfit(window_t, angle[start:start + 2 * half + 1], 2)[1]
+    return speed
+
+
+def load(bag, namespace=None, input_topic=None, input_joint=None):
+    """
+    Decode what :func:`draw` needs from ``bag``; raise :class:`PlotError` if it cannot.
+
+    ``namespace`` and ``input_topic`` default to what the bag holds (see the module docstring);
+    ``input_joint`` names the joint within multi-joint input messages.
+    """
+    bag = Path(bag)
+    try:
+        with BagReader(bag) as reader:
+            topics = {topic: (info.msgtype, info.message_count)
+                      for topic, info in reader.topics().items()}
+    except BagError as error:
+        raise PlotError(str(error)) from None
+    namespace = _find_namespace(bag, topics, namespace)
+    input_topic = _find_input_topic(bag, topics, namespace, input_topic)
+    names = {relative: namespace + '/' + relative for relative in (
+        'output_joint_states', 'cross_orientation', 'cross_wrench', 'input_shaft_wrench',
+        'output_shaft_wrench')}
+    wanted = [topic for topic in names.values() if topic in topics]
+    if input_topic is not None:
+        wanted.append(input_topic)
+    try:
+        raws = _read(bag, wanted)
+    except BagError as error:
+        raise PlotError(str(error)) from None
+    except cdr.CdrError as error:
+        raise PlotError(f'{bag}: {error}') from None
+    try:
+        return _assemble(bag, namespace, input_topic, input_joint, names, raws)
+    except cdr.CdrError as error:
+        raise PlotError(f'{bag}: {error}') from None
+
+
+def _assemble(bag, namespace, input_topic, input_joint, names, raws):
+    states = [cdr.decode_joint_state(raw) for raw in raws[names['output_joint_states']]]
+    if not states:
+        raise PlotError(f'{bag}: {names["output_joint_states"]} holds no messages')
+    stamps = np.array([_stamp(f) for f in states], dtype=np.int64)
+    output = Series(stamps, np.array([
+        (f.position[0] if f.position else math.nan, f.velocity[0] if f.velocity else math.nan,
+         f.effort[0] if f.effort else math.nan) for f in states], dtype=float))
+    orientation = [cdr.decode_quaternion_stamped(raw)
+                   for raw in raws.get(names['cross_orientation'], [])]
+    quaternion = _at(stamps, np.array([_stamp(f) for f in orientation], dtype=np.int64),
+                     np.array([(f.x, f.y, f.z, f.w) for f in orientation]).reshape(-1, 4),
+                     names['cross_orientation'], bag)
+    cross = _decode_wrenches(raws.get(names['cross_wrench'], []))
+    shafts = []
+    for relative in ('input_shaft_wrench', 'output_shaft_wrench'):
+        series = _decode_wrenches(raws.get(names[relative], []))
+        shafts.append(series if len(series.stamps) else None)
+    starts = [int(stamps.min())]
+
+    torque1 = None
+    if input_topic is not None and raws.get(input_topic):
+        inputs = [cdr.decode_joint_state(raw) for raw in raws[input_topic]]
+        inputs = [f for f in inputs if f.name and f.position]
+        joint_names = {tuple(f.name) for f in inputs}
+        if input_joint:
+            inputs = [f for f in inputs if input_joint in f.name]
+            if not inputs:
+                raise PlotError(f'{bag}: no joint {input_joint!r} in {input_topic}')
+            index = [f.name.index(input_joint) for f in inputs]
+        elif all(len(names_) == 1 for names_ in joint_names):
+            index = [0] * len(inputs)
+        else:
+            raise PlotError(f'{bag}: {input_topic} holds several joints; name the input one '
+                            'with --input-joint (or give the --params-file)')
+        input_stamps = np.array([_stamp(f) for f in inputs], dtype=np.int64)
+        starts.append(int(input_stamps.min()))
+        position = np.array([f.position[k] for f, k in zip(inputs, index)])
+        with_velocity = all(len(f.velocity) > k for f, k in zip(inputs, index))
+        if with_velocity:
+            speed = np.array([f.velocity[k] for f, k in zip(inputs, index)])
+            source = f'velocity of {input_topic}'
+        else:
+            speed = _fitted_speed((input_stamps - input_stamps[0]) * 1e-9, np.unwrap(position))
+            source = f'slope of {input_topic}\npositions, {FIT_WINDOW}-sample fit'
+        omega1 = _at(stamps, input_stamps, speed, input_topic, bag)
+        if all(len(f.effort) > k for f, k in zip(inputs, index)):
+            torque1 = _at(stamps, input_stamps,
+                          np.array([f.effort[k] for f, k in zip(inputs, index)]),
+                          input_topic, bag)
+    else:
+        # theta = phi1 + beta is the cross's turn about x3: its rate is the input speed.
+        theta = np.unwrap(2.0 * np.arctan2(quaternion[:, 2], quaternion[:, 3]))
+        omega1 = _fitted_speed((stamps - stamps[0]) * 1e-9, theta)
+        source = 'rate of the cross\norientation: no input\ntopic in the bag'
+        if shafts[0] is not None:
+            torque1 = -_at(stamps, shafts[0].stamps, shafts[0].values[:, 2],
+                           names['input_shaft_wrench'], bag)
+    return JointData(bag, namespace, input_topic, omega1, source, output, torque1, quaternion,
+                     cross, shafts[0], shafts[1], min(starts))
+
+
+def speed_ratio(data):
+    """Return omega2 / omega1, NaN where the input nearly stands still."""
+    omega1 = data.omega1
+    peak = np.nanmax(np.abs(omega1)) if np.isfinite(omega1).any() else 0.0
+    moving = np.isfinite(omega1) & (np.abs(omega1) > STANDSTILL * peak) & (peak > 0.0)
+    ratio = np.full(len(omega1), np.nan)
+    ratio[moving] = data.output.values[moving, 1] / omega1[moving]
+    return ratio
+
+
+def estimate_shaft_angle(ratio):
+    """
+    Estimate the shaft angle (rad) from the extremes of the speed ratio, or None.
+
+    ``min = cos a`` and ``max = 1 / cos a``, so ``cos^2 a = min / max``; the 0.5 and 99.5
+    percentiles stand for the extremes so that a stray sample does not decide.
+    """
+    finite = ratio[np.isfinite(ratio) & (ratio > 0.0)]
+    if len(finite) < 3:
+        return None
+    low, high = np.percentile(finite, [0.5, 99.5])
+    return math.acos(min(1.0, math.sqrt(low / high)))
+
+
+def cross_roll(quaternion):
+    """Return the cross roll gamma (rad, in [0, pi]) of quaternions (x, y, z, w), ``(n, 4)``."""
+    x, y, z, w = np.asarray(quaternion, dtype=float).T
+    return 2.0 * np.arctan2(np.hypot(x, y), np.hypot(z, w))
+
+
+def shaft_angle_from(data, params_file=None, shaft_angle=None):
+    """
+    Return ``(a (rad), where it came from)`` by the order of the module docstring.
+
+    The recorded parameters are ``params_file`` or ``<bag>.yaml`` beside a ``.mcap``.
+    """
+    candidates = [Path(params_file)] if params_file else []
+    if data.bag.suffix == '.mcap':
+        candidates.append(data.bag.with_suffix('.yaml'))
+    for path in candidates:
+        if path.is_file():
+            try:
+                values = load_params_file(path, namespace=data.namespace)
+            except ValueError as error:
+                raise PlotError(str(error)) from None
+            return float(values['shaft_angle']), f'recorded parameters {path.name}'
+        if params_file and path == Path(params_file):
+            raise PlotError(f'{path}: no such parameters file')
+    if shaft_angle is not None:
+        return float(shaft_angle), '--shaft-angle'
+    estimate = estimate_shaft_angle(speed_ratio(data))
+    if estimate is None:
+        return None, 'unknown: no speed ratio to estimate it from'
+    return estimate, 'ESTIMATED from the speed-ratio extremes'
+
+
+def input_joint_from(data_bag, namespace, params_file):
+    """Return the input_joint parameter of the recorded parameters, or ''."""
+    candidates = [Path(params_file)] if params_file else []
+    if Path(data_bag).suffix == '.mcap':
+        candidates.append(Path(data_bag).with_suffix('.yaml'))
+    for path in candidates:
+        if path.is_file():
+            try:
+                return load_params_file(path, namespace=namespace or '')['input_joint']
+            except ValueError:
+                return ''
+    return ''
+
+
+def draw(data, shaft_angle, angle_source):
+    """Return the matplotlib Figure (Agg canvas) of ``data``; ``shaft_angle`` a (rad) or None."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=FIGURE_SIZE, dpi=DPI, layout='constrained')
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(6, 1, sharex=True,
+                           gridspec_kw={'height_ratios': [1.1, 1.0, 0.8, 0.9, 1.0, 1.0]})
+    t = (data.output.stamps - data.start_ns) * 1e-9
+
+    if shaft_angle is None:
+        angle_text = 'shaft angle unknown'
+    else:
+        angle_text = f'shaft angle a = {math.degrees(shaft_angle):.2f} deg'
+    node = f'node {data.namespace}/ujoint' if data.namespace else 'node /ujoint'
+    figure.suptitle(f'{data.bag.name}\n{node}, {angle_text} ({angle_source})', fontsize=12)
+
+    speeds = axes[0]
+    speeds.plot(t, data.omega1, color='tab:blue', lw=1.6,
+                label=r'$\omega_1$ input' + f'\n({data.omega1_source})')
+    speeds.plot(t, data.output.values[:, 1], color='tab:orange', lw=1.6,
+                label=r'$\omega_2$ output')
+    speeds.set_ylabel('speed (rad/s)')
+    speeds.set_title('Shaft speeds', loc='left', fontsize=10)
+
+    ratio_axes = axes[1]
+    ratio = speed_ratio(data)
+    ratio_axes.plot(t, ratio, color='tab:purple', lw=1.6, label=r'$\omega_2 / \omega_1$')
+    if shaft_angle is not None:
+        cos_a = math.cos(shaft_angle)
+        ratio_axes.axhline(1.0 / cos_a, color='black', ls=':', lw=1.4,
+                           label=f'1 / cos a = {1.0 / cos_a:.4f}')
+        ratio_axes.axhline(cos_a, color='black', ls='--', lw=1.0,
+                           label=f'cos a = {cos_a:.4f}')
+        margin = 0.08 * max(1.0 / cos_a - cos_a, 0.02)
+        ratio_axes.set_ylim(cos_a - margin, 1.0 / cos_a + margin)
+    ratio_axes.set_ylabel('ratio (1)')
+    ratio_axes.set_title(f'Speed ratio (left out below {STANDSTILL:.0%} of the peak input '
+                         'speed)', loc='left', fontsize=10)
+
+    roll = axes[2]
+    roll.plot(t, np.degrees(cross_roll(data.quaternion)), color='tab:green', lw=1.6,
+              label=r'$\gamma$ about the' + '\ninput-yoke pin')
+    roll.set_ylabel('roll (deg)')
+    roll.set_title('Cross roll angle', loc='left', fontsize=10)
+
+    torques = axes[3]
+    if data.torque1 is not None:
+        torques.plot(t, data.torque1, color='tab:blue', lw=1.6, label=r'$T_1$ input'
+                     + ('' if data.input_topic else '\n(from input_shaft_wrench)'))
+    if np.isfinite(data.output.values[:, 2]).any():
+        torques.plot(t, data.output.values[:, 2], color='tab:orange', lw=1.6,
+                     label='$T_2$ output')
+    torques.set_ylabel('torque (N·m)')
+    torques.set_title('Shaft torques', loc='left', fontsize=10)
+
+    cross = axes[4]
+    if len(data.cross_moment.stamps):
+        tc = (data.cross_moment.stamps - data.start_ns) * 1e-9
+        labels = ('$M_1$ about $x_1$\n(input-yoke pin)', '$M_2$ about $x_2$\n(cross normal)',
+                  '$M_3$ about $x_3$\n(output-yoke pin)')
+        for k, (label, color) in enumerate(zip(labels, ('tab:red', 'tab:green', 'tab:blue'))):
+            cross.plot(tc, data.cross_moment.values[:, k], color=color, lw=1.4, label=label)
+    cross.set_ylabel('moment (N·m)')
+    cross.set_title('Cross torques (cross_wrench, cross frame)', loc='left', fontsize=10)
+
+    couples = axes[5]
+    if data.input_shaft is not None:
+        ti = (data.input_shaft.stamps - data.start_ns) * 1e-9
+        couples.plot(ti, data.input_shaft.values[:, 0], color='tab:blue', lw=1.4,
+                     label='input, about $x_1$')
+        couples.plot(ti, data.input_shaft.values[:, 1], color='tab:cyan', lw=1.4, ls='--',
+                     label='input, about $x_2$')
+    if data.output_shaft is not None and shaft_angle is not None:
+        to = (data.output_shaft.stamps - data.start_ns) * 1e-9
+        normal = np.array([0.0, math.cos(shaft_angle), -math.sin(shaft_angle)])
+        couples.plot(to, data.output_shaft.values[:, 0], color='tab:red', lw=1.4,
+                     label='output, about $x_1$')
+        couples.plot(to, data.output_shaft.values @ normal, color='tab:orange', lw=1.4,
+                     ls='--', label='output, about\nn = (0, cos a, -sin a)')
+    couples.set_ylabel('moment (N·m)')
+    couples.set_title('Secondary couples (shaft wrench components across each shaft, base '
+                      'frame)', loc='left', fontsize=10)
+    couples.set_xlabel('time from the first message (s, header stamps)')
+
+    for ax in axes:
+        ax.grid(True, alpha=0.35)
+        if ax.get_lines():
+            # Beside the panel, never over the curves.
+            ax.legend(loc='upper left', bbox_to_anchor=(1.01, 1.0), fontsize=9,
+                      frameon=False, borderaxespad=0.0)
+        else:
+            ax.text(0.5, 0.5, 'not in the bag (the input carried no effort)',
+                    transform=ax.transAxes, ha='center', va='center', color='gray')
+    axes[0].set_xlim(0.0, t[-1] if t[-1] > 0.0 else 1.0)
+    return figure
+
+
+def save_png(figure, path):
+    """
+    Write ``figure`` as a PNG of 256 colours (about 100 KiB instead of 250 KiB).
+
+    The curves use a dozen colours; an adaptive palette keeps them and their anti-aliasing.
+    """
+    from PIL import Image
+
+    figure.canvas.draw()
+    image = Image.fromarray(np.asarray(figure.canvas.buffer_rgba())[..., :3])
+    image.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
+        path, format='PNG', optimize=True)
+
+
+def build_parser():
+    """Return the command-line parser of ``ujoint_plot``."""
+    parser = argparse.ArgumentParser(
+        prog='ujoint_plot',
+        description='Plot the speeds, speed ratio, cross roll and torques of a Cardan joint '
+        'bag into a PNG.')
+    parser.add_argument('bag', type=Path, help='the bag: a .mcap file or a rosbag2 directory')
+    parser.add_argument('-o', '--output', type=Path, required=True, metavar='FILE.png',
+                        help='the PNG to write (1000 x 1200 pixels)')
+    parser.add_argument('--namespace', help="the node's namespace (default: the only one with "
+                        'outputs in the bag)')
+    parser.add_argument('--input-topic', help='the input JointState topic (default: '
+                        '<namespace>/input_joint_states or /joint_states if in the bag)')
+    parser.add_argument('--input-joint', help='the input joint within multi-joint messages '
+                        '(default: input_joint of the recorded parameters)')
+    parser.add_argument('--params-file', type=Path, help='the parameters the bag was recorded '
+                        'with (default: <bag>.yaml beside a .mcap, if there is one)')
+    parser.add_argument('--shaft-angle', type=float, metavar='RAD',
+                        help='shaft angle a (rad) when the bag has no recorded parameters')
+    return parser
+
+
+def plot(bag, output, namespace=None, input_topic=None, input_joint=None, params_file=None,
+         shaft_angle=None):
+    """Draw ``bag`` into the PNG ``output``; return the shaft angle (rad) used, or None."""
+    if input_joint is None:
+        input_joint = input_joint_from(bag, namespace, params_file)
+    data = load(bag, namespace, input_topic, input_joint)
+    angle, source = shaft_angle_from(data, params_file, shaft_angle)
+    figure = draw(data, angle, source)
+    try:
+        save_png(figure, output)
+    except OSError as error:
+        raise PlotError(f'{output}: cannot write the picture: {error.strerror or error}'
+                        ) from None
+    return angle
+
+
+def main(argv=None):
+    """Run ``ujoint_plot``; return the exit code."""
+    args = build_parser().parse_args(argv)
+    if args.shaft_angle is not None and not 0.0 <= args.shaft_angle < 0.5 * math.pi:
+        print(f'ujoint_plot: --shaft-angle must be in [0, pi/2) rad, got {args.shaft_angle}',
+              file=sys.stderr)
+        return 2
+    try:
+        plot(args.bag, args.output, args.namespace, args.input_topic, args.input_joint,
+             args.params_file, args.shaft_angle)
+    except PlotError as error:
+        print(f'ujoint_plot: {error}', file=sys.stderr)
+        return 1
+    print(f'{os.fspath(args.output)}: {args.bag.name}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
