@@ -93,7 +93,25 @@ class JointPipeline:
 
     def process(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
         """
-        Apply the input rules to one message; return a :class:`PipelineOutput` or None.
+        Apply the input rules to one message and solve; return a :class:`PipelineOutput` or None.
+
+        The arguments are those of :meth:`accept`.
+        """
+        accepted = self.accept(sec, nanosec, name, position, velocity, effort, receive_time_ns)
+        if accepted is None:
+            return None
+        torque1 = accepted.torque1
+        solution = self.joint.solve(float(accepted.phi1), float(accepted.omega1),
+                                    float(accepted.epsilon1),
+                                    None if torque1 is None else float(torque1), check=False)
+        return accepted._replace(solution=solution)
+
+    def accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
+        """
+        Apply the input rules to one message, without the model; return a PipelineOutput or None.
+
+        The output's ``solution`` is None: the offline replay solves a block of accepted inputs
+        at once, vectorized. Counts (drops, repairs, accepted) as :meth:`process` does.
 
         ``name``, ``position``, ``velocity``, ``effort`` are the message's sequences;
         ``receive_time_ns`` stands in for a zero header stamp: int ns, or a callable returning
@@ -159,7 +177,5 @@ class JointPipeline:
             self.drops[DROP_WARMUP] += 1
             return None
         omega1, epsilon1 = estimate
-        solution = self.joint.solve(float(phi1), float(omega1), float(epsilon1),
-                                    None if torque1 is None else float(torque1), check=False)
         self.accepted += 1
-        return PipelineOutput(sec, nanosec, phi1, omega1, epsilon1, torque1, solution)
+        return PipelineOutput(sec, nanosec, phi1, omega1, epsilon1, torque1, None)
