@@ -646,3 +646,44 @@ def test_log_times_are_kept_exactly(tmp_path):
     assert by_mcap == sorted(zip(log_times, publish_times))
     ours = [(m.log_time, m.publish_time) for m in read_all(path)]
     assert ours == sorted(zip(log_times, publish_times))
+
+
+@pytest.mark.parametrize('chunk_size', [512, 4096, 1 << 20])
+def test_write_many_writes_what_write_writes(tmp_path, chunk_size):
+    """The bulk path gives the same messages, sequences, chunks and statistics as write()."""
+    rng = np.random.default_rng(77)
+    count = 700
+    topics = rng.integers(0, 3, count).tolist()
+    datas = [bytes(rng.integers(0, 256, int(rng.integers(4, 90)), dtype=np.uint8))
+             for _ in range(count)]
+    log_times = np.cumsum(rng.integers(0, 1000, count)).tolist()
+    publish_times = [t + 7 for t in log_times]
+    paths = tmp_path / 'one.mcap', tmp_path / 'many.mcap'
+    for path in paths:
+        with BagWriter(path, chunk_size=chunk_size) as writer:
+            ids = [writer.add_topic(f'/t{k}', 'std_msgs/msg/String') for k in range(3)]
+            channel_ids = [ids[k] for k in topics]
+            if path.name == 'one.mcap':
+                for args in zip(channel_ids, datas, log_times, publish_times):
+                    writer.write(*args)
+            else:
+                writer.write_many(channel_ids[:100], datas[:100], log_times[:100],
+                                  publish_times[:100])
+                writer.write_many(channel_ids[100:], datas[100:], log_times[100:],
+                                  publish_times[100:])
+
+    def contents(path):
+        with open(path, 'rb') as stream:
+            reader = make_reader(stream, validate_crcs=True)
+            messages = [(c.topic, m.sequence, m.log_time, m.publish_time, m.data)
+                        for _, c, m in reader.iter_messages(log_time_order=False)]
+            summary = reader.get_summary()
+        statistics = summary.statistics
+        return (messages, statistics.message_count, dict(statistics.channel_message_counts),
+                len(summary.chunk_indexes),
+                [(i.message_start_time, i.message_end_time) for i in summary.chunk_indexes])
+
+    assert contents(paths[0]) == contents(paths[1])
+    with BagReader(paths[1]) as reader:
+        assert [m.data for m in reader.messages()] == [
+            d for _, d in sorted(zip(log_times, datas), key=lambda pair: pair[0])]

@@ -41,7 +41,7 @@ import zlib
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.records import Channel, Schema
+from mcap.records import Channel, MessageIndex, Schema
 from mcap.writer import CompressionType, Writer
 import yaml
 
@@ -62,6 +62,7 @@ _RECORD = struct.Struct('<BQ')  # opcode, record length
 _MESSAGE = struct.Struct('<HIQQ')  # channel id, sequence, log time, publish time
 _CHUNK = struct.Struct('<QQQII')  # start, end, uncompressed size, CRC, compression length
 _U64 = struct.Struct('<Q')
+_BULK_MESSAGE = struct.Struct('<BQHIQQ')  # record header, then the message's fixed fields
 _FOOTER = struct.Struct('<QQI')  # summary start, summary offset start, summary CRC
 _FOOTER_LENGTH = 9 + _FOOTER.size
 _OP_FOOTER = int(Opcode.FOOTER)
@@ -117,12 +118,15 @@ class TopicInfo(NamedTuple):
     """
     What a bag holds on one topic.
 
-    ``offered_qos`` is the ``offered_qos_profiles`` YAML string of the channel, or None.
+    ``offered_qos`` is the ``offered_qos_profiles`` YAML string of the channel, or None;
+    ``definition`` the text of its ``ros2msg`` schema, or None. ``BagWriter.add_topic`` takes
+    both back, to copy a topic as it was recorded.
     """
 
     msgtype: str
     message_count: int
     offered_qos: Optional[str]
+    definition: Optional[str] = None
 
 
 class BagMessage(NamedTuple):
@@ -145,6 +149,7 @@ class _ChannelInfo(NamedTuple):
     msgtype: str
     encoding: str
     offered_qos: Optional[str]
+    definition: Optional[str]
 
 
 class _ChunkRef(NamedTuple):
@@ -285,9 +290,12 @@ class _McapFile:
     @staticmethod
     def _channel_info(channel: Channel, schemas: Dict[int, Schema]) -> _ChannelInfo:
         schema = schemas.get(channel.schema_id)
+        definition = None
+        if schema is not None and schema.encoding == SCHEMA_ENCODING:
+            definition = schema.data.decode('utf-8', 'replace')
         return _ChannelInfo(channel.topic, schema.name if schema is not None else '',
                             channel.message_encoding,
-                            channel.metadata.get('offered_qos_profiles'))
+                            channel.metadata.get('offered_qos_profiles'), definition)
 
     def _scan(self, footer_problem: Optional[str]) -> None:
         """
@@ -579,7 +587,8 @@ class BagReader:
                 count = bag_file.counts.get(cid, 0)
                 known = topics.get(channel.topic)
                 if known is None:
-                    topics[channel.topic] = TopicInfo(channel.msgtype, count, channel.offered_qos)
+                    topics[channel.topic] = TopicInfo(channel.msgtype, count, channel.offered_qos,
+                                                      channel.definition)
                 else:
                     topics[channel.topic] = known._replace(
                         message_count=known.message_count + count,
@@ -870,6 +879,18 @@ class _Topic:
         self.count = 0
 
 
+class _PackedMessageIndex(MessageIndex):
+    """A MessageIndex that packs its records in one call (mcap's writes two per message)."""
+
+    def write(self, stream) -> None:
+        records = self.records
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(16 * len(records))
+        stream.write(struct.pack(f'<{2 * len(records)}Q', *itertools.chain.from_iterable(records)))
+        stream.finish_record()
+
+
 class BagWriter:
     """
     Write a bare ``.mcap`` bag that ``ros2 bag info`` and ``ros2 bag play`` accept.
@@ -902,7 +923,7 @@ class BagWriter:
             raise BagError(self.path, f'cannot create it: {err.strerror or err}') from None
         self._topics: Dict[str, _Topic] = {}
         self._channels: Dict[int, _Topic] = {}
-        self._schema_ids: Dict[str, int] = {}
+        self._schema_ids: Dict[Tuple[str, str], int] = {}
         self._message_count = 0
         self._start_time: Optional[int] = None
         self._end_time: Optional[int] = None
@@ -929,12 +950,17 @@ class BagWriter:
         return self._writer
 
     def add_topic(self, topic: str, msgtype: str, qos: str = 'reliable',
-                  depth: int = 100) -> int:
+                  depth: int = 100, *, definition: Optional[str] = None,
+                  offered_qos: Optional[List[dict]] = None) -> int:
         """
         Declare ``topic`` of type ``msgtype`` (e.g. 'sensor_msgs/msg/JointState'); return its id.
 
         ``qos`` ('reliable' or 'best_effort') and ``depth`` (history depth, messages) are
         recorded as the offered QoS, which ``ros2 bag play`` offers again when replaying.
+        To copy a recorded topic as it was: ``definition`` is the ``ros2msg`` schema text to
+        write instead of the installed ``.msg`` files' (``TopicInfo.definition``), and
+        ``offered_qos`` the offered profiles to write instead of ``qos`` and ``depth``
+        (``yaml.safe_load(TopicInfo.offered_qos)``, a list of mappings).
         """
         writer = self._require_open()
         if not isinstance(topic, str) or not topic:
@@ -945,29 +971,35 @@ class BagWriter:
             raise ValueError(f'depth must be a positive integer, got {depth!r}')
         package, name = _normalize_msgtype(msgtype)
         msgtype = f'{package}/msg/{name}'
-        profile = _qos_profile(qos, depth)
+        if offered_qos is not None and (not isinstance(offered_qos, list) or not all(
+                isinstance(profile, dict) for profile in offered_qos)):
+            raise ValueError(f'offered_qos must be a list of QoS mappings, got {offered_qos!r}')
+        profiles = offered_qos if offered_qos is not None else [_qos_profile(qos, depth)]
         known = self._topics.get(topic)
         if known is not None:
-            if known.msgtype != msgtype or known.qos != profile:
+            if known.msgtype != msgtype or known.qos != profiles:
                 raise ValueError(f'topic {topic} was already added as {known.msgtype} with '
-                                 f"{known.qos['reliability']} QoS of depth {known.qos['depth']}")
+                                 f'other QoS: {known.qos}')
             return known.channel_id
+        if definition is not None:
+            text, type_hash = definition, ''
+        else:
+            try:
+                text, type_hash = message_definition(msgtype)
+            except (LookupError, ValueError, OSError) as err:
+                raise BagError(self.path, f'cannot find the message definition of {msgtype}: '
+                               f'{err}') from None
         try:
-            text, type_hash = message_definition(msgtype)
-        except (LookupError, ValueError, OSError) as err:
-            raise BagError(self.path, f'cannot find the message definition of {msgtype}: '
-                           f'{err}') from None
-        try:
-            schema_id = self._schema_ids.get(msgtype)
+            schema_id = self._schema_ids.get((msgtype, text))
             if schema_id is None:
                 schema_id = writer.register_schema(msgtype, SCHEMA_ENCODING, text.encode())
-                self._schema_ids[msgtype] = schema_id
+                self._schema_ids[(msgtype, text)] = schema_id
             channel_id = writer.register_channel(
                 topic, MESSAGE_ENCODING, schema_id,
-                {'offered_qos_profiles': _qos_yaml([profile]), 'topic_type_hash': type_hash})
+                {'offered_qos_profiles': _qos_yaml(profiles), 'topic_type_hash': type_hash})
         except OSError as err:
             raise BagError(self.path, f'write failed: {err.strerror or err}') from None
-        record = _Topic(topic, msgtype, channel_id, profile, type_hash)
+        record = _Topic(topic, msgtype, channel_id, profiles, type_hash)
         self._topics[topic] = record
         self._channels[channel_id] = record
         return channel_id
@@ -1002,6 +1034,122 @@ class BagWriter:
         if self._end_time is None or log_time > self._end_time:
             self._end_time = log_time
 
+    def write_many(self, channel_ids, datas, log_times, publish_times=None) -> None:
+        """
+        Append many CDR messages, in the order given: what ``write`` does for each, in bulk.
+
+        ``channel_ids``, ``datas`` (bytes), ``log_times`` (ns) and ``publish_times`` (ns,
+        default: the log times) are sequences of equal length. Everything is checked before
+        anything is written. Costs about 1 us per message instead of 4: the message records go
+        straight into the chunk buffer of the mcap writer (mcap 1.6's ``ChunkBuilder``), one
+        chunk at a time, with the chunks cut where ``write`` would cut them.
+        """
+        writer = self._require_open()
+        channel_ids = list(channel_ids)
+        datas = list(datas)
+        log_times = list(log_times)
+        publish_times = log_times if publish_times is None else list(publish_times)
+        count = len(channel_ids)
+        if not len(datas) == len(log_times) == len(publish_times) == count:
+            raise ValueError('channel_ids, datas, log_times and publish_times must have the same '
+                             'length')
+        if not count:
+            return
+        unknown = set(channel_ids) - self._channels.keys()
+        if unknown:
+            raise ValueError(f'unknown channel id {min(unknown)!r}; use the ids add_topic() '
+                             'returns')
+        if not all(data.__class__ is bytes for data in datas):
+            datas = [bytes(data) if isinstance(data, (bytearray, memoryview)) else data
+                     for data in datas]
+            bad = next((data for data in datas if not isinstance(data, bytes)), None)
+            if bad is not None:
+                raise TypeError(f'data must be bytes (serialized CDR), got {type(bad).__name__}')
+        for times, what in ((log_times, 'log_time'), (publish_times, 'publish_time')):
+            for value in (min(times), max(times)):
+                _check_time(value, what)
+        builder = getattr(writer, '_Writer__chunk_builder', None)
+        statistics = getattr(writer, '_Writer__statistics', None)
+        if builder is None or statistics is None:   # not mcap 1.6's chunked writer
+            for channel_id, data, log_time, publish_time in zip(
+                    channel_ids, datas, log_times, publish_times):
+                self.write(channel_id, data, log_time, publish_time)
+            return
+        import numpy as np   # only bulk writers pay the import
+        ids = np.array(channel_ids, dtype=np.int64)
+        channels = [(int(c), ids == c) for c in np.unique(ids)]
+        sequences = np.empty(count, dtype=np.int64)
+        for channel_id, mask in channels:
+            record = self._channels[channel_id]
+            taken = int(mask.sum())
+            sequences[mask] = np.arange(record.count + 1, record.count + taken + 1) & 0xFFFFFFFF
+            record.count += taken
+        sequences = sequences.tolist()
+        sizes = np.fromiter(map(len, datas), dtype=np.int64, count=count) + 31
+        ends = np.cumsum(sizes)
+        starts = ends - sizes
+        lengths = (sizes - 9).tolist()
+        chunk_size = writer._Writer__chunk_size
+        finalize = writer._Writer__maybe_finalize_chunk
+        pack = _BULK_MESSAGE.pack
+        start = 0
+        try:
+            while start < count:
+                buffer = builder.record_writer._buffer
+                base = buffer.tell()
+                # Up to and including the message that takes the chunk past chunk_size, where
+                # the mcap writer finalizes a chunk.
+                limit = chunk_size - base + int(starts[start])
+                stop = min(int(np.searchsorted(ends, limit, side='right')) + 1, count)
+                stop = max(stop, start + 1)
+                ids_here = channel_ids[start:stop]
+                logs = log_times[start:stop]
+                pieces = [None] * (2 * (stop - start))
+                pieces[0::2] = map(pack, itertools.repeat(_OP_MESSAGE), lengths[start:stop],
+                                   ids_here, sequences[start:stop], logs,
+                                   publish_times[start:stop])
+                pieces[1::2] = datas[start:stop]
+                buffer.write(b''.join(pieces))
+                offsets = (starts[start:stop] - int(starts[start]) + base).tolist()
+                indices = builder.message_indices
+                for channel_id, mask in channels:
+                    selected = mask[start:stop]
+                    taken = int(selected.sum())
+                    if not taken:
+                        continue
+                    index = indices.get(channel_id)
+                    if index is None:
+                        index = _PackedMessageIndex(channel_id=channel_id, records=[])
+                        indices[channel_id] = index
+                    if taken == stop - start:
+                        index.records.extend(zip(logs, offsets))
+                    else:
+                        where = np.flatnonzero(selected).tolist()
+                        index.records.extend((logs[k], offsets[k]) for k in where)
+                    statistics.channel_message_counts[channel_id] += taken
+                low, high = min(logs), max(logs)
+                if builder.num_messages == 0:
+                    builder.message_start_time = low
+                else:
+                    builder.message_start_time = min(builder.message_start_time, low)
+                builder.message_end_time = max(builder.message_end_time, high)
+                builder.num_messages += stop - start
+                if statistics.message_count == 0:
+                    statistics.message_start_time = low
+                else:
+                    statistics.message_start_time = min(statistics.message_start_time, low)
+                statistics.message_end_time = max(statistics.message_end_time, high)
+                statistics.message_count += stop - start
+                finalize()
+                self._message_count += stop - start
+                if self._start_time is None or low < self._start_time:
+                    self._start_time = low
+                if self._end_time is None or high > self._end_time:
+                    self._end_time = high
+                start = stop
+        except OSError as err:
+            raise BagError(self.path, f'write failed: {err.strerror or err}') from None
+
     def close(self) -> None:
         """Finish the file (summary, indexes, statistics, metadata) and close it. Idempotent."""
         writer, self._writer = self._writer, None
@@ -1030,7 +1178,7 @@ class BagWriter:
                 {'topic_metadata': {'name': t.name,
                                     'type': t.msgtype,
                                     'serialization_format': MESSAGE_ENCODING,
-                                    'offered_qos_profiles': [t.qos],
+                                    'offered_qos_profiles': t.qos,
                                     'type_description_hash': t.type_hash},
                  'message_count': t.count}
                 for t in self._topics.values()],
