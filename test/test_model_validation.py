@@ -133,9 +133,6 @@ def test_one_joint_broadcasts_over_a_grid_of_inputs():
                 assert_close(getattr(one, field), grid[i, j], field)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'model defect: cross_roll, cross_quaternion and output_angle are not broadcast against '
-    'omega1/epsilon1/torque1, so fields of one JointSolution have different shapes'))
 def test_every_field_has_the_broadcast_shape_of_all_inputs():
     """Every field of one solution has the shape of all the inputs broadcast together."""
     joint = CardanJoint(0.6, 0.2, (1.0, 1.5, 2.0))

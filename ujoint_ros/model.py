@@ -205,6 +205,10 @@ class CardanJoint:
         omega1 = np.asarray(omega1, dtype=float)
         epsilon1 = np.asarray(epsilon1, dtype=float)
         torque1 = None if torque1 is None else np.asarray(torque1, dtype=float)
+        if not _in_blocks(phi1, omega1, epsilon1, torque1):
+            # Every field gets the shape of all inputs broadcast together, not only the
+            # fields that depend on each input.
+            phi1 = np.broadcast_to(phi1, _broadcast_shape(phi1, omega1, epsilon1, torque1))
         if _in_blocks(phi1, omega1, epsilon1, torque1):
             return _solve_blocks(self._geometry, self.inertia, phi1, omega1, epsilon1, torque1)
         return _solve(np, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1, _stack)
@@ -229,9 +233,16 @@ def solve(shaft_angle, yoke_phase, inertia, phi1, omega1, epsilon1=0.0, torque1=
     ca = np.cos(a)
     geometry = _Geometry(ca, np.sin(a), np.tan(a), b, _output_correction(np, ca, b))
     inertia = (inertia[..., 0], inertia[..., 1], inertia[..., 2])
-    return _solve(np, geometry, inertia, np.asarray(phi1, dtype=float),
-                  np.asarray(omega1, dtype=float), np.asarray(epsilon1, dtype=float),
-                  None if torque1 is None else np.asarray(torque1, dtype=float), _stack)
+    omega1 = np.asarray(omega1, dtype=float)
+    epsilon1 = np.asarray(epsilon1, dtype=float)
+    torque1 = None if torque1 is None else np.asarray(torque1, dtype=float)
+    phi1 = np.broadcast_to(np.asarray(phi1, dtype=float), _broadcast_shape(
+        np.asarray(phi1), omega1, epsilon1, torque1, a, b, *inertia))
+    return _solve(np, geometry, inertia, phi1, omega1, epsilon1, torque1, _stack)
+
+
+def _broadcast_shape(*arrays):
+    return np.broadcast_shapes(*(np.shape(v) for v in arrays if v is not None))
 
 
 class _Geometry(NamedTuple):
