@@ -36,7 +36,8 @@ from sensor_msgs.msg import JointState
 from ujoint_ros import cdr
 from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
                                    JOINT_PARAMETERS, NODE_NAME, SPECS)
-from ujoint_ros.pipeline import DROP_MALFORMED, DROP_REASONS, JointPipeline, REPAIR_REASONS
+from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
+                                 REPAIR_REASONS)
 from visualization_msgs.msg import MarkerArray
 
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -143,13 +144,11 @@ class UJointNode(Node):
             self.get_logger().warn(f'dropped a malformed JointState: {error}',
                                    throttle_duration_sec=5.0)
             return
-        drops = self.pipeline.drops.total()
         out = self.pipeline.process(message.sec, message.nanosec, message.name,
                                     message.position, message.velocity, message.effort,
                                     self._receive_time_ns)
-        if out is None:
-            if self.pipeline.drops.total() != drops:
-                self._warn_drop()
+        if out is None:   # every input without outputs is counted as a drop
+            self._warn_drop()
             return
         sec, nanosec, s = out.sec, out.nanosec, out.solution
         torque = s.output_torque
@@ -168,10 +167,11 @@ class UJointNode(Node):
             self._publish_markers(out)
 
     def _warn_drop(self):
-        reason, count = self.pipeline.drops.most_common(1)[0]
-        self.get_logger().warn(
-            f'dropping inputs: {dict(self.pipeline.drops)} so far (latest reasons: {reason})',
-            throttle_duration_sec=5.0)
+        drops = self.pipeline.drops
+        if len(drops) == 1 and DROP_WARMUP in drops:
+            return   # warm-up is expected, not worth a warning
+        self.get_logger().warn(f'dropping inputs, so far by reason: {dict(drops)}',
+                               throttle_duration_sec=5.0)
 
     def _publish_markers(self, out):
         now = time.monotonic()

@@ -100,11 +100,10 @@ class JointPipeline:
         accepted = self.accept(sec, nanosec, name, position, velocity, effort, receive_time_ns)
         if accepted is None:
             return None
-        torque1 = accepted.torque1
-        solution = self.joint.solve(float(accepted.phi1), float(accepted.omega1),
-                                    float(accepted.epsilon1),
+        sec, nanosec, phi1, omega1, epsilon1, torque1, _ = accepted
+        solution = self.joint.solve(float(phi1), float(omega1), float(epsilon1),
                                     None if torque1 is None else float(torque1), check=False)
-        return accepted._replace(solution=solution)
+        return PipelineOutput(sec, nanosec, phi1, omega1, epsilon1, torque1, solution)
 
     def accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
         """
