@@ -1,0 +1,606 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+The benchmark suite (``make bench``): the model, the live node and the replay beside baselines.
+
+Every figure is the median of repeated runs, set beside a baseline measured in the same
+invocation, because this machine (2 shared cores) is noisy: the ratio to the baseline is the
+figure to compare across runs, more than the absolute number.
+
+Sections (``--only`` picks some):
+
+- ``model``: :meth:`ujoint_ros.model.CardanJoint.solve` on one float sample (us per call;
+  baseline: a trivial Python function of the same arity) and over 1e6 samples (samples/s;
+  baselines: ``numpy.sin`` over 1e6 elements and the whole-array evaluation the model used before
+  it worked in blocks).
+- ``hotpath``: the node's subscription callback in-process, part by part (``hotpath.py``).
+- ``dds``: the live node and the bare relay (``relay.py``), each in its own process, driven
+  over DDS by ``driver.py`` in another: CPU at 1 kHz, latency p50/p99 at 1 kHz, the highest
+  input rate without a lost output, the driver's own top publish rate.
+- ``replay``: ``python -m ujoint_ros.replay`` over a generated 200k-message bag (messages/s),
+  beside a plain read of the same file with the ``mcap`` reader; skipped while the replay or
+  the bag module does not exist.
+
+Prints one table on stdout, progress on stderr; writes ``benchmarks/results.json`` (raw) and
+``benchmarks/results.md`` (readable) unless ``--no-write``.
+"""
+
+import argparse
+import datetime
+import importlib.metadata
+import importlib.util
+import json
+import math
+import os
+from pathlib import Path
+import platform
+import shlex
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import timeit
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+
+from ujoint_ros import model  # noqa: E402
+
+#: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
+DOMAINS = {'relay': 71, 'node': 72, 'hotpath': 76}
+#: Parameters the node runs with: a 30 degree joint with the default cross (velocity and
+#: effort in every input make it compute and publish all five outputs).
+NODE_PARAMETERS = ('shaft_angle:=0.5235987755982988', 'qos_depth:=100')
+TARGETS = {
+    'one_sample_us': 5.0,
+    'vector_samples_per_s': 10e6,
+    'node_cpu_percent': 10.0,
+    'node_p99_ms': 1.5,
+    'node_rate': 5000.0,
+    'replay_ratio': 0.5,
+}
+_started = time.monotonic()
+
+
+def progress(text):
+    """Print one progress line on stderr, with the seconds since the start."""
+    print(f'[bench {time.monotonic() - _started:6.1f} s] {text}', file=sys.stderr, flush=True)
+
+
+def machine():
+    """Return what the figures were measured on."""
+    model_name = platform.processor()
+    try:
+        lscpu = subprocess.run(['lscpu'], capture_output=True, text=True, check=False).stdout
+        for line in lscpu.splitlines():
+            if line.startswith('Model name'):
+                model_name = line.split(':', 1)[1].strip()
+    except OSError:
+        pass
+    versions = {}
+    for distribution in ('numpy', 'mcap', 'ros-jazzy-rclpy'):
+        try:
+            versions[distribution] = importlib.metadata.version(distribution)
+        except importlib.metadata.PackageNotFoundError:
+            versions[distribution] = None
+    return {
+        'nproc': os.cpu_count(),
+        'cpu': model_name,
+        'python': platform.python_version(),
+        'numpy': np.__version__,
+        'platform': platform.platform(),
+        'versions': versions,
+    }
+
+
+def environment():
+    """Return the environment for a child process: this repository importable, unbuffered."""
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [str(REPO)] + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
+    env['PYTHONUNBUFFERED'] = '1'
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    return env
+
+
+def median_rate(function, count, repeats):
+    """Return the median of ``count / seconds`` over ``repeats`` calls, and all the rates."""
+    rates = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        rates.append(count / (time.perf_counter() - start))
+    return statistics.median(rates), rates
+
+
+# --------------------------------------------------------------------------------------------
+# Model
+
+
+def trivial(phi1, omega1, epsilon1=0.0, torque1=None, check=True):
+    """Do nothing with the arguments of CardanJoint.solve: the cost of a call alone."""
+    return phi1
+
+
+def bench_model(args):
+    """Measure the model's one-sample and vectorized paths; return rows and raw figures."""
+    joint = model.CardanJoint(0.5235987755982988, 0.0, (2.0e-4, 3.8e-4, 2.0e-4))
+    solve = joint.solve
+    raw = {'one_sample_us': {}, 'vector': {}}
+    cases = {
+        'no torque, check=False': lambda: solve(0.3, 10.0, 0.1, None, check=False),
+        'torque, check=False (node)': lambda: solve(0.3, 10.0, 0.1, 1.5, check=False),
+        'torque, check=True': lambda: solve(0.3, 10.0, 0.1, 1.5),
+        'baseline: trivial call': lambda: trivial(0.3, 10.0, 0.1, 1.5, check=False),
+    }
+    number = 20000
+    progress(f'model: one-sample path, {len(cases)} cases x {args.repeats} runs of {number}')
+    for _ in range(args.repeats):   # interleaved, so that a noisy moment hits every case
+        for name, call in cases.items():
+            seconds = timeit.timeit(call, number=number)
+            raw['one_sample_us'].setdefault(name, []).append(seconds / number * 1e6)
+    one = {name: statistics.median(v) for name, v in raw['one_sample_us'].items()}
+
+    count = args.samples
+    rng = np.random.default_rng(20240601)
+    phi1 = rng.uniform(-50.0, 50.0, count)
+    omega1 = rng.uniform(-20.0, 20.0, count)
+    epsilon1 = rng.uniform(-200.0, 200.0, count)
+    torque1 = rng.uniform(-10.0, 10.0, count)
+    geometry, inertia = joint._geometry, joint.inertia
+
+    def whole_array(t1):
+        # What CardanJoint.solve did for arrays before the blocks: every formula on 1e6 values.
+        return model._solve(np, geometry, inertia, phi1, omega1, epsilon1, t1, model._stack)
+
+    # Same results: bit for bit except the quaternion (another route to the half angles).
+    new, old = solve(phi1, omega1, epsilon1, torque1), whole_array(torque1)
+    equal = {f: bool(np.array_equal(getattr(new, f), getattr(old, f)))
+             for f in model.JointSolution._fields}
+    quaternion_difference = float(np.max(np.abs(new.cross_quaternion - old.cross_quaternion)))
+    del new, old
+    vector_cases = {
+        'torque': lambda: solve(phi1, omega1, epsilon1, torque1, check=False),
+        'no torque': lambda: solve(phi1, omega1, epsilon1, None, check=False),
+        'torque, check=True': lambda: solve(phi1, omega1, epsilon1, torque1),
+        'before (whole arrays), torque': lambda: whole_array(torque1),
+        'baseline: numpy.sin': lambda: np.sin(phi1),
+        # The outputs alone: 24 float64 per sample written into fresh memory, as solve does.
+        'floor: write 24 fresh doubles': lambda: np.ones((count, 24)),
+    }
+    progress(f'model: vectorized over {count:.0e} samples, {len(vector_cases)} cases x '
+             f'{args.repeats} runs')
+    for _ in range(args.repeats):
+        for name, call in vector_cases.items():
+            start = time.perf_counter()
+            call()
+            raw['vector'].setdefault(name, []).append(count / (time.perf_counter() - start))
+    vector = {name: statistics.median(v) for name, v in raw['vector'].items()}
+    raw['equal_to_before'] = equal
+    raw['quaternion_max_difference'] = quaternion_difference
+
+    trivial_us = one['baseline: trivial call']
+    rows = []
+    for name in ('no torque, check=False', 'torque, check=False (node)', 'torque, check=True'):
+        rows.append(row('model', f'solve, one float sample, {name}', one[name], 'us',
+                        'trivial call', trivial_us, TARGETS['one_sample_us'], lower=True))
+    sin = vector['baseline: numpy.sin']
+    before = vector['before (whole arrays), torque']
+    for name in ('torque', 'no torque', 'torque, check=True'):
+        rows.append(row('model', f'solve, {count:.0e} samples, {name}', vector[name] / 1e6,
+                        'M samples/s', 'numpy.sin', sin / 1e6,
+                        TARGETS['vector_samples_per_s'] / 1e6, lower=False))
+    rows.append(row('model', 'floor: write 24 fresh float64 per sample (the outputs)',
+                    vector['floor: write 24 fresh doubles'] / 1e6, 'M samples/s', 'numpy.sin',
+                    sin / 1e6, None, lower=False))
+    rows.append(row('model', f'solve, {count:.0e} samples, torque: after / before',
+                    vector['torque'] / before, 'x', 'before (M samples/s)', before / 1e6,
+                    None, lower=False, ratio=False))
+    return rows, raw
+
+
+# --------------------------------------------------------------------------------------------
+# The node's callback in-process
+
+
+def bench_hotpath(args):
+    """Run hotpath.py in a child process; return rows and its raw figures."""
+    progress('hotpath: the node callback in-process, part by part')
+    env = environment()
+    env['ROS_DOMAIN_ID'] = str(DOMAINS['hotpath'])
+    completed = subprocess.run(
+        [sys.executable, str(HERE / 'hotpath.py'), '--domain', str(DOMAINS['hotpath']),
+         '--repeats', str(args.repeats)],
+        env=env, cwd=REPO, capture_output=True, text=True, timeout=300, check=False)
+    if completed.returncode != 0:
+        raise RuntimeError(f'hotpath.py failed:\n{completed.stderr[-3000:]}')
+    raw = json.loads(completed.stdout.strip().splitlines()[-1])
+    relay = raw['relay callback (baseline)']
+    rows = [row('hotpath', f'callback part: {name}', raw[name], 'us', 'relay callback', relay,
+                None, lower=True)
+            for name in ('callback', 'decode', 'pipeline', 'pipeline: estimator',
+                         'pipeline: model solve', '5 encodes', '5 publishes')]
+    return rows, raw
+
+
+# --------------------------------------------------------------------------------------------
+# The live node over DDS
+
+
+class Subject:
+    """A subject process (the node or the relay) with its output in a log file."""
+
+    def __init__(self, name, command, env, log_path, ready='ready:', timeout=30.0):
+        self.name = name
+        self.log_path = log_path
+        self._log = open(log_path, 'w+b')
+        self.process = subprocess.Popen(command, env=env, cwd=REPO, stdout=self._log,
+                                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        deadline = time.monotonic() + timeout
+        while ready not in self.output():
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                raise RuntimeError(f'{name} did not start ({shlex.join(command)}):\n'
+                                   f'{self.output()[-3000:]}')
+            time.sleep(0.05)
+
+    def output(self):
+        """Return what the process printed so far."""
+        return Path(self.log_path).read_bytes().decode(errors='replace')
+
+    def stop(self):
+        """Stop the process with SIGINT (then SIGKILL after 10 s)."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(10.0)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+        self._log.close()
+
+
+def drive(name, args, workdir):
+    """Start subject ``name``, drive it, stop it; return the driver's results."""
+    env = environment()
+    domain = DOMAINS[name]
+    env['ROS_DOMAIN_ID'] = str(domain)
+    best_effort = args.qos == 'best_effort'
+    if name == 'node':
+        command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
+        for parameter in NODE_PARAMETERS + (f'qos_reliability:={args.qos}',):
+            command += ['-p', parameter]
+    else:
+        command = [sys.executable, str(HERE / 'relay.py')] + (
+            ['--best-effort'] if best_effort else [])
+    progress(f'dds: starting the {name} (ROS_DOMAIN_ID={domain})')
+    subject = Subject(name, command, env, workdir / f'{name}.log')
+    result_path = workdir / f'{name}.json'
+    try:
+        driver = [sys.executable, str(HERE / 'driver.py'), '--subject', name,
+                  '--domain', str(domain), '--pid', str(subject.process.pid),
+                  '--cpu-duration', str(args.cpu_duration),
+                  '--step-duration', str(args.step_duration), '--json', str(result_path),
+                  '--rates', *[str(r) for r in args.rates]] + (
+                      ['--best-effort'] if best_effort else [])
+        completed = subprocess.run(driver, env=env, cwd=REPO, timeout=args.cpu_duration + 600,
+                                   check=False)
+        if completed.returncode != 0:
+            raise RuntimeError(f'driver.py failed for the {name} (exit {completed.returncode})')
+    finally:
+        subject.stop()
+    results = json.loads(result_path.read_text())
+    results['log_tail'] = subject.output()[-2000:]
+    return results
+
+
+def sustained_rate(results):
+    """
+    Return the highest step rate (inputs/s) up to which no step lost an output.
+
+    A step counts only if the driver really sent at its rate (within 3 %).
+    """
+    best = 0.0
+    for rate, step in sorted(results['rates'].items(), key=lambda item: float(item[0])):
+        if step['missing'] or step['sent_rate'] < 0.97 * float(rate):
+            break
+        best = float(rate)
+    return best
+
+
+def step_table(raw):
+    """Return a Markdown table of every rate step of every subject."""
+    lines = ['| subject | rate (inputs/s) | sent at | outputs missing | latency p50 / p99 (ms) '
+             '| subject CPU (% of a core) |',
+             '| --- | ---: | ---: | ---: | ---: | ---: |']
+    for name, results in raw.items():
+        for rate, step in results['rates'].items():
+            p50 = '-' if step['p50_us'] is None else f'{step["p50_us"] / 1e3:.2f}'
+            p99 = '-' if step['p99_us'] is None else f'{step["p99_us"] / 1e3:.1f}'
+            lines.append(f'| {name} | {rate} | {step["sent_rate"]:.0f} | {step["missing"]} of '
+                         f'{step["sent"]} | {p50} / {p99} | {step["subject_cpu_percent"]:.0f} |')
+    return '\n'.join(lines)
+
+
+def bench_dds(args):
+    """Drive the relay, then the node; return rows and raw results."""
+    raw = {}
+    with tempfile.TemporaryDirectory(prefix='ujoint-bench-') as directory:
+        for name in ('relay', 'node'):
+            raw[name] = drive(name, args, Path(directory))
+
+    def window_median(name, key):
+        values = [w[key] for w in raw[name]['windows'] if w[key] is not None]
+        return statistics.median(values) if values else math.nan
+
+    rows = [
+        row('dds', 'node CPU at 1 kHz', window_median('node', 'subject_cpu_percent'),
+            '% of a core', 'relay', window_median('relay', 'subject_cpu_percent'),
+            TARGETS['node_cpu_percent'], lower=True),
+        row('dds', 'latency p50 at 1 kHz', window_median('node', 'p50_us') / 1e3, 'ms',
+            'relay', window_median('relay', 'p50_us') / 1e3, None, lower=True),
+        row('dds', 'latency p99 at 1 kHz', window_median('node', 'p99_us') / 1e3, 'ms',
+            'relay', window_median('relay', 'p99_us') / 1e3, TARGETS['node_p99_ms'],
+            lower=True),
+        row('dds', 'highest rate without a lost output', sustained_rate(raw['node']),
+            'inputs/s', 'relay', sustained_rate(raw['relay']), TARGETS['node_rate'],
+            lower=False),
+        row('dds', 'share of outputs later than 1.5 ms at 1 kHz',
+            window_median('node', 'over_1500us') * 100, '%', 'relay',
+            window_median('relay', 'over_1500us') * 100, None, lower=True),
+        row('dds', 'machine noise: driver send lateness p99 at 1 kHz',
+            window_median('node', 'send_late_p99_us') / 1e3, 'ms', 'during the relay',
+            window_median('relay', 'send_late_p99_us') / 1e3, None, lower=True),
+        row('dds', 'driver: top publish rate (flood)', raw['node']['flood']['publish_rate'],
+            'inputs/s', 'with the relay', raw['relay']['flood']['publish_rate'], None,
+            lower=False),
+        row('dds', 'driver CPU at 1 kHz', window_median('node', 'driver_cpu_percent'),
+            '% of a core', 'with the relay', window_median('relay', 'driver_cpu_percent'),
+            None, lower=True),
+    ]
+    return rows, raw
+
+
+# --------------------------------------------------------------------------------------------
+# Replay
+
+
+def write_bag(path, count):
+    """Write a bag of ``count`` 1 kHz JointState inputs with velocity and effort."""
+    from ujoint_ros import cdr
+    from ujoint_ros.bag import BagWriter
+    index = np.arange(count)
+    stamps = 1_700_000_000 * 10**9 + index * 1_000_000
+    messages = cdr.JointStateEncoder('', 'input_shaft').encode_many(
+        stamps // 10**9, stamps % 10**9, np.mod(0.01 * index, 2 * np.pi) - np.pi,
+        np.full(count, 10.0), np.full(count, 1.5))
+    with BagWriter(path) as bag:
+        channel = bag.add_topic('/input_joint_states', 'sensor_msgs/msg/JointState')
+        for stamp, message in zip(stamps.tolist(), messages):
+            bag.write(channel, message, stamp)
+
+
+PLAIN_READ = """
+import sys
+from mcap.reader import make_reader
+count = 0
+with open(sys.argv[1], 'rb') as stream:
+    for _schema, _channel, message in make_reader(stream).iter_messages():
+        count += 1
+print(count)
+"""
+
+
+def bench_replay(args):
+    """Time the replay and a plain mcap read of the same bag; return rows and raw figures."""
+    missing = [m for m in ('ujoint_ros.replay', 'ujoint_ros.bag')
+               if importlib.util.find_spec(m) is None]
+    if missing:
+        message = f'skipped: {", ".join(missing)} does not exist yet'
+        progress(f'replay: {message}')
+        return [row('replay', 'replay', None, 'messages/s', 'plain mcap read', None,
+                    None, lower=False, note=message)], {'skipped': message}
+    env = environment()
+    raw = {'messages': args.replay_messages, 'replay_s': [], 'plain_read_s': []}
+    with tempfile.TemporaryDirectory(prefix='ujoint-bench-replay-') as directory:
+        bag_path = Path(directory) / 'input.mcap'
+        progress(f'replay: writing a bag of {args.replay_messages} messages')
+        start = time.perf_counter()
+        write_bag(bag_path, args.replay_messages)
+        raw['write_s'] = time.perf_counter() - start
+        raw['bag_bytes'] = bag_path.stat().st_size
+        output = Path(directory) / 'output.mcap'
+        replay = [sys.executable, '-m', 'ujoint_ros.replay', str(bag_path), '-o', str(output),
+                  '--force', *shlex.split(args.replay_args)]
+        plain = [sys.executable, '-c', PLAIN_READ, str(bag_path)]
+        startup = [sys.executable, '-c', 'import ujoint_ros.replay']
+        raw['command'] = shlex.join(replay)
+        raw['startup_s'] = []
+        for run in range(args.replay_repeats):
+            progress(f'replay: run {run + 1}/{args.replay_repeats} (replay, plain read)')
+            for key, command in (('replay_s', replay), ('plain_read_s', plain),
+                                 ('startup_s', startup)):
+                start = time.perf_counter()
+                completed = subprocess.run(command, env=env, cwd=REPO, capture_output=True,
+                                           text=True, timeout=1800, check=False)
+                raw[key].append(time.perf_counter() - start)
+                if completed.returncode != 0:
+                    raise RuntimeError(f'{shlex.join(command)} failed '
+                                       f'(exit {completed.returncode}):\n'
+                                       f'{completed.stderr[-3000:]}')
+            if run == 0:
+                # A replay that found nothing to do would be fast: check what it wrote.
+                from ujoint_ros.bag import BagReader
+                with BagReader(output) as bag:
+                    raw['output_topics'] = {name: info.message_count
+                                            for name, info in bag.topics().items()}
+                if max(raw['output_topics'].values(), default=0) < args.replay_messages:
+                    raise RuntimeError(f'the replay wrote {raw["output_topics"]}, fewer '
+                                       f'messages than the {args.replay_messages} inputs')
+    count = args.replay_messages
+    replay_rate = count / statistics.median(raw['replay_s'])
+    plain_rate = count / statistics.median(raw['plain_read_s'])
+    raw['replay_rate'], raw['plain_read_rate'] = replay_rate, plain_rate
+    return [row('replay', f'replay of {count} messages (process wall time)', replay_rate,
+                'messages/s', 'plain mcap read', plain_rate, TARGETS['replay_ratio'],
+                lower=False, target_is_ratio=True)], raw
+
+
+# --------------------------------------------------------------------------------------------
+# Report
+
+
+def row(section, figure, value, unit, baseline_name, baseline, target, lower, ratio=True,
+        target_is_ratio=False, note=''):
+    """
+    Return one table row as a dict.
+
+    ``lower``: whether lower is better (for the verdict against ``target``); ``target_is_ratio``:
+    the target applies to ``value / baseline`` (the replay), else to ``value``.
+    """
+    result = {'section': section, 'figure': figure, 'value': value, 'unit': unit,
+              'baseline_name': baseline_name, 'baseline': baseline, 'target': target,
+              'lower_is_better': lower, 'note': note}
+    have = value is not None and baseline not in (None, 0) and not (
+        isinstance(value, float) and math.isnan(value))
+    result['ratio'] = value / baseline if have and ratio else None
+    measured = result['ratio'] if target_is_ratio else value
+    unknown = measured is None or (isinstance(measured, float) and math.isnan(measured))
+    if target is None or unknown:
+        result['verdict'] = ''
+    else:
+        result['verdict'] = 'met' if (measured <= target if lower else measured >= target) \
+            else 'MISSED'
+    result['target_text'] = '' if target is None else (
+        f'{"<=" if lower else ">="} {target:g}{" x baseline" if target_is_ratio else ""}')
+    return result
+
+
+def number(value):
+    """Format a figure with 3 significant digits."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return '-'
+    if abs(value) >= 1000:
+        return f'{value:,.0f}'
+    return f'{value:.3g}'
+
+
+def table(rows):
+    """Return the rows as a Markdown table."""
+    lines = ['| section | figure | value | unit | baseline | ratio | target | verdict |',
+             '| --- | --- | ---: | --- | --- | ---: | --- | --- |']
+    for r in rows:
+        baseline = f'{r["baseline_name"]}: {number(r["baseline"])}' if r['baseline_name'] else ''
+        value = number(r['value']) if r['value'] is not None else r['note']
+        lines.append(f'| {r["section"]} | {r["figure"]} | {value} | {r["unit"]} | {baseline} '
+                     f'| {number(r["ratio"])} | {r["target_text"]} | {r["verdict"]} |')
+    return '\n'.join(lines)
+
+
+def markdown(report):
+    """Return results.md: machine, command, date, the table, what each figure is."""
+    m = report['machine']
+    quaternion_difference = report['raw'].get('model', {}).get('quaternion_max_difference', 0.0)
+    lines = [
+        '<!-- Written by benchmarks/run.py; run `make bench` to measure again. -->',
+        '# Benchmarks',
+        '',
+        f'- date: {report["date"]}',
+        f'- command: `{report["command"]}` ({report["duration_s"]:.0f} s)',
+        f'- machine: {m["nproc"]} cores, {m["cpu"]}, Python {m["python"]}, numpy {m["numpy"]}',
+        f'- load average (1 min) at start / end: {report["load_average"][0]:.2f} / '
+        f'{report["load_average"][1]:.2f} (the cores are shared: figures move between runs; '
+        'the ratio to the baseline beside each moves less)',
+        '',
+        table(report['rows']),
+        '',
+    ]
+    if 'dds' in report['raw']:
+        lines += ['Every rate step (the table above keeps the highest rate up to which no step '
+                  'lost an output):', '', step_table(report['raw']['dds']), '']
+    lines += [
+        '## What the figures are',
+        '',
+        '- Each value is the median of repeated runs; each baseline was measured in the same '
+        'invocation, interleaved with it where possible. "ratio" is value / baseline.',
+        '- model: `CardanJoint.solve` on Python floats as the node calls it, timed with '
+        '`timeit` (us per call); over 1e6 samples of every input (M samples/s). "before" is '
+        'the whole-array evaluation the model used before it worked in blocks of '
+        f'{model._BLOCK} samples; the results are bit for bit equal except the quaternion '
+        f'(max difference {quaternion_difference:.1e}). The floor is what writing the 24 '
+        'output values of a sample into fresh memory costs alone.',
+        "- hotpath: the node's subscription callback called in-process with serialized inputs "
+        '(no DDS delivery, no subscribers), and its parts one by one.',
+        '- dds: the node (`python -m ujoint_ros.node`) and the bare relay (`benchmarks/relay.py`,'
+        ' same EventsExecutor loop and QoS: reliable, depth 100) each in its own process, '
+        'driven by `benchmarks/driver.py` in a third. CPU: psutil `cpu_times()` of the subject '
+        "over the 1 kHz run (split into windows; median). Latency: from each input's publish "
+        "to the receipt of its `output_joint_states`, both on the driver's monotonic clock, "
+        'matched by stamp. Rate: steps of a few seconds each, counting inputs whose output never '
+        'came. Machine noise: how late the driver itself sent its 1 kHz inputs against their '
+        'deadlines (a stall of the whole machine shows there first); when it is as large as '
+        'the latency p99, the p99 measures the machine, not the subject.',
+        '- replay: wall time of `python -m ujoint_ros.replay INPUT -o OUTPUT --force` on a '
+        'generated bag, beside a `python -c` that iterates the same file with '
+        '`mcap.reader.make_reader(...).iter_messages()` (no decoding).',
+    ]
+    return '\n'.join(lines) + '\n'
+
+
+def main(argv=None):
+    """Run the selected sections, print the table, write the results."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
+    parser.add_argument('--only', nargs='+', choices=('model', 'hotpath', 'dds', 'replay'),
+                        default=['model', 'hotpath', 'dds', 'replay'], help='sections to run')
+    parser.add_argument('--repeats', type=int, default=5, help='runs per model figure')
+    parser.add_argument('--samples', type=int, default=1_000_000, help='vectorized samples')
+    parser.add_argument('--cpu-duration', type=float, default=30.0,
+                        help='seconds at 1 kHz for the CPU and latency figures')
+    parser.add_argument('--step-duration', type=float, default=3.0,
+                        help='seconds per input-rate step')
+    parser.add_argument('--rates', type=float, nargs='+',
+                        default=[1000, 2000, 3000, 5000, 7000, 10000], help='inputs/s steps')
+    parser.add_argument('--qos', choices=('reliable', 'best_effort'), default='reliable',
+                        help='reliability of the node, the relay and the driver')
+    parser.add_argument('--replay-messages', type=int, default=200_000, help='bag size')
+    parser.add_argument('--replay-repeats', type=int, default=3, help='replay runs')
+    parser.add_argument('--replay-args', default='', help='extra arguments for the replay')
+    parser.add_argument('--no-write', action='store_true',
+                        help='print only; leave results.json and results.md alone')
+    args = parser.parse_args(argv)
+
+    load_start = os.getloadavg()[0]
+    date = datetime.datetime.now().astimezone().isoformat(timespec='seconds')
+    rows, raw = [], {}
+    sections = {'model': bench_model, 'hotpath': bench_hotpath, 'dds': bench_dds,
+                'replay': bench_replay}
+    for name in ('model', 'hotpath', 'dds', 'replay'):
+        if name in args.only:
+            section_rows, raw[name] = sections[name](args)
+            rows += section_rows
+    report = {
+        'date': date,
+        'command': shlex.join(['python', 'benchmarks/run.py', *(argv or sys.argv[1:])]),
+        'duration_s': time.monotonic() - _started,
+        'machine': machine(),
+        'load_average': [load_start, os.getloadavg()[0]],
+        'targets': TARGETS,
+        'rows': rows,
+        'raw': raw,
+    }
+    print(table(rows))
+    progress(f'done in {report["duration_s"]:.0f} s')
+    if not args.no_write:
+        (HERE / 'results.json').write_text(json.dumps(report, indent=1) + '\n')
+        (HERE / 'results.md').write_text(markdown(report))
+        progress(f'wrote {HERE / "results.json"} and {HERE / "results.md"}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
