@@ -196,7 +196,12 @@ class InputEstimator:
             return False
         dt = t - self._last_t
         # The step since the last sample, taken into [-pi, pi]: a longer one is a wrap.
-        step = math.remainder(position - self._last_position, _TWO_PI)
+        difference = position - self._last_position
+        if not math.isfinite(difference):
+            # Two huge positions of opposite signs: their difference overflows, their angles not.
+            difference = (math.remainder(position, _TWO_PI)
+                          - math.remainder(self._last_position, _TWO_PI))
+        step = math.remainder(difference, _TWO_PI)
         self._last_position = position
         if count == 1:
             # Two samples: the chord.

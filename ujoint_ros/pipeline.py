@@ -23,9 +23,13 @@ DROP_NOT_SINGLE_JOINT = 'not_single_joint'
 DROP_NON_FINITE_POSITION = 'non_finite_position'
 DROP_DUPLICATE_STAMP = 'duplicate_stamp'
 DROP_WARMUP = 'warmup'
+DROP_OUT_OF_RANGE = 'out_of_range'
 DROP_REASONS = (DROP_MALFORMED, DROP_EMPTY, DROP_LENGTH_MISMATCH, DROP_JOINT_MISSING,
                 DROP_NOT_SINGLE_JOINT, DROP_NON_FINITE_POSITION, DROP_DUPLICATE_STAMP,
-                DROP_WARMUP)
+                DROP_WARMUP, DROP_OUT_OF_RANGE)
+#: Largest speed (rad/s), acceleration (rad/s^2) or torque (N*m) the model is fed: its products
+#: (omega1^2 tan^3 a, inertia * omega1^2) stay far below the float range (1.8e308).
+LARGEST_INPUT = 1e100
 
 # Reasons an input is processed after a repair.
 REPAIR_NON_FINITE_VELOCITY = 'non_finite_velocity'
@@ -147,7 +151,8 @@ class JointPipeline:
                 receive_time_ns = receive_time_ns()
             sec, nanosec = divmod(int(receive_time_ns), 1_000_000_000)
         stamp_ns = sec * 1_000_000_000 + nanosec
-        if stamp_ns == self._last_stamp_ns:
+        previous_ns = self._last_stamp_ns
+        if stamp_ns == previous_ns:
             self.drops[DROP_DUPLICATE_STAMP] += 1
             return None
         self._last_stamp_ns = stamp_ns
@@ -165,10 +170,23 @@ class JointPipeline:
                 self.repairs[REPAIR_NON_FINITE_EFFORT] += 1
                 torque1 = None
 
+        if previous_ns is not None and (
+                stamp_ns < previous_ns
+                or stamp_ns - previous_ns > self.estimator.settings.max_gap * 1e9):
+            # The estimator starts again here, and so does its time origin: float seconds
+            # counted from a stamp far away cannot tell stamps 1 ns apart (dt == 0 raises).
+            self.repairs[REPAIR_STAMP_BACKWARDS if stamp_ns < previous_ns else REPAIR_GAP] += 1
+            self.estimator.reset()
+            self._origin_ns = None
         if self._origin_ns is None:
             self._origin_ns = stamp_ns
-        estimate = self.estimator.update((stamp_ns - self._origin_ns) * 1e-9, phi1,
-                                         measured_speed)
+        try:
+            estimate = self.estimator.update((stamp_ns - self._origin_ns) * 1e-9, phi1,
+                                             measured_speed)
+        except ValueError:
+            # Stamps 1 ns apart after 52 days without a restart: float seconds cannot tell them.
+            self.drops[DROP_DUPLICATE_STAMP] += 1
+            return None
         reset = _RESET_REPAIRS.get(self.estimator.last_reset_reason)
         if reset is not None:
             self.repairs[reset] += 1
@@ -176,5 +194,12 @@ class JointPipeline:
             self.drops[DROP_WARMUP] += 1
             return None
         omega1, epsilon1 = estimate
+        if not (abs(omega1) <= LARGEST_INPUT and abs(epsilon1) <= LARGEST_INPUT
+                and (torque1 is None or abs(torque1) <= LARGEST_INPUT)):
+            # Finite but absurd (a speed of 1e200 rad/s): the outputs would overflow to inf.
+            self.drops[DROP_OUT_OF_RANGE] += 1
+            if not (math.isfinite(omega1) and math.isfinite(epsilon1)):
+                self.estimator.reset()   # its state overflowed: start again
+            return None
         self.accepted += 1
         return PipelineOutput(sec, nanosec, phi1, omega1, epsilon1, torque1, None)
