@@ -101,9 +101,10 @@ class UJointNode(Node):
         self._encode_base_wrench = cdr.WrenchStampedEncoder(base).encode
 
         self.incompatible_qos_events = 0
-        self.lost_messages = 0
-        events = SubscriptionEventCallbacks(
-            incompatible_qos=self._on_incompatible_qos, message_lost=self._on_message_lost)
+        # No message_lost callback: in rmw_fastrtps 8.4.3 (Jazzy) taking that event while Fast
+        # DDS reports a lost sample deadlocks the node (lock-order inversion fixed upstream in
+        # ros2/rmw_fastrtps#890), which a flood of inputs triggers within seconds.
+        events = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
         self._subscription = self.create_subscription(
             JointState, 'input_joint_states', self._on_input, qos, raw=True,
             event_callbacks=events)
@@ -193,12 +194,6 @@ class UJointNode(Node):
             f'(policy {info.last_policy_kind}); its messages do not arrive',
             throttle_duration_sec=5.0)
 
-    def _on_message_lost(self, info):
-        self.lost_messages += info.total_count_change
-        self.get_logger().warn(
-            f'{info.total_count_change} input messages lost before delivery '
-            f'({self.lost_messages} so far)', throttle_duration_sec=5.0)
-
     # -- parameters ----------------------------------------------------------------------------
 
     def _check_parameter_change(self, parameters):
@@ -255,9 +250,9 @@ class UJointNode(Node):
             level = DiagnosticStatus.WARN
             problems.append('incompatible QoS offered on the input')
         real_drops = pipeline.drops.total() - pipeline.drops['warmup']
-        if real_drops or self.lost_messages:
+        if real_drops:
             level = max(level, DiagnosticStatus.WARN)
-            problems.append(f'{real_drops} inputs dropped, {self.lost_messages} lost')
+            problems.append(f'{real_drops} inputs dropped')
 
         pairs = [
             ('input_rate_hz', f'{rate:.1f}'),
@@ -270,7 +265,7 @@ class UJointNode(Node):
                   for reason in REPAIR_REASONS]
         pairs += [
             ('qos.incompatible_events', str(self.incompatible_qos_events)),
-            ('qos.lost_messages', str(self.lost_messages)),
+            ('qos.lost_messages', 'not counted'),
             ('shaft_angle_rad', f'{alpha:.9g}'),
             ('speed_ratio_min', f'{cos_a:.9g}'),
             ('speed_ratio_max', f'{1.0 / cos_a:.9g}'),
@@ -289,12 +284,19 @@ class UJointNode(Node):
         self._pub_diagnostics.publish(array)
 
 
-def spin(node):
-    """Spin ``node`` until shutdown, on the events executor when this rclpy has a working one."""
-    try:
+def spin(node, kind='single_threaded'):
+    """
+    Spin ``node`` until shutdown on the executor ``kind`` names (the ``executor`` parameter).
+
+    ``single_threaded`` waits on a wait set: bounded memory, and timers and services are served
+    between inputs even under a flood. ``events`` (rclpy.experimental.EventsExecutor) costs
+    about half the CPU per input, but it queues one event per sample that arrives, so under a
+    flood its queue (memory) grows and timers and services wait behind it.
+    """
+    if kind == 'events':
         from rclpy.experimental import EventsExecutor
         executor = EventsExecutor()
-    except ImportError:   # pragma: no cover - older rclpy
+    else:
         executor = rclpy.executors.SingleThreadedExecutor()
     executor.add_node(node)
     # EventsExecutor.spin() never dispatches in the PyPI wheel: spin_once in an ok() loop does.
@@ -304,12 +306,16 @@ def spin(node):
 
 def main(args=None):
     """Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with."""
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as error:   # rclpy's RCLError: a params file that rcl cannot parse
+        print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
+        return 1
     node = None
     code = 0
     try:
         node = UJointNode()
-        spin(node)
+        spin(node, node.get_parameter('executor').value)
     except StartupError as error:
         rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')
         code = 1
