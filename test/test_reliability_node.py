@@ -1,0 +1,228 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+The live node under stress: a flood of inputs far above what it can answer, and bad YAML.
+
+The node is the installed ``lib/ujoint_ros/ujoint_node``, started as its own process on a
+domain of its own (80-82); the flood comes from a second process (``test/stress.py flood``) so
+that the probe in this process keeps spinning, asking for parameters and counting outputs while
+the flood runs.
+"""
+
+import sys
+import time
+
+from dds import NodeProcess, Probe, ros_env
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+import psutil
+import pytest
+from sensor_msgs.msg import JointState
+import stress
+
+FLOOD_SECONDS = 3.0
+T0_NS = 1_000_000_000 * 1_000_000_000      # 2001-09-09, far from the wall clock
+STEP_NS = 1_000
+#: Longest wait (s) for a parameter service answer during the flood (2 cores, shared).
+ANSWER_TIMEOUT = 8.0
+OUTPUTS = (
+    (JointState, 'output_joint_states'),
+    (QuaternionStamped, 'cross_orientation'),
+    (WrenchStamped, 'cross_wrench'),
+    (WrenchStamped, 'input_shaft_wrench'),
+    (WrenchStamped, 'output_shaft_wrench'),
+)
+
+
+def node_command(colcon_install, *ros_args):
+    """Return the command line of the installed node with the installed config and ``ros_args``."""
+    executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
+    config = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'ujoint.yaml'
+    return [str(executable), '--ros-args', '--params-file', str(config), *ros_args]
+
+
+def status_values(arrays, node_name='/ujoint'):
+    """Return the key/values of every DiagnosticStatus of ``node_name`` in ``arrays``, in order."""
+    found = []
+    for array in arrays:
+        for status in array.status:
+            if status.name == node_name:
+                found.append({kv.key: kv.value for kv in status.values})
+    return found
+
+
+def drained_counts(probe, diagnostics, timeout=15.0):
+    """Wait for a /diagnostics report of a node with no input in its last period; its counts."""
+    def drained():
+        reports = status_values(diagnostics)
+        return bool(reports) and float(reports[-1]['input_rate_hz']) == 0.0 and (
+            reports[-1]['received'] != '0')
+
+    assert probe.spin_until(drained, timeout), status_values(diagnostics)[-1:]
+    return {k: (int(v) if v.isdigit() else v) for k, v in status_values(diagnostics)[-1].items()}
+
+
+@pytest.mark.parametrize('reliability, domain', [('reliable', 80), ('best_effort', 81)])
+def test_flood_leaves_node_responsive_and_every_input_accounted_for(
+        colcon_install, colcon_install_env, tmp_path, reliability, domain):
+    """
+    A flood of ~3 s as fast as rclpy publishes: parameters answer, /diagnostics keeps coming.
+
+    Every input the node received is answered (the node loses nothing of its own); every
+    output is finite and answers a distinct input stamp. Of the inputs that never reached the
+    node, ``qos.lost_messages`` counts at most all (when it counts at all); the test prints
+    both: most are lost silently, overwritten in a keep-last history of 100 that the node's
+    callback does not empty fast enough, which Fast DDS does not report as lost. After the
+    flood a paced stream is answered one for one.
+    """
+    env = ros_env(domain, colcon_install_env)
+    profile = stress.qos(reliability, depth=5000)
+    command = node_command(colcon_install, '-p', f'qos_reliability:={reliability}')
+    with NodeProcess(command, env, log_path=tmp_path / 'node.log') as node, \
+            Probe(domain) as probe:
+        collectors = {topic: stress.RawCollector(probe.node, msg_type, topic, profile)
+                      for msg_type, topic in OUTPUTS}
+        diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
+        probe.wait_for_publishers('/output_shaft_wrench')
+        probe.spin_until(lambda: status_values(diagnostics), 5.0)
+
+        flooder = NodeProcess(
+            [sys.executable, stress.__file__, 'flood', '--domain', str(domain),
+             '--seconds', str(FLOOD_SECONDS), '--reliability', reliability,
+             '--t0-ns', str(T0_NS), '--step-ns', str(STEP_NS)],
+            env, ready='flooding', log_path=tmp_path / 'flood.log')
+        with flooder:
+            diagnostics_before = len(diagnostics)
+            rss_before = psutil.Process(node.process.pid).memory_info().rss
+            answers, round_trips = [], []
+            while flooder.process.poll() is None and 'sent ' not in flooder.output():
+                # A get and a set of a run-time parameter, each answered in a few seconds.
+                asked = time.monotonic()
+                try:
+                    answers.append(probe.get_parameters('/ujoint', ['stale_timeout'],
+                                                        timeout=ANSWER_TIMEOUT))
+                    results = probe.set_parameters(
+                        '/ujoint', {'stale_timeout': 2.0 + len(answers)},
+                        timeout=ANSWER_TIMEOUT)
+                    round_trips.append(time.monotonic() - asked)
+                except AssertionError as error:
+                    raise AssertionError(
+                        f'the node stopped answering during the flood ({error}) after '
+                        f'{len(answers)} round trips:\n{node.output()[-3000:]}') from None
+                assert all(r.successful for r in results), results
+                probe.spin_for(0.2)
+            assert flooder.process.wait(30) == 0, flooder.output()
+            diagnostics_during = len(diagnostics) - diagnostics_before
+            sent = int(flooder.output().split('sent ')[1].split()[0])
+        counts = drained_counts(probe, diagnostics)
+        rss_growth = psutil.Process(node.process.pid).memory_info().rss - rss_before
+
+        # Recovery: a paced stream, stamped after the flood, answered one for one.
+        publisher = probe.publisher(JointState, 'input_joint_states', stress.qos(reliability))
+        probe.wait_for_subscribers(publisher)
+        paced = 200
+        paced_t0 = T0_NS + (sent + 1000) * STEP_NS
+        for data in stress.JointStateBytes().ramp(paced_t0, 2_000_000, paced):
+            publisher.publish(data)
+            probe.spin_for(0.002)
+        paced_stamps = [paced_t0 + k * 2_000_000 for k in range(paced)]
+        states = collectors['output_joint_states']
+        # Flood outputs may still be on their way to the probe: the paced answers are the
+        # outputs stamped from paced_t0 on.
+        assert probe.spin_until(
+            lambda: states.raw and stress.stamp_ns(states.messages(len(states) - 1)[0]) == (
+                paced_stamps[-1]), 15.0), 'the last paced input was not answered'
+        probe.spin_for(0.2)
+        code = node.interrupt()
+        output = node.output()
+    assert code == 0 and 'Traceback' not in output, output
+
+    flood_stamps = {T0_NS + k * STEP_NS for k in range(sent)}
+    outputs_seen = {}
+    for topic, collector in collectors.items():
+        messages = collector.messages(0)
+        stamps = [stress.stamp_ns(m) for m in messages]
+        recovered = [stamp for stamp in stamps if stamp >= paced_t0]
+        assert recovered == paced_stamps, (
+            f'{topic}: {len(recovered)} of {paced} paced inputs answered after the flood')
+        messages = [m for m, stamp in zip(messages, stamps) if stamp < paced_t0]
+        stamps = [stamp for stamp in stamps if stamp < paced_t0]
+        assert len(set(stamps)) == len(stamps), f'{topic}: an input answered twice'
+        assert set(stamps) <= flood_stamps, f'{topic}: outputs that answer no input'
+        bad = [(stress.stamp_ns(m), field) for m in messages
+               for field in stress.non_finite_fields(m)]
+        assert not bad, f'{topic}: non-finite outputs {bad[:5]}'
+        assert len(messages) <= counts['accepted'], topic
+        outputs_seen[topic] = len(messages)
+
+    received, lost = counts['received'], counts['qos.lost_messages']
+    dropped = {k: v for k, v in counts.items() if k.startswith('dropped.') and v}
+    # Every input the node received was answered: no drop of its own, no warm-up (velocity given).
+    assert not dropped, dropped
+    assert counts['accepted'] == received, counts
+    assert sent > 10 * paced, f'a flood of only {sent} messages'
+    assert received <= sent
+    # What never reached the node: lost in the DDS layer, reported as lost or not.
+    print(f'\n{reliability}: sent {sent} in {FLOOD_SECONDS} s, node received {received}, '
+          f'answered {counts["accepted"]}, qos.lost_messages {lost}, not received '
+          f'{sent - received}, outputs seen by the probe {outputs_seen}, '
+          f'/diagnostics during the flood {diagnostics_during}, parameter get+set round '
+          f'trips {len(round_trips)} (longest {max(round_trips, default=0):.2f} s), node RSS '
+          f'{rss_growth / 2 ** 20:+.1f} MiB over the flood')
+    if isinstance(lost, int):
+        assert lost <= sent - received, 'more reported lost than missing'
+    assert diagnostics_during >= 2, f'{diagnostics_during} /diagnostics during the flood'
+    assert answers, 'no parameter round trip during the flood'
+
+
+BAD_YAML = [
+    ('shaft_angle: 1.6', 'shaft_angle'),
+    ('shaft_angle: 1.5707963267948966', 'shaft_angle'),
+    ('cross_inertia: [-1.0e-4, 2.0e-4, 2.0e-4]', 'cross_inertia'),
+    ('cross_inertia: [1.0e-4, 1.0e-4, 3.0e-4]', 'cross_inertia'),
+    ('shaft_angle: "steep"', 'shaft_angle'),
+    ('shaft_angle: steep', 'shaft_angle'),
+    ('cross_inertia: [2.0e-4, 3.8e-4]', 'cross_inertia'),
+    ('cross_inertia: [2.0e-4, 3.8e-4, 2.0e-4, 1.0e-4]', 'cross_inertia'),
+    ('cross_inertia: 2.0e-4', 'cross_inertia'),
+    ('qos_reliability: sometimes', 'qos_reliability'),
+    ('qos_depth: 5.5', 'qos_depth'),
+    ('qos_depth: 0', 'qos_depth'),
+    ('estimator_bandwidth: -3.0', 'estimator_bandwidth'),
+    ('max_stamp_gap: .nan', 'max_stamp_gap'),
+    ('publish_markers: "yes please"', 'publish_markers'),
+]
+
+
+@pytest.mark.parametrize('line, words', BAD_YAML, ids=[line for line, _ in BAD_YAML])
+def test_bad_parameter_in_yaml_exits_with_a_message(colcon_install, colcon_install_env,
+                                                    tmp_path, line, words):
+    """A params file the node cannot run with: a message naming the parameter, exit 1."""
+    params = tmp_path / 'params.yaml'
+    params.write_text(f'ujoint:\n  ros__parameters:\n    {line}\n')
+    command = node_command(colcon_install, '--params-file', str(params))
+    with NodeProcess(command, ros_env(82, colcon_install_env), ready=None,
+                     log_path=tmp_path / 'bad.log') as node:
+        code = node.process.wait(30)
+        output = node.output()
+    assert code == 1, output
+    assert 'cannot start' in output and words in output, output
+    assert 'Traceback' not in output, output
+
+
+@pytest.mark.parametrize('text', [
+    'ujoint:\n  ros__parameters:\n    cross_inertia: [1.0e-4, "a", 2.0e-4]\n',
+    'ujoint:\n  ros__parameters:\n    shaft_angle: [0.5\n',
+], ids=['mixed-type list', 'yaml syntax error'])
+def test_unparseable_params_file_exits_with_a_message(colcon_install, colcon_install_env,
+                                                      tmp_path, text):
+    """A params file that rcl cannot parse: a message naming the file, exit 1, no traceback."""
+    params = tmp_path / 'params.yaml'
+    params.write_text(text)
+    command = node_command(colcon_install, '--params-file', str(params))
+    with NodeProcess(command, ros_env(82, colcon_install_env), ready=None,
+                     log_path=tmp_path / 'bad.log') as node:
+        code = node.process.wait(30)
+        output = node.output()
+    assert code == 1, output
+    assert str(params) in output, output
+    assert 'Traceback' not in output, output

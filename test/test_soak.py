@@ -1,0 +1,26 @@
+# SPDX-License-Identifier: Apache-2.0
+"""The 30-second version of ``tools/soak.py``: 1 kHz into the installed node, nothing lost."""
+
+from pathlib import Path
+import subprocess
+import sys
+
+from dds import ros_env
+
+SOAK = Path(__file__).resolve().parent.parent / 'tools' / 'soak.py'
+
+
+def test_soak_of_30_seconds_at_1_khz_drops_nothing_and_keeps_its_memory(
+        colcon_install, colcon_install_env, tmp_path):
+    """30 s at 1 kHz: every message answered, RSS within its margin, a clean SIGINT exit."""
+    executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
+    config = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'ujoint.yaml'
+    command = [sys.executable, str(SOAK), '--duration', '30', '--interval', '2',
+               '--domain', '85', '--node-executable', str(executable),
+               '--params-file', str(config), '--log', str(tmp_path / 'node.log')]
+    completed = subprocess.run(command, env=ros_env(85, colcon_install_env), timeout=120,
+                               stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+    print(completed.stdout)
+    assert completed.returncode == 0, completed.stdout
+    assert 'result            PASS' in completed.stdout, completed.stdout
