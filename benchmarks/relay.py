@@ -17,7 +17,7 @@ import argparse
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -43,6 +43,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
     parser.add_argument('--depth', type=int, default=100, help='QoS history depth (messages)')
     parser.add_argument('--best-effort', action='store_true', help='best-effort QoS')
+    parser.add_argument('--executor', choices=('single_threaded', 'events'),
+                        default='single_threaded', help='the executor, as the node parameter')
     args, ros_args = parser.parse_known_args(argv)
     qos = QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=args.depth,
@@ -51,8 +53,11 @@ def main(argv=None):
     rclpy.init(args=ros_args)
     node = None
     try:
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
+        if args.executor == 'events':
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
         node = Relay(qos)
         executor.add_node(node)
         print('ready: relay on input_joint_states -> output_joint_states', flush=True)

@@ -273,10 +273,11 @@ def drive(name, args, workdir):
     best_effort = args.qos == 'best_effort'
     if name == 'node':
         command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
-        for parameter in NODE_PARAMETERS + (f'qos_reliability:={args.qos}',):
+        for parameter in NODE_PARAMETERS + (f'qos_reliability:={args.qos}',
+                                            f'executor:={args.executor}'):
             command += ['-p', parameter]
     else:
-        command = [sys.executable, str(HERE / 'relay.py')] + (
+        command = [sys.executable, str(HERE / 'relay.py'), '--executor', args.executor] + (
             ['--best-effort'] if best_effort else [])
     progress(f'dds: starting the {name} (ROS_DOMAIN_ID={domain})')
     subject = Subject(name, command, env, workdir / f'{name}.log')
@@ -570,6 +571,10 @@ def main(argv=None):
     parser.add_argument('--replay-messages', type=int, default=200_000, help='bag size')
     parser.add_argument('--replay-repeats', type=int, default=3, help='replay runs')
     parser.add_argument('--replay-args', default='', help='extra arguments for the replay')
+    parser.add_argument('--executor', choices=('single_threaded', 'events'),
+                        default='single_threaded',
+                        help='executor of the node and of the relay beside it (the node '
+                             'executor parameter); results of events go to results-events.*')
     parser.add_argument('--no-write', action='store_true',
                         help='print only; leave results.json and results.md alone')
     args = parser.parse_args(argv)
@@ -596,9 +601,10 @@ def main(argv=None):
     print(table(rows))
     progress(f'done in {report["duration_s"]:.0f} s')
     if not args.no_write:
-        (HERE / 'results.json').write_text(json.dumps(report, indent=1) + '\n')
-        (HERE / 'results.md').write_text(markdown(report))
-        progress(f'wrote {HERE / "results.json"} and {HERE / "results.md"}')
+        stem = 'results' if args.executor == 'single_threaded' else f'results-{args.executor}'
+        (HERE / f'{stem}.json').write_text(json.dumps(report, indent=1) + '\n')
+        (HERE / f'{stem}.md').write_text(markdown(report))
+        progress(f'wrote {HERE / (stem + ".json")} and {HERE / (stem + ".md")}')
     return 0
 
 
