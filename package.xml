@@ -31,6 +31,7 @@
   <exec_depend>python3-lz4</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
 
   <test_depend>ament_flake8</test_depend>

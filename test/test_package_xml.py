@@ -20,6 +20,7 @@ PYTHON_ROSDEP_KEYS = {
     'hypothesis': 'python3-hypothesis',
     'lz4': 'python3-lz4',
     'matplotlib': 'python3-matplotlib',
+    'PIL': 'python3-pil',
     'mcap': 'python3-mcap',
     'numpy': 'python3-numpy',
     'psutil': 'python3-psutil',
