@@ -97,6 +97,20 @@ class NodeProcess:
             self._log.close()
 
 
+def run_to_exit(command, env, log_path, timeout=30.0):
+    """Run a ROS executable that should stop by itself; return (exit code, its output)."""
+    with NodeProcess(command, env, ready=None, log_path=log_path) as process:
+        code = process.process.wait(timeout)
+        return code, process.output()
+
+
+def assert_start_refused(code, output, *words):
+    """Check that a node refused to start: exit code 1, a message with ``words``, no traceback."""
+    assert code == 1, output
+    assert all(word in output for word in words), (words, output)
+    assert 'Traceback' not in output, output
+
+
 class Probe:
     """An in-process rclpy node of the test's own, in its own context and domain."""
 

@@ -10,7 +10,7 @@ exit code 0 and no traceback.
 import math
 import time
 
-from dds import NodeProcess, Probe, ros_env
+from dds import assert_start_refused, NodeProcess, Probe, ros_env, run_to_exit
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 import numpy as np
@@ -309,14 +309,9 @@ def test_bad_start_up_parameter_exits_with_a_message(colcon_install, colcon_inst
                                                      tmp_path, argument, words):
     """A parameter the node cannot run with: one clear line naming it, exit code 1."""
     executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
-    with NodeProcess([str(executable), '--ros-args', '-p', argument],
-                     ros_env(27, colcon_install_env), ready=None,
-                     log_path=tmp_path / 'bad.log') as node:
-        code = node.process.wait(30)
-        output = node.output()
-    assert code == 1, output
-    assert 'cannot start' in output and words in output, output
-    assert 'Traceback' not in output, output
+    code, output = run_to_exit([str(executable), '--ros-args', '-p', argument],
+                               ros_env(27, colcon_install_env), tmp_path / 'bad.log')
+    assert_start_refused(code, output, 'cannot start', words)
 
 
 def test_markers_are_published_at_a_bounded_rate(start_node):

@@ -11,7 +11,7 @@ the flood runs.
 import sys
 import time
 
-from dds import NodeProcess, Probe, ros_env
+from dds import assert_start_refused, NodeProcess, Probe, ros_env, run_to_exit
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 import psutil
@@ -200,13 +200,8 @@ def test_bad_parameter_in_yaml_exits_with_a_message(colcon_install, colcon_insta
     params = tmp_path / 'params.yaml'
     params.write_text(f'ujoint:\n  ros__parameters:\n    {line}\n')
     command = node_command(colcon_install, '--params-file', str(params))
-    with NodeProcess(command, ros_env(82, colcon_install_env), ready=None,
-                     log_path=tmp_path / 'bad.log') as node:
-        code = node.process.wait(30)
-        output = node.output()
-    assert code == 1, output
-    assert 'cannot start' in output and words in output, output
-    assert 'Traceback' not in output, output
+    code, output = run_to_exit(command, ros_env(82, colcon_install_env), tmp_path / 'bad.log')
+    assert_start_refused(code, output, 'cannot start', words)
 
 
 @pytest.mark.parametrize('text', [
@@ -219,10 +214,5 @@ def test_unparseable_params_file_exits_with_a_message(colcon_install, colcon_ins
     params = tmp_path / 'params.yaml'
     params.write_text(text)
     command = node_command(colcon_install, '--params-file', str(params))
-    with NodeProcess(command, ros_env(82, colcon_install_env), ready=None,
-                     log_path=tmp_path / 'bad.log') as node:
-        code = node.process.wait(30)
-        output = node.output()
-    assert code == 1, output
-    assert str(params) in output, output
-    assert 'Traceback' not in output, output
+    code, output = run_to_exit(command, ros_env(82, colcon_install_env), tmp_path / 'bad.log')
+    assert_start_refused(code, output, str(params))
