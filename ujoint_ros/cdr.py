@@ -278,11 +278,8 @@ def decode_quaternion_stamped(buf):
 
     Raises :class:`CdrError` for anything that is not a valid encoding.
     """
-    if buf.__class__ is not bytes:
-        buf = _as_bytes(buf)
-    sec, nanosec, length = _stamped_start(buf, 'QuaternionStamped')
-    frame_id, offset = _string_at(buf, 12, length, 'QuaternionStamped', 'header.frame_id')
-    start = _fixed_float64_start(buf, offset, 4, 'QuaternionStamped', 'quaternion')
+    sec, nanosec, frame_id, buf, start = _stamped_doubles(buf, 'QuaternionStamped',
+                                                          'quaternion', 4)
     x, y, z, w = _unpack_quaternion(buf, start)
     return QuaternionStampedFields(sec, nanosec, frame_id, x, y, z, w)
 
@@ -293,13 +290,19 @@ def decode_wrench_stamped(buf):
 
     Raises :class:`CdrError` for anything that is not a valid encoding.
     """
-    if buf.__class__ is not bytes:
-        buf = _as_bytes(buf)
-    sec, nanosec, length = _stamped_start(buf, 'WrenchStamped')
-    frame_id, offset = _string_at(buf, 12, length, 'WrenchStamped', 'header.frame_id')
-    start = _fixed_float64_start(buf, offset, 6, 'WrenchStamped', 'wrench')
+    sec, nanosec, frame_id, buf, start = _stamped_doubles(buf, 'WrenchStamped', 'wrench', 6)
     fx, fy, fz, tx, ty, tz = _unpack_wrench(buf, start)
     return WrenchStampedFields(sec, nanosec, frame_id, (fx, fy, fz), (tx, ty, tz))
+
+
+def _stamped_doubles(buf, type_name, field, count):
+    """Read the header of a stamped message whose body is ``count`` float64; find the body."""
+    if buf.__class__ is not bytes:
+        buf = _as_bytes(buf)
+    sec, nanosec, length = _stamped_start(buf, type_name)
+    frame_id, offset = _string_at(buf, 12, length, type_name, 'header.frame_id')
+    start = _fixed_float64_start(buf, offset, count, type_name, field)
+    return sec, nanosec, frame_id, buf, start
 
 
 # --------------------------------------------------------------------------------------------
