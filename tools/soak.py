@@ -78,7 +78,8 @@ class JointStateBytes:
 
 def node_command(args):
     """Return the command line that starts the node."""
-    params = ['--ros-args', '--params-file', str(args.params_file)]
+    params = ['--ros-args', '--params-file', str(args.params_file),
+              '-p', f'qos_depth:={args.depth}']
     if args.node_executable:
         return [args.node_executable] + params
     return [sys.executable, '-m', 'ujoint_ros.node'] + params
@@ -131,7 +132,7 @@ class Soak:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=args.domain)
         self.node = rclpy.create_node('soak', context=self.context)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.depth,
                          reliability=ReliabilityPolicy.RELIABLE)
         self.publisher = self.node.create_publisher(JointState, 'input_joint_states', qos)
         self.answers = 0
@@ -296,6 +297,8 @@ def main(argv=None):
     parser.add_argument('--interval', type=float, default=5.0, help='s between samples (5)')
     parser.add_argument('--warmup', type=float, default=5.0, help='s not judged (5)')
     parser.add_argument('--rate', type=float, default=1000.0, help='input rate, Hz (1000)')
+    parser.add_argument('--depth', type=int, default=100,
+                        help='QoS depth of the input publisher and the node (qos_depth, 100)')
     parser.add_argument('--domain', type=int, default=86, help='ROS_DOMAIN_ID (86)')
     parser.add_argument('--node-executable', default=None,
                         help='the node to run (default: python -m ujoint_ros.node)')
