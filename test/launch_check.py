@@ -38,7 +38,7 @@ from typing import Optional
 
 from conftest import console_scripts, PACKAGE_NAME, REPO_ROOT
 from ujoint_ros.drive import parameter_declarations
-from ujoint_ros.parameters import check_parameters, SPEC_BY_NAME
+from ujoint_ros.parameters import check_parameters, flatten_parameters, SPEC_BY_NAME
 import yaml
 
 #: Stands for the install prefix that FindPackageShare looks in (``<prefix>/share/<pkg>``).
@@ -363,18 +363,6 @@ def params_file_section_applies(key, fully_qualified_name):
         else:
             pattern += '/' + re.escape(token)
     return re.fullmatch(pattern, fully_qualified_name) is not None
-
-
-def flatten_parameters(mapping, prefix=''):
-    """Return ``{dotted.name: value}`` of a nested parameter mapping."""
-    flat = {}
-    for key, value in mapping.items():
-        name = prefix + str(key)
-        if isinstance(value, dict):
-            flat.update(flatten_parameters(value, name + '.'))
-        else:
-            flat[name] = value
-    return flat
 
 
 # --- The interpreter: launch-file AST -> the values above. ---

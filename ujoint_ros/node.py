@@ -123,7 +123,6 @@ class UJointNode(Node):
         self._last_report = time.monotonic()
         self._last_input = None
         self._last_marker = -math.inf
-        self._last_output = None
         self._diagnostics_timer = self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()} shaft_angle={joint.shaft_angle:.6f} rad '
@@ -163,7 +162,6 @@ class UJointNode(Node):
                 self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.input_shaft_moment))
             self._pub_output_wrench.publish(
                 self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.output_shaft_moment))
-        self._last_output = out
         if self._values['publish_markers']:
             self._publish_markers(out)
 

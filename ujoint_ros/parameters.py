@@ -219,16 +219,17 @@ def load_params_file(path, node_name=NODE_NAME, namespace=''):
             continue
         if not isinstance(section, dict) or 'ros__parameters' not in section:
             raise ValueError(f'{path}: section {key!r} has no ros__parameters')
-        values.update(_flatten(section['ros__parameters']))
+        values.update(flatten_parameters(section['ros__parameters']))
     return values
 
 
-def _flatten(mapping, prefix=''):
+def flatten_parameters(mapping, prefix=''):
+    """Return ``{dotted.name: value}`` of a nested ``ros__parameters`` mapping, as ROS does."""
     flat = {}
     for key, value in (mapping or {}).items():
         name = prefix + str(key)
         if isinstance(value, dict):
-            flat.update(_flatten(value, name + '.'))
+            flat.update(flatten_parameters(value, name + '.'))
         else:
             flat[name] = value
     return flat
