@@ -13,9 +13,11 @@ Sections (``--only`` picks some):
   baselines: ``numpy.sin`` over 1e6 elements and the whole-array evaluation the model used before
   it worked in blocks).
 - ``hotpath``: the node's subscription callback in-process, part by part (``hotpath.py``).
-- ``dds``: the live node and the bare relay (``relay.py``), each in its own process, driven
-  over DDS by ``driver.py`` in another: CPU at 1 kHz, latency p50/p99 at 1 kHz, the highest
-  input rate without a lost output, the driver's own top publish rate.
+- ``dds``: the live node and the bare relay (``relay.py``, on the node's input thread), each in
+  its own process, driven over DDS by ``driver.py`` in another: CPU at 1 kHz, latency p50/p99
+  at 1 kHz, the highest input rate without a lost output, the driver's own top publish rate.
+  A second relay, its subscription on rclpy's ``SingleThreadedExecutor`` as in a plain rclpy
+  node, shows what the input thread saves (1 kHz only).
 - ``replay``: ``python -m ujoint_ros.replay`` over a generated 200k-message bag (messages/s),
   beside a plain read of the same file with the ``mcap`` reader; skipped while the replay or
   the bag module does not exist.
@@ -51,7 +53,7 @@ import numpy as np  # noqa: E402
 from ujoint_ros import model  # noqa: E402
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
-DOMAINS = {'relay': 71, 'node': 72, 'hotpath': 76}
+DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'hotpath': 76}
 #: Parameters the node runs with: a 30 degree joint with the default cross (velocity and
 #: effort in every input make it compute and publish all five outputs).
 NODE_PARAMETERS = ('shaft_angle:=0.5235987755982988', 'qos_depth:=100')
@@ -158,11 +160,12 @@ def bench_model(args):
         # What CardanJoint.solve did for arrays before the blocks: every formula on 1e6 values.
         return model._solve(np, geometry, inertia, phi1, omega1, epsilon1, t1, model._stack)
 
-    # Same results: bit for bit except the quaternion (another route to the half angles).
+    # Same results to rounding (the blocks take sin and cos from tan, see model._solve_blocks):
+    # the largest difference of any field, relative to that field's largest magnitude.
     new, old = solve(phi1, omega1, epsilon1, torque1), whole_array(torque1)
-    equal = {f: bool(np.array_equal(getattr(new, f), getattr(old, f)))
-             for f in model.JointSolution._fields}
-    quaternion_difference = float(np.max(np.abs(new.cross_quaternion - old.cross_quaternion)))
+    difference = {f: float(np.max(np.abs(getattr(new, f) - getattr(old, f)))
+                           / max(np.max(np.abs(getattr(old, f))), 1e-300))
+                  for f in model.JointSolution._fields}
     del new, old
     vector_cases = {
         'torque': lambda: solve(phi1, omega1, epsilon1, torque1, check=False),
@@ -181,8 +184,7 @@ def bench_model(args):
             call()
             raw['vector'].setdefault(name, []).append(count / (time.perf_counter() - start))
     vector = {name: statistics.median(v) for name, v in raw['vector'].items()}
-    raw['equal_to_before'] = equal
-    raw['quaternion_max_difference'] = quaternion_difference
+    raw['relative_difference_to_before'] = difference
 
     trivial_us = one['baseline: trivial call']
     rows = []
@@ -265,7 +267,7 @@ class Subject:
         self._log.close()
 
 
-def drive(name, args, workdir):
+def drive(name, args, workdir, rates):
     """Start subject ``name``, drive it, stop it; return the driver's results."""
     env = environment()
     domain = DOMAINS[name]
@@ -273,11 +275,11 @@ def drive(name, args, workdir):
     best_effort = args.qos == 'best_effort'
     if name == 'node':
         command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
-        for parameter in NODE_PARAMETERS + (f'qos_reliability:={args.qos}',
-                                            f'executor:={args.executor}'):
+        for parameter in NODE_PARAMETERS + (f'qos_reliability:={args.qos}',):
             command += ['-p', parameter]
     else:
-        command = [sys.executable, str(HERE / 'relay.py'), '--executor', args.executor] + (
+        loop = 'executor' if name == 'relay_executor' else 'own'
+        command = [sys.executable, str(HERE / 'relay.py'), '--loop', loop] + (
             ['--best-effort'] if best_effort else [])
     progress(f'dds: starting the {name} (ROS_DOMAIN_ID={domain})')
     subject = Subject(name, command, env, workdir / f'{name}.log')
@@ -287,7 +289,7 @@ def drive(name, args, workdir):
                   '--domain', str(domain), '--pid', str(subject.process.pid),
                   '--cpu-duration', str(args.cpu_duration),
                   '--step-duration', str(args.step_duration), '--json', str(result_path),
-                  '--rates', *[str(r) for r in args.rates]] + (
+                  '--rates', *[str(r) for r in rates]] + (
                       ['--best-effort'] if best_effort else [])
         completed = subprocess.run(driver, env=env, cwd=REPO, timeout=args.cpu_duration + 600,
                                    check=False)
@@ -329,11 +331,12 @@ def step_table(raw):
 
 
 def bench_dds(args):
-    """Drive the relay, then the node; return rows and raw results."""
+    """Drive the relay, the node, then the relay on the executor; return rows and raw results."""
     raw = {}
     with tempfile.TemporaryDirectory(prefix='ujoint-bench-') as directory:
-        for name in ('relay', 'node'):
-            raw[name] = drive(name, args, Path(directory))
+        for name in ('relay', 'node', 'relay_executor'):
+            raw[name] = drive(name, args, Path(directory),
+                              rates=args.rates[:1] if name == 'relay_executor' else args.rates)
 
     def window_median(name, key):
         values = [w[key] for w in raw[name]['windows'] if w[key] is not None]
@@ -343,6 +346,9 @@ def bench_dds(args):
         row('dds', 'node CPU at 1 kHz', window_median('node', 'subject_cpu_percent'),
             '% of a core', 'relay', window_median('relay', 'subject_cpu_percent'),
             TARGETS['node_cpu_percent'], lower=True),
+        row('dds', 'relay on the rclpy executor: CPU at 1 kHz',
+            window_median('relay_executor', 'subject_cpu_percent'), '% of a core',
+            'relay', window_median('relay', 'subject_cpu_percent'), None, lower=True),
         row('dds', 'latency p50 at 1 kHz', window_median('node', 'p50_us') / 1e3, 'ms',
             'relay', window_median('relay', 'p50_us') / 1e3, None, lower=True),
         row('dds', 'latency p99 at 1 kHz', window_median('node', 'p99_us') / 1e3, 'ms',
@@ -506,7 +512,8 @@ def table(rows):
 def markdown(report):
     """Return results.md: machine, command, date, the table, what each figure is."""
     m = report['machine']
-    quaternion_difference = report['raw'].get('model', {}).get('quaternion_max_difference', 0.0)
+    difference = max(report['raw'].get('model', {}).get(
+        'relative_difference_to_before', {'none': 0.0}).values())
     lines = [
         '<!-- Written by benchmarks/run.py; run `make bench` to measure again. -->',
         '# Benchmarks',
@@ -532,13 +539,15 @@ def markdown(report):
         '- model: `CardanJoint.solve` on Python floats as the node calls it, timed with '
         '`timeit` (us per call); over 1e6 samples of every input (M samples/s). "before" is '
         'the whole-array evaluation the model used before it worked in blocks of '
-        f'{model._BLOCK} samples; the results are bit for bit equal except the quaternion '
-        f'(max difference {quaternion_difference:.1e}). The floor is what writing the 24 '
+        f'{model._BLOCK} samples; the results agree to rounding (largest difference of any '
+        f'field {difference:.1e} of its largest value). The floor is what writing the 24 '
         'output values of a sample into fresh memory costs alone.',
         "- hotpath: the node's subscription callback called in-process with serialized inputs "
         '(no DDS delivery, no subscribers), and its parts one by one.',
         '- dds: the node (`python -m ujoint_ros.node`) and the bare relay (`benchmarks/relay.py`,'
-        ' same EventsExecutor loop and QoS: reliable, depth 100) each in its own process, '
+        " same input thread beside a SingleThreadedExecutor, same QoS: reliable, depth 100) "
+        'each in its own process, and a second relay whose subscription is on the executor '
+        '(`--loop executor`, a plain rclpy node), '
         'driven by `benchmarks/driver.py` in a third. CPU: psutil `cpu_times()` of the subject '
         "over the 1 kHz run (split into windows; median). Latency: from each input's publish "
         "to the receipt of its `output_joint_states`, both on the driver's monotonic clock, "
@@ -571,10 +580,6 @@ def main(argv=None):
     parser.add_argument('--replay-messages', type=int, default=200_000, help='bag size')
     parser.add_argument('--replay-repeats', type=int, default=3, help='replay runs')
     parser.add_argument('--replay-args', default='', help='extra arguments for the replay')
-    parser.add_argument('--executor', choices=('single_threaded', 'events'),
-                        default='single_threaded',
-                        help='executor of the node and of the relay beside it (the node '
-                             'executor parameter); results of events go to results-events.*')
     parser.add_argument('--no-write', action='store_true',
                         help='print only; leave results.json and results.md alone')
     args = parser.parse_args(argv)
@@ -601,7 +606,7 @@ def main(argv=None):
     print(table(rows))
     progress(f'done in {report["duration_s"]:.0f} s')
     if not args.no_write:
-        stem = 'results' if args.executor == 'single_threaded' else f'results-{args.executor}'
+        stem = 'results'
         (HERE / f'{stem}.json').write_text(json.dumps(report, indent=1) + '\n')
         (HERE / f'{stem}.md').write_text(markdown(report))
         progress(f'wrote {HERE / (stem + ".json")} and {HERE / (stem + ".md")}')

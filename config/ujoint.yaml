@@ -19,9 +19,6 @@
     # QoS of the input and of every output (read-only).
     qos_reliability: reliable           # reliable | best_effort
     qos_depth: 100
-    # single_threaded: bounded memory and responsive under input floods;
-    # events: about half the CPU at 1 kHz, but floods queue up (read-only).
-    executor: single_threaded
     # Diagnostics and 3-D view.
     stale_timeout: 1.0                  # s
     lock_warning_angle: 1.3089969389957472   # rad (75 deg)

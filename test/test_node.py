@@ -15,6 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 import numpy as np
 import pytest
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from ujoint_ros.model import CardanJoint
@@ -356,3 +357,28 @@ def test_zero_stamps_take_the_simulated_clock_with_use_sim_time(start_node):
             probe.spin_for(0.2)
         assert probe.spin_until(lambda: len(states) == 5, 10.0), len(states)
     assert [m.header.stamp.sec for m in states] == [4242, 4243, 4244, 4245, 4246]
+
+
+def test_incompatible_qos_is_reported_and_the_input_still_served(start_node):
+    """A best-effort publisher cannot reach the reliable input: counted, warned, node goes on."""
+    domain = 31
+    node = start_node(domain)
+    best_effort = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.BEST_EFFORT)
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
+        probe.publisher(JointState, 'input_joint_states', best_effort)
+        values = diagnostics_values(
+            probe, diagnostics, '/ujoint',
+            lambda v: int(v['qos.incompatible_events']) >= 1, timeout=10.0)
+        assert values['_level'] == b'\x01', values
+        assert 'incompatible QoS' in values['_message'], values
+        node.wait_for_output('offers incompatible QoS', timeout=5.0)
+        # The QoS events are served on the input thread; the inputs still come through.
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        publish_all(probe, publisher, [
+            joint_state(10**9 + k * 10**6, ['input_shaft'], [0.01 * k], [10.0])
+            for k in range(20)])
+        assert probe.spin_until(lambda: len(states) == 20, 10.0), len(states)

@@ -14,7 +14,10 @@ model), CDR out. Topics (all relative, so namespaces and remaps work):
   ``/diagnostics`` at 1 Hz.
 
 The hot path takes raw bytes and publishes bytes that :mod:`ujoint_ros.cdr` encodes: building
-rclpy message objects would cost several times the whole per-message budget at 1 kHz.
+rclpy message objects would cost several times the whole per-message budget at 1 kHz. Inputs are
+taken on a thread of their own (:mod:`ujoint_ros.input_thread`), not by the executor, whose
+per-message cost at 1 kHz is larger than the node's own work; the executor on the main thread
+serves parameters, diagnostics and QoS events.
 """
 
 import math
@@ -29,11 +32,12 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr
+from ujoint_ros.input_thread import InputThread
 from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
                                    JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
@@ -105,9 +109,9 @@ class UJointNode(Node):
         # DDS reports a lost sample deadlocks the node (lock-order inversion fixed upstream in
         # ros2/rmw_fastrtps#890), which a flood of inputs triggers within seconds.
         events = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
-        self._subscription = self.create_subscription(
-            JointState, 'input_joint_states', self._on_input, qos, raw=True,
-            event_callbacks=events)
+        self.input = InputThread(self, JointState, 'input_joint_states', self._on_input, qos,
+                                 raw=True, event_callbacks=events)
+        self._subscription = self.input.subscription
         self._pub_state = self.create_publisher(JointState, 'output_joint_states', qos)
         self._pub_orientation = self.create_publisher(
             QuaternionStamped, 'cross_orientation', qos)
@@ -213,6 +217,10 @@ class UJointNode(Node):
                 self._values[parameter.name] = parameter.value
                 names.add(parameter.name)
         joint, settings = check_parameters(self._values)
+        with self.input.lock:   # the input thread sees the old joint or the new, never a mix
+            self._apply_checked(names, joint)
+
+    def _apply_checked(self, names, joint):
         if names & set(JOINT_PARAMETERS):
             self.pipeline.set_joint(joint)
             self.get_logger().info(
@@ -277,29 +285,31 @@ class UJointNode(Node):
 
     def publish_diagnostics(self):
         """Publish one DiagnosticArray on /diagnostics."""
-        array = DiagnosticArray(status=[self.diagnostics_status()])
+        with self.input.lock:   # counts of one instant, not of a message half counted
+            status = self.diagnostics_status()
+        array = DiagnosticArray(status=[status])
         array.header.stamp = self.get_clock().now().to_msg()
         self._pub_diagnostics.publish(array)
 
 
-def spin(node, kind='single_threaded'):
+def spin(node):
     """
-    Spin ``node`` until shutdown on the executor ``kind`` names (the ``executor`` parameter).
+    Serve ``node`` until shutdown: its input thread takes the inputs, an executor the rest.
 
-    ``single_threaded`` waits on a wait set: bounded memory, and timers and services are served
-    between inputs even under a flood. ``events`` (rclpy.experimental.EventsExecutor) costs
-    about half the CPU per input, but it queues one event per sample that arrives, so under a
-    flood its queue (memory) grows and timers and services wait behind it.
+    A ``SingleThreadedExecutor`` waits for parameter requests, the diagnostics timer and QoS
+    events (spun with ``spin_once`` in a ``rclpy.ok()`` loop, which every executor of the PyPI
+    wheel honours). If the input thread dies of an exception, it is raised here.
     """
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-    else:
-        executor = rclpy.executors.SingleThreadedExecutor()
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
-    # EventsExecutor.spin() never dispatches in the PyPI wheel: spin_once in an ok() loop does.
-    while rclpy.ok():
-        executor.spin_once(timeout_sec=0.1)
+    node.input.start()
+    try:
+        while rclpy.ok() and node.input.is_alive():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        node.input.stop()
+    if node.input.error is not None:
+        raise node.input.error
 
 
 def main(args=None):
@@ -313,7 +323,7 @@ def main(args=None):
     code = 0
     try:
         node = UJointNode()
-        spin(node, node.get_parameter('executor').value)
+        spin(node)
     except StartupError as error:
         rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')
         code = 1

@@ -73,14 +73,6 @@ SPECS = (
         'History depth (messages) of the input subscription and of every output publisher. '
         'Depth 10 loses messages in bursts at 1 kHz.', read_only=True, bounds=(1, 100000)),
     ParameterSpec(
-        'executor', 'single_threaded',
-        'How the node waits for work. single_threaded: a wait set, memory bounded and '
-        'parameters and diagnostics answered even under an input flood far above the '
-        "sustainable rate. events: rclpy's EventsExecutor, about half the CPU at 1 kHz, but "
-        'it queues one event per arriving sample, so a flood grows its memory and delays '
-        'parameters and diagnostics until it is over.',
-        read_only=True, choices=('single_threaded', 'events')),
-    ParameterSpec(
         'stale_timeout', 1.0,
         'Age of the last input (s) after which /diagnostics warns that the input is stale.',
         bounds=(0.001, 3600.0)),

@@ -1,0 +1,74 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+The node's input thread (ujoint_ros.input_thread) in-process over real DDS.
+
+It must take every message itself (the executor beside it never runs the callback), keep
+messages in order, hand a callback's exception to its owner instead of dying silently, and
+stop promptly when asked even with no message arriving.
+"""
+
+import threading
+
+from dds import Probe, RELIABLE_DEEP
+from sensor_msgs.msg import JointState
+from ujoint_ros.input_thread import InputThread
+
+DOMAIN = 32
+
+
+def numbered(k):
+    """Return a JointState whose position is ``k``."""
+    return JointState(name=['j'], position=[float(k)])
+
+
+def test_every_message_is_taken_on_the_input_thread_in_order():
+    with Probe(DOMAIN) as probe:
+        seen = []
+
+        def on_message(message):
+            seen.append((threading.current_thread().name, message.position[0]))
+
+        taker = InputThread(probe.node, JointState, 'in', on_message, RELIABLE_DEEP)
+        publisher = probe.publisher(JointState, 'in')
+        taker.start()
+        try:
+            probe.wait_for_subscribers(publisher)
+            for k in range(300):
+                publisher.publish(numbered(k))
+                if k % 50 == 0:
+                    probe.spin_for(0.01)   # the executor spins meanwhile: it must not take any
+            assert probe.spin_until(lambda: len(seen) == 300, 10.0), len(seen)
+        finally:
+            taker.stop()
+        assert not taker.is_alive()
+        assert {name for name, _ in seen} == {'input /in'}, 'taken only by the input thread'
+        assert [k for _, k in seen] == [float(k) for k in range(300)]
+        assert taker.error is None
+
+
+def test_a_callback_exception_stops_the_thread_and_is_kept():
+    with Probe(DOMAIN) as probe:
+        def on_message(message):
+            raise ZeroDivisionError(f'bad {message.position[0]}')
+
+        taker = InputThread(probe.node, JointState, 'in', on_message, RELIABLE_DEEP)
+        publisher = probe.publisher(JointState, 'in')
+        taker.start()
+        probe.wait_for_subscribers(publisher)
+        publisher.publish(numbered(7))
+        assert probe.spin_until(lambda: not taker.is_alive(), 10.0), 'the thread went on'
+        taker.stop()
+        assert isinstance(taker.error, ZeroDivisionError)
+        assert str(taker.error) == 'bad 7.0'
+
+
+def test_stop_returns_without_any_message():
+    with Probe(DOMAIN) as probe:
+        taker = InputThread(probe.node, JointState, 'in', lambda message: None, RELIABLE_DEEP)
+        taker.start()
+        assert taker.is_alive()
+        stopper = threading.Thread(target=taker.stop)
+        stopper.start()
+        stopper.join(5.0)
+        assert not stopper.is_alive() and not taker.is_alive(), 'stop() hung'
+        assert taker.error is None

@@ -1,0 +1,126 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+One subscription taken on a thread of its own, outside the rclpy executor.
+
+Why: at 1 kHz the rclpy ``SingleThreadedExecutor`` rebuilds its whole wait set (every
+subscription, timer, parameter service and guard condition of the node) and wraps each callback
+in a task before it runs it; that alone cost more than half a core here for a relay that computes
+nothing. This thread keeps one wait set that holds only the input subscription and a stop guard
+condition, and after each wake-up takes every message that is waiting before it waits again, so
+a burst costs one wake-up. The executor still serves everything else of the node (parameter
+services, timers, the subscription's QoS events) on the main thread.
+
+The callback runs on this thread with :attr:`InputThread.lock` held; code on the executor
+thread that touches the state the callback uses (parameter changes, diagnostics) takes the same
+lock, so every message sees one consistent state.
+"""
+
+from contextlib import ExitStack
+import threading
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+#: Longest wait (ns) before the thread looks at its stop flag again even without a wake-up.
+_WAIT_NS = 200_000_000
+
+
+class _NotForTheExecutor(CallbackGroup):
+    """
+    A callback group whose entities no executor waits for: the input thread serves them.
+
+    That is the subscription and its QoS event handlers (rclpy puts those in the subscription's
+    group). The event handlers must stay out of the executor too: in rmw_fastrtps a wait on a
+    subscription's event also wakes on each of its messages, so an executor waiting on them
+    woke at the input rate and cost more than the relay it was meant to spare.
+    """
+
+    def can_execute(self, entity):
+        return False
+
+    def beginning_execution(self, entity):
+        return False
+
+    def ending_execution(self, entity):
+        pass
+
+
+class InputThread:
+    """
+    Subscribe ``node`` to ``topic`` and call ``callback(message)`` on a thread of its own.
+
+    ``raw=True`` hands the callback the serialized CDR bytes. ``event_callbacks`` (QoS events)
+    still run on the executor. :meth:`start` starts the thread; :meth:`stop` stops and joins it
+    (call it before destroying the node). If the callback raises, the thread stops and keeps the
+    exception in :attr:`error`: the caller re-raises it, so a bug is never silent.
+    """
+
+    def __init__(self, node, msg_type, topic, callback, qos, *, raw=False, event_callbacks=None):
+        self.subscription = node.create_subscription(
+            msg_type, topic, callback, qos, raw=raw, event_callbacks=event_callbacks,
+            callback_group=_NotForTheExecutor())
+        self._callback = callback
+        self._raw = raw
+        self._stop_condition = GuardCondition(None, None, context=node.context)
+        self._context = node.context
+        self._stopping = False
+        self.lock = threading.Lock()
+        self.error = None
+        self._thread = threading.Thread(
+            target=self._run, name=f'input {self.subscription.topic_name}', daemon=True)
+
+    def start(self):
+        """Start taking messages."""
+        self._thread.start()
+
+    def is_alive(self):
+        """Return whether the thread still runs (False after :meth:`stop` or an error)."""
+        return self._thread.is_alive()
+
+    def stop(self):
+        """Stop the thread and wait for it; messages still queued stay untaken."""
+        self._stopping = True
+        if self._thread.is_alive():
+            self._stop_condition.trigger()
+            self._thread.join()
+        self._stop_condition.destroy()
+
+    def _run(self):
+        subscription = self.subscription
+        handle, stop_handle = subscription.handle, self._stop_condition.handle
+        take, msg_type, raw = handle.take_message, subscription.msg_type, self._raw
+        events = list(subscription.event_handlers)
+        callback, lock = self._callback, self.lock
+        try:
+            with handle, stop_handle, self._context.handle, ExitStack() as in_use:
+                for event in events:
+                    in_use.enter_context(event)
+                wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, len(events), self._context.handle)
+                while not self._stopping and self._context.ok():
+                    # rcl_wait clears the entries that are not ready, so they go back each time.
+                    wait_set.clear_entities()
+                    wait_set.add_subscription(handle)
+                    wait_set.add_guard_condition(stop_handle)
+                    for event in events:
+                        event.add_to_wait_set(wait_set)
+                    wait_set.wait(_WAIT_NS)
+                    for event in events:
+                        if event.is_ready(wait_set):
+                            self._handle_event(event)
+                    while not self._stopping:
+                        taken = take(msg_type, raw)
+                        if taken is None:
+                            break
+                        with lock:
+                            callback(taken[0])
+        except BaseException as error:   # kept for the main thread, which re-raises it
+            if self._context.ok() and not self._stopping:
+                self.error = error   # else a wait that shutdown (Ctrl-C) interrupted
+
+    def _handle_event(self, event):
+        """Take a QoS event and call its callback, as an executor would."""
+        info = event.take_data()
+        if info and event.callback is not None:
+            with self.lock:
+                event.callback(info)
