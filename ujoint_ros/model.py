@@ -372,10 +372,11 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1):
 
     A million samples at once make each of the ~150 intermediate arrays 8 MB, so every numpy
     operation streams through main memory; blocks of :data:`_BLOCK` samples keep them in cache.
-    Every operation is :func:`_solve`'s, in its order, so the results are bit for bit those of
-    :func:`_solve` (and of the float path), except for the quaternion: its four half-angle sines
-    and cosines (four scalar libm calls, ~20 ns each per sample) come from one SIMD ``tan``
-    instead, within 2e-15 of :func:`_solve`'s.
+    The formulas are :func:`_solve`'s, with one change of means: ``sin theta``, ``cos theta``
+    and the quaternion's half-angle sines and cosines come from the vectorized ``tan`` of
+    ``theta/2`` and ``theta/4`` and their rational identities (numpy's float64 ``sin`` and
+    ``cos`` are scalar libm loops, ~18 ns a sample each), so the results agree with
+    :func:`_solve` and the float path to rounding (a few 1e-16 relative), not bit for bit.
     """
     shape = phi1.shape
     count = phi1.size
@@ -410,9 +411,21 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1):
         wb = w1[start:stop] if w1_block else w1
         eb = e1[start:stop] if e1_block else e1
 
+        # sin theta and cos theta from t = tan(theta/2): 2 t / (1 + t^2) and
+        # (1 - t)(1 + t) / (1 + t^2), within 1.5 ulp. numpy's float64 tan is vectorized and its
+        # sin and cos are not: this costs 3 ns a sample instead of 35.
         add(pb, beta, out=th)
-        np.sin(th, out=s)
-        np.cos(th, out=c)
+        mul(th, 0.5, out=c)
+        np.tan(c, out=c)
+        mul(c, c, out=y)
+        add(y, 1.0, out=y)
+        div(2.0, y, out=y)
+        mul(c, y, out=s)
+        sub(1.0, c, out=x)
+        add(c, 1.0, out=c)
+        mul(x, c, out=c)
+        mul(c, y, out=c)
+        mul(c, 0.5, out=c)
         # Theorem 1 on the continuous branch, as in _solve; x = sqrt(D).
         mul(c, ta, out=u)
         mul(u, u, out=dd)
