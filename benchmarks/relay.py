@@ -4,12 +4,12 @@ A bare rclpy relay: the baseline that the live node's CPU, latency and top rate 
 
 It subscribes to ``input_joint_states`` (raw CDR bytes) and publishes the same bytes on
 ``output_joint_states``: one message out per message in, nothing computed. Everything else is
-the node's: the same QoS (reliable, keep last, depth 100) and, by default, the same input loop
-(:class:`ujoint_ros.input_thread.InputThread`, the input taken on a thread of its own beside a
-``SingleThreadedExecutor``). What the node costs beyond this relay is what its own work
-(decode, pipeline, model, five encodes and publishes) costs. ``--loop executor`` hands the
-subscription to the ``SingleThreadedExecutor`` instead, as a plain rclpy node does: the cost
-the node's input thread avoids.
+the node's: the same QoS (reliable, keep last, depth 1000 as the node's default ``qos_depth``)
+and, by default, the same input loop (:class:`ujoint_ros.input_thread.InputThread`, the input
+taken on a thread of its own beside a ``SingleThreadedExecutor``). What the node costs beyond
+this relay is what its own work (decode, pipeline, model, five encodes and publishes) costs.
+``--loop executor`` hands the subscription to the ``SingleThreadedExecutor`` instead, as a
+plain rclpy node does: the cost the node's input thread avoids.
 
 Run as ``python benchmarks/relay.py [--depth N] [--best-effort] [--loop own|executor]``; prints
 ``ready:`` once its topics exist and stops on SIGINT.
@@ -50,7 +50,7 @@ class Relay(Node):
 def main(argv=None):
     """Run the relay until SIGINT."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
-    parser.add_argument('--depth', type=int, default=100, help='QoS history depth (messages)')
+    parser.add_argument('--depth', type=int, default=1000, help='QoS history depth (messages)')
     parser.add_argument('--best-effort', action='store_true', help='best-effort QoS')
     parser.add_argument('--loop', choices=('own', 'executor'), default='own',
                         help="own: the node's input thread (default); executor: the "

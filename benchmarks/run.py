@@ -54,9 +54,11 @@ from ujoint_ros import model  # noqa: E402
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
 DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'hotpath': 76}
+#: QoS history depth of the node (its default qos_depth), the relays and the driver's publisher.
+QOS_DEPTH = 1000
 #: Parameters the node runs with: a 30 degree joint with the default cross (velocity and
 #: effort in every input make it compute and publish all five outputs).
-NODE_PARAMETERS = ('shaft_angle:=0.5235987755982988', 'qos_depth:=100')
+NODE_PARAMETERS = ('shaft_angle:=0.5235987755982988', f'qos_depth:={QOS_DEPTH}')
 TARGETS = {
     'one_sample_us': 5.0,
     'vector_samples_per_s': 10e6,
@@ -279,7 +281,8 @@ def drive(name, args, workdir, rates):
             command += ['-p', parameter]
     else:
         loop = 'executor' if name == 'relay_executor' else 'own'
-        command = [sys.executable, str(HERE / 'relay.py'), '--loop', loop] + (
+        command = [sys.executable, str(HERE / 'relay.py'), '--loop', loop,
+                   '--depth', str(QOS_DEPTH)] + (
             ['--best-effort'] if best_effort else [])
     progress(f'dds: starting the {name} (ROS_DOMAIN_ID={domain})')
     subject = Subject(name, command, env, workdir / f'{name}.log')
@@ -287,7 +290,7 @@ def drive(name, args, workdir, rates):
     try:
         driver = [sys.executable, str(HERE / 'driver.py'), '--subject', name,
                   '--domain', str(domain), '--pid', str(subject.process.pid),
-                  '--cpu-duration', str(args.cpu_duration),
+                  '--depth', str(QOS_DEPTH), '--cpu-duration', str(args.cpu_duration),
                   '--step-duration', str(args.step_duration), '--json', str(result_path),
                   '--rates', *[str(r) for r in rates]] + (
                       ['--best-effort'] if best_effort else [])
@@ -545,7 +548,8 @@ def markdown(report):
         "- hotpath: the node's subscription callback called in-process with serialized inputs "
         '(no DDS delivery, no subscribers), and its parts one by one.',
         '- dds: the node (`python -m ujoint_ros.node`) and the bare relay (`benchmarks/relay.py`,'
-        " same input thread beside a SingleThreadedExecutor, same QoS: reliable, depth 100) "
+        ' same input thread beside a SingleThreadedExecutor, same QoS: reliable, depth '
+        f'{QOS_DEPTH}) '
         'each in its own process, and a second relay whose subscription is on the executor '
         '(`--loop executor`, a plain rclpy node), '
         'driven by `benchmarks/driver.py` in a third. CPU: psutil `cpu_times()` of the subject '

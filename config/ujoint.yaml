@@ -18,7 +18,7 @@
     assume_constant_speed: false        # true: epsilon1 = 0, the paper's case
     # QoS of the input and of every output (read-only).
     qos_reliability: reliable           # reliable | best_effort
-    qos_depth: 100
+    qos_depth: 1000
     # Diagnostics and 3-D view.
     stale_timeout: 1.0                  # s
     lock_warning_angle: 1.3089969389957472   # rad (75 deg)

@@ -267,9 +267,9 @@ def executable_topics(executable, scripts=None):
     Return ``[(kind, message type, name in code)]`` of what ``executable``'s module creates.
 
     ``kind`` is ``'publisher'`` or ``'subscription'``. Read with ``ast`` from the module of the
-    console_script's entry point: every ``create_publisher(Type, name, ...)`` and
-    ``create_subscription(Type, name, ...)`` whose name is a string or a module-level string
-    constant.
+    console_script's entry point: every ``create_publisher(Type, name, ...)``,
+    ``create_subscription(Type, name, ...)`` and ``InputThread(node, Type, name, ...)`` whose
+    name is a string or a module-level string constant.
     """
     scripts = console_scripts() if scripts is None else scripts
     module = scripts[executable].partition(':')[0]
@@ -284,11 +284,20 @@ def executable_topics(executable, scripts=None):
             constants[statement.targets[0].id] = statement.value.value
     topics = []
     for node in ast.walk(tree):
-        if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+        if not isinstance(node, ast.Call):
+            continue
+        if (isinstance(node.func, ast.Attribute)
                 and node.func.attr in ('create_publisher', 'create_subscription')
                 and len(node.args) >= 2):
+            kind = 'publisher' if node.func.attr == 'create_publisher' else 'subscription'
+            type_node, name_node = node.args[0], node.args[1]
+        elif (isinstance(node.func, ast.Name) and node.func.id == 'InputThread'
+              and len(node.args) >= 3):
+            # InputThread(node, Type, name, ...) subscribes on a thread of its own.
+            kind = 'subscription'
+            type_node, name_node = node.args[1], node.args[2]
+        else:
             continue
-        type_node, name_node = node.args[0], node.args[1]
         if isinstance(name_node, ast.Constant) and isinstance(name_node.value, str):
             name = name_node.value
         elif isinstance(name_node, ast.Name) and name_node.id in constants:
@@ -296,7 +305,6 @@ def executable_topics(executable, scripts=None):
         else:
             continue
         type_name = ast.unparse(type_node).rpartition('.')[2]
-        kind = 'publisher' if node.func.attr == 'create_publisher' else 'subscription'
         topics.append((kind, type_name, name))
     return topics
 

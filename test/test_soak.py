@@ -17,8 +17,8 @@ def test_soak_of_30_seconds_at_1_khz_drops_nothing_and_keeps_its_memory(
     config = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'ujoint.yaml'
     command = [sys.executable, str(SOAK), '--duration', '30', '--interval', '2',
                '--domain', '85', '--node-executable', str(executable),
-               # Depth 100 loses inputs when the machine stalls the node for over 100 ms (a
-               # 10-minute soak here lost 85 at depth 100 and none at 1000): soak at 1000.
+               # The node's default depth (a 10-minute soak here lost 85 inputs at depth 100,
+               # none at 1000, which is why 1000 is the default).
                '--depth', '1000',
                '--params-file', str(config), '--log', str(tmp_path / 'node.log')]
     completed = subprocess.run(command, env=ros_env(85, colcon_install_env), timeout=120,

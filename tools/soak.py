@@ -10,10 +10,10 @@ The node runs as its own process (``python -m ujoint_ros.node`` with ``config/uj
 or ``--node-executable``, e.g. a colcon install's ``lib/ujoint_ros/ujoint_node``) on
 ``--domain`` with discovery on localhost only. This process publishes a one-joint JointState
 (position, velocity, effort) at ``--rate`` Hz as pre-serialized bytes (rclpy's serializer once,
-then the stamp and values patched in place), reliable QoS of depth 100, and counts the answers
-on ``output_joint_states``. Every ``--interval`` s it samples the node's resident memory (RSS)
-and CPU use (percent of one core, psutil). The first ``--warmup`` s are not judged: imports,
-DDS discovery and the allocator's first arenas settle there.
+then the stamp and values patched in place), reliable QoS of depth ``--depth``, and counts the
+answers on ``output_joint_states``. Every ``--interval`` s it samples the node's resident
+memory (RSS) and CPU use (percent of one core, psutil). The first ``--warmup`` s are not judged:
+imports, DDS discovery and the allocator's first arenas settle there.
 
 At the end it prints the messages sent, the outputs received, the drops (sent minus answered),
 the node's own counts, the RSS at the end of the warm-up, at the end and its maximum, the RSS
@@ -297,8 +297,9 @@ def main(argv=None):
     parser.add_argument('--interval', type=float, default=5.0, help='s between samples (5)')
     parser.add_argument('--warmup', type=float, default=5.0, help='s not judged (5)')
     parser.add_argument('--rate', type=float, default=1000.0, help='input rate, Hz (1000)')
-    parser.add_argument('--depth', type=int, default=100,
-                        help='QoS depth of the input publisher and the node (qos_depth, 100)')
+    parser.add_argument('--depth', type=int, default=1000,
+                        help="QoS depth of the input publisher and the node (the node's default "
+                             'qos_depth, 1000)')
     parser.add_argument('--domain', type=int, default=86, help='ROS_DOMAIN_ID (86)')
     parser.add_argument('--node-executable', default=None,
                         help='the node to run (default: python -m ujoint_ros.node)')

@@ -69,9 +69,10 @@ SPECS = (
         'Reliability of the input subscription and of every output publisher.',
         read_only=True, choices=('reliable', 'best_effort')),
     ParameterSpec(
-        'qos_depth', 100,
+        'qos_depth', 1000,
         'History depth (messages) of the input subscription and of every output publisher. '
-        'Depth 10 loses messages in bursts at 1 kHz.', read_only=True, bounds=(1, 100000)),
+        'At 1 kHz depth 10 loses messages in bursts, and depth 100 whenever a busy machine '
+        'stalls the node for 0.1 s.', read_only=True, bounds=(1, 100000)),
     ParameterSpec(
         'stale_timeout', 1.0,
         'Age of the last input (s) after which /diagnostics warns that the input is stale.',
