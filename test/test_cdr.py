@@ -441,6 +441,34 @@ def test_decoder_does_not_reuse_names_across_different_messages():
         cdr.decode_joint_state(first[:40])
 
 
+# Sequences whose lengths differ but whose buffers have the same size and the same names, so
+# that only the counts tell the decoder's reused layout from a new one.
+SAME_SIZE_LAYOUTS = [((1.0, 2.0), (), ()), ((1.0,), (2.0,), ()), ((), (1.0,), (2.0,)),
+                     ((), (), (1.0, 2.0)), ((3.0,), (), (4.0,))]
+
+
+@SETTINGS
+@given(st.lists(st.tuples(st.sampled_from(range(len(SAME_SIZE_LAYOUTS))), floats, secs),
+                min_size=1, max_size=12),
+       st.sampled_from([[], ['j'], ['joint_a', 'b']]))
+def test_decoder_reading_a_stream_of_alike_messages_agrees_with_rclpy(stream, names):
+    """Each message of a stream is decoded as rclpy decodes it, whatever came before it."""
+    for layout, value, sec in stream:
+        position, velocity, effort = (tuple(value * v for v in seq)
+                                      for seq in SAME_SIZE_LAYOUTS[layout])
+        message = rclpy_joint_state(sec, 7, 'frame', names, position, velocity, effort)
+        data = serialize_message(message)
+        assert_joint_state_equal(cdr.decode_joint_state(data), message)
+        assert_joint_state_equal(cdr.decode_joint_state(data), message)
+
+
+def test_same_size_layouts_really_share_their_size():
+    """The layouts above make buffers of one size (or the stream test proves little)."""
+    sizes = {len(serialize_message(rclpy_joint_state(0, 0, 'frame', ['j'], *layout)))
+             for layout in SAME_SIZE_LAYOUTS}
+    assert len(sizes) == 1, sizes
+
+
 @SETTINGS
 @given(st.binary(max_size=200), st.sampled_from(sorted(DECODERS)), st.booleans())
 def test_decoder_random_bytes_decode_or_raise_cdr_error(data, kind, with_header):
