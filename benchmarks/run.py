@@ -185,6 +185,15 @@ def bench_model(args):
             start = time.perf_counter()
             call()
             raw['vector'].setdefault(name, []).append(count / (time.perf_counter() - start))
+    # The same work on one block of samples solved again and again: inputs and outputs stay in
+    # cache and the allocator hands back the same memory, so this is the arithmetic alone.
+    block = slice(0, model._BLOCK)
+    in_cache = (phi1[block], omega1[block], epsilon1[block], torque1[block])
+    repeat_count = 50
+    for _ in range(args.repeats):
+        seconds = timeit.timeit(lambda: solve(*in_cache, check=False), number=repeat_count)
+        raw['vector'].setdefault('torque, one block in cache', []).append(
+            model._BLOCK * repeat_count / seconds)
     vector = {name: statistics.median(v) for name, v in raw['vector'].items()}
     raw['relative_difference_to_before'] = difference
 
@@ -199,6 +208,9 @@ def bench_model(args):
         rows.append(row('model', f'solve, {count:.0e} samples, {name}', vector[name] / 1e6,
                         'M samples/s', 'numpy.sin', sin / 1e6,
                         TARGETS['vector_samples_per_s'] / 1e6, lower=False))
+    rows.append(row('model', f'solve, {model._BLOCK} samples in cache again and again, torque '
+                    '(the arithmetic alone)', vector['torque, one block in cache'] / 1e6,
+                    'M samples/s', 'numpy.sin', sin / 1e6, None, lower=False))
     rows.append(row('model', 'floor: write 24 fresh float64 per sample (the outputs)',
                     vector['floor: write 24 fresh doubles'] / 1e6, 'M samples/s', 'numpy.sin',
                     sin / 1e6, None, lower=False))
