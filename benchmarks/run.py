@@ -51,6 +51,7 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 
 from ujoint_ros import model  # noqa: E402
+from ujoint_ros.child_env import child_environment  # noqa: E402
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
 DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'hotpath': 76}
@@ -103,13 +104,7 @@ def machine():
 
 def environment():
     """Return the environment for a child process: this repository importable, unbuffered."""
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join(
-        [str(REPO)] + ([env['PYTHONPATH']] if env.get('PYTHONPATH') else []))
-    env['PYTHONUNBUFFERED'] = '1'
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_STATIC_PEERS', None)
-    return env
+    return child_environment(source_tree=REPO)
 
 
 def median_rate(function, count, repeats):

@@ -17,9 +17,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ujoint_ros.child_env import child_environment, keep_discovery_local
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.pop('ROS_STATIC_PEERS', None)
+keep_discovery_local(os.environ)
 
 RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                            reliability=ReliabilityPolicy.RELIABLE)
@@ -27,12 +27,7 @@ RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
 
 def ros_env(domain_id, base=None):
     """Return an environment for a ROS subprocess on ``domain_id``, discovery on localhost."""
-    env = dict(os.environ if base is None else base)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['PYTHONUNBUFFERED'] = '1'
-    env.pop('ROS_STATIC_PEERS', None)
-    return env
+    return child_environment(domain_id, base)
 
 
 class NodeProcess:

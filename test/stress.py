@@ -26,9 +26,9 @@ import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+from ujoint_ros.child_env import keep_discovery_local
 
-os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-os.environ.pop('ROS_STATIC_PEERS', None)
+keep_discovery_local(os.environ)
 
 # Marker values, unlikely to occur in a message by chance, that locate the patched fields.
 _POSITION_MARK = 1.2345678901234567e-123

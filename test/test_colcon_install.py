@@ -22,6 +22,7 @@ from conftest import console_scripts, PACKAGE_NAME, REPO_ROOT, setup_py_argument
 import pytest
 import rclpy
 from rclpy.signals import SignalHandlerOptions
+from ujoint_ros.child_env import child_environment
 import yaml
 
 CONSOLE_SCRIPTS = console_scripts()
@@ -136,8 +137,7 @@ def _other_node_names(probe):
 def test_node_starts_and_exits_cleanly_on_sigint(
         colcon_install, colcon_install_env, tmp_path, monkeypatch, executable):
     domain_id = NODE_DOMAINS[executable]
-    env = dict(colcon_install_env, ROS_DOMAIN_ID=str(domain_id),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    env = child_environment(domain_id, colcon_install_env)
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     stdout_path, stderr_path = tmp_path / 'stdout.txt', tmp_path / 'stderr.txt'

@@ -44,6 +44,9 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO_ROOT))
+
+from ujoint_ros.child_env import child_environment, keep_discovery_local  # noqa: E402
 _POSITION_MARK = 1.2345678901234567e-123
 _SEC_MARK = 0x5A5A1234
 _pack_stamp = struct.Struct('<iI').pack_into
@@ -83,19 +86,6 @@ def node_command(args):
     if args.node_executable:
         return [args.node_executable] + params
     return [sys.executable, '-m', 'ujoint_ros.node'] + params
-
-
-def node_environment(domain):
-    """Return the node's environment: its domain, discovery on localhost, this source tree."""
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_STATIC_PEERS', None)
-    env['PYTHONUNBUFFERED'] = '1'
-    if 'ujoint_ros' not in env.get('PYTHONPATH', ''):
-        env['PYTHONPATH'] = os.pathsep.join(
-            [str(REPO_ROOT)] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-    return env
 
 
 def wait_for_text(log_path, process, text, timeout):
@@ -313,14 +303,14 @@ def main(argv=None):
     if args.duration <= args.warmup:
         parser.error('--duration must exceed --warmup')
 
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_STATIC_PEERS', None)
+    keep_discovery_local(os.environ)
     log_path = args.log or Path(tempfile.mkdtemp(prefix='ujoint_soak_')) / 'node.log'
     command = node_command(args)
     print('node: ' + ' '.join(command), flush=True)
     with open(log_path, 'wb') as log:
-        process = subprocess.Popen(command, env=node_environment(args.domain), stdout=log,
-                                   stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        env = child_environment(args.domain, source_tree=REPO_ROOT)
+        process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                   stdin=subprocess.DEVNULL)
     soak = None
     try:
         wait_for_text(log_path, process, 'ready:', 30.0)

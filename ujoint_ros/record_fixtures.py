@@ -53,6 +53,7 @@ from typing import Callable, NamedTuple, Tuple
 import numpy as np
 
 from ujoint_ros.bag import BagWriter
+from ujoint_ros.child_env import child_environment, keep_discovery_local
 from ujoint_ros.parameters import defaults
 
 #: Output topics of the node, relative to its namespace, with their message types.
@@ -418,18 +419,6 @@ class _NodeProcess:
         return self.process.returncode
 
 
-def _node_environment(domain_id):
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.pop('ROS_STATIC_PEERS', None)
-    env['PYTHONUNBUFFERED'] = '1'
-    # The node runs from this source tree, whatever else is installed.
-    env['PYTHONPATH'] = os.pathsep.join(
-        [str(_REPO_ROOT)] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
-    return env
-
-
 # -- recording -------------------------------------------------------------------------------
 
 def _message(msgtype, sample):
@@ -565,7 +554,9 @@ def play_and_record(scenario, params_file, domain_id, period=DEFAULT_PERIOD):
     input_topics, outputs, want = _topics(scenario, samples)
     command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args',
                '--params-file', str(params_file), *scenario.node_arguments()]
-    node_process = _NodeProcess(command, _node_environment(domain_id), _REPO_ROOT)
+    node_process = _NodeProcess(
+        # The node runs from this source tree, whatever else is installed.
+        command, child_environment(domain_id, source_tree=_REPO_ROOT), _REPO_ROOT)
     recorder = None
     try:
         node_process.wait_ready(30.0)
@@ -645,8 +636,7 @@ def main(argv=None):
         print(f'--domain-id must be in [0, 232], got {args.domain_id}', file=sys.stderr)
         return 2
     # Before rclpy starts anything: loopback discovery only.
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_STATIC_PEERS', None)
+    keep_discovery_local(os.environ)
     directory = args.output_dir
     directory.mkdir(parents=True, exist_ok=True)
     entries = _read_manifest_entries(directory)
