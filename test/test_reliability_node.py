@@ -91,7 +91,9 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
              '--t0-ns', str(T0_NS), '--step-ns', str(STEP_NS)],
             env, ready='flooding', log_path=tmp_path / 'flood.log')
         with flooder:
-            diagnostics_before = len(diagnostics)
+            # The node stamps /diagnostics with its clock, the system's: reports stamped within
+            # the flood were published during it, however late the busy probe takes them.
+            flood_start = time.time()
             rss_before = psutil.Process(node.process.pid).memory_info().rss
             answers, round_trips = [], []
             while flooder.process.poll() is None and 'sent ' not in flooder.output():
@@ -111,9 +113,13 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
                 assert all(r.successful for r in results), results
                 probe.spin_for(0.2)
             assert flooder.process.wait(30) == 0, flooder.output()
-            diagnostics_during = len(diagnostics) - diagnostics_before
+            flood_end = time.time()
             sent = int(flooder.output().split('sent ')[1].split()[0])
         counts = drained_counts(probe, diagnostics)
+        diagnostics_during = sum(
+            1 for array in diagnostics
+            if flood_start <= array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec
+            <= flood_end and any(status.name == '/ujoint' for status in array.status))
         rss_growth = psutil.Process(node.process.pid).memory_info().rss - rss_before
 
         # Recovery: a paced stream, stamped after the flood, answered one for one.
@@ -170,7 +176,9 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
           f'{rss_growth / 2 ** 20:+.1f} MiB over the flood')
     if isinstance(lost, int):
         assert lost <= sent - received, 'more reported lost than missing'
-    assert diagnostics_during >= 2, f'{diagnostics_during} /diagnostics during the flood'
+    assert diagnostics_during >= 2, (
+        f'{diagnostics_during} /diagnostics stamped during the {flood_end - flood_start:.1f} s '
+        'flood')
     assert answers, 'no parameter round trip during the flood'
 
 
