@@ -62,7 +62,7 @@ def test_a_callback_exception_stops_the_thread_and_is_kept():
         assert str(taker.error) == 'bad 7.0'
 
 
-def test_stop_returns_without_any_message():
+def test_stop_returns_without_any_message_and_can_be_repeated():
     with Probe(DOMAIN) as probe:
         taker = InputThread(probe.node, JointState, 'in', lambda message: None, RELIABLE_DEEP)
         taker.start()
@@ -72,3 +72,4 @@ def test_stop_returns_without_any_message():
         stopper.join(5.0)
         assert not stopper.is_alive() and not taker.is_alive(), 'stop() hung'
         assert taker.error is None
+        taker.stop()   # again: nothing happens (the node's spin and its owner may both stop it)

@@ -79,12 +79,15 @@ class InputThread:
         return self._thread.is_alive()
 
     def stop(self):
-        """Stop the thread and wait for it; messages still queued stay untaken."""
+        """Stop the thread and wait for it; messages still queued stay untaken. Idempotent."""
+        if self._stop_condition is None:
+            return
         self._stopping = True
         if self._thread.is_alive():
             self._stop_condition.trigger()
             self._thread.join()
         self._stop_condition.destroy()
+        self._stop_condition = None
 
     def _run(self):
         subscription = self.subscription
