@@ -63,6 +63,9 @@ _MESSAGE = struct.Struct('<HIQQ')  # channel id, sequence, log time, publish tim
 _CHUNK = struct.Struct('<QQQII')  # start, end, uncompressed size, CRC, compression length
 _U64 = struct.Struct('<Q')
 _BULK_MESSAGE = struct.Struct('<BQHIQQ')  # record header, then the message's fixed fields
+#: The fields of those 31 bytes, for a packed numpy record that builds many headers at once.
+_BULK_MESSAGE_FIELDS = [('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'),
+                        ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')]
 _FOOTER = struct.Struct('<QQI')  # summary start, summary offset start, summary CRC
 _FOOTER_LENGTH = 9 + _FOOTER.size
 _OP_FOOTER = int(Opcode.FOOTER)
@@ -1084,14 +1087,23 @@ class BagWriter:
             taken = int(mask.sum())
             sequences[mask] = np.arange(record.count + 1, record.count + taken + 1) & 0xFFFFFFFF
             record.count += taken
-        sequences = sequences.tolist()
         sizes = np.fromiter(map(len, datas), dtype=np.int64, count=count) + 31
         ends = np.cumsum(sizes)
         starts = ends - sizes
-        lengths = (sizes - 9).tolist()
+        # Every record header of the call packed at once (numpy, not one struct.pack each):
+        # 31 bytes each, cut apart below.
+        headers = np.empty(count, dtype=np.dtype(_BULK_MESSAGE_FIELDS))
+        headers['opcode'] = _OP_MESSAGE
+        headers['length'] = sizes - 9
+        headers['channel'] = ids
+        headers['sequence'] = sequences
+        headers['log_time'] = log_times
+        headers['publish_time'] = publish_times
+        header_bytes = headers.tobytes()
+        log_array = headers['log_time']
         chunk_size = writer._Writer__chunk_size
         finalize = writer._Writer__maybe_finalize_chunk
-        pack = _BULK_MESSAGE.pack
+        size = _BULK_MESSAGE.size
         start = 0
         try:
             while start < count:
@@ -1102,15 +1114,13 @@ class BagWriter:
                 limit = chunk_size - base + int(starts[start])
                 stop = min(int(np.searchsorted(ends, limit, side='right')) + 1, count)
                 stop = max(stop, start + 1)
-                ids_here = channel_ids[start:stop]
                 logs = log_times[start:stop]
                 pieces = [None] * (2 * (stop - start))
-                pieces[0::2] = map(pack, itertools.repeat(_OP_MESSAGE), lengths[start:stop],
-                                   ids_here, sequences[start:stop], logs,
-                                   publish_times[start:stop])
+                pieces[0::2] = [header_bytes[k:k + size]
+                                for k in range(start * size, stop * size, size)]
                 pieces[1::2] = datas[start:stop]
                 buffer.write(b''.join(pieces))
-                offsets = (starts[start:stop] - int(starts[start]) + base).tolist()
+                offsets_array = starts[start:stop] - int(starts[start]) + base
                 indices = builder.message_indices
                 for channel_id, mask in channels:
                     selected = mask[start:stop]
@@ -1122,10 +1132,10 @@ class BagWriter:
                         index = _PackedMessageIndex(channel_id=channel_id, records=[])
                         indices[channel_id] = index
                     if taken == stop - start:
-                        index.records.extend(zip(logs, offsets))
+                        index.records.extend(zip(logs, offsets_array.tolist()))
                     else:
-                        where = np.flatnonzero(selected).tolist()
-                        index.records.extend((logs[k], offsets[k]) for k in where)
+                        index.records.extend(zip(log_array[start:stop][selected].tolist(),
+                                                 offsets_array[selected].tolist()))
                     statistics.channel_message_counts[channel_id] += taken
                 low, high = min(logs), max(logs)
                 if builder.num_messages == 0:
