@@ -70,7 +70,7 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
     Every input the node received is answered (the node loses nothing of its own); every
     output is finite and answers a distinct input stamp. Of the inputs that never reached the
     node, ``qos.lost_messages`` counts at most all (when it counts at all); the test prints
-    both: most are lost silently, overwritten in a keep-last history of 100 that the node's
+    both: most are lost silently, overwritten in the keep-last history (qos_depth) that the node's
     callback does not empty fast enough, which Fast DDS does not report as lost. After the
     flood a paced stream is answered one for one.
     """

@@ -210,7 +210,7 @@ class Soak:
             due = min(int(elapsed * args.rate) + 1, total)
             self.max_backlog = max(self.max_backlog, due - sent)
             # After a stall of this process, catch up at CATCH_UP times the rate, never in one
-            # burst: a whole stall's messages at once would overflow the node's queue of 100,
+            # burst: a whole stall's messages at once could overflow the node's queue (--depth),
             # a loss that the load generator makes, not the node.
             if sent < due and now >= next_allowed:
                 publish(messages.make(t0_ns + sent * step_ns, sent * period))
