@@ -9,10 +9,6 @@ choosing, and prints unbuffered, so its ``ready:`` line reaches whoever waits fo
 """
 
 import os
-from pathlib import Path
-
-#: The source tree holding this package: a child given it imports this very code.
-SOURCE_TREE = Path(__file__).resolve().parent.parent
 
 
 def keep_discovery_local(env):

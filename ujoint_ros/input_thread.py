@@ -5,10 +5,10 @@ One subscription taken on a thread of its own, outside the rclpy executor.
 Why: at 1 kHz the rclpy ``SingleThreadedExecutor`` rebuilds its whole wait set (every
 subscription, timer, parameter service and guard condition of the node) and wraps each callback
 in a task before it runs it; that alone cost more than half a core here for a relay that computes
-nothing. This thread keeps one wait set that holds only the input subscription and a stop guard
-condition, and after each wake-up takes every message that is waiting before it waits again, so
-a burst costs one wake-up. The executor still serves everything else of the node (parameter
-services, timers, the subscription's QoS events) on the main thread.
+nothing. This thread keeps one wait set that holds only the input subscription, its QoS events
+and a stop guard condition, and after each wake-up takes every message that is waiting before it
+waits again, so a burst costs one wake-up. The executor still serves everything else of the node
+(parameter services, timers) on the main thread.
 
 The callback runs on this thread with :attr:`InputThread.lock` held; code on the executor
 thread that touches the state the callback uses (parameter changes, diagnostics) takes the same
@@ -51,9 +51,10 @@ class InputThread:
     Subscribe ``node`` to ``topic`` and call ``callback(message)`` on a thread of its own.
 
     ``raw=True`` hands the callback the serialized CDR bytes. ``event_callbacks`` (QoS events)
-    still run on the executor. :meth:`start` starts the thread; :meth:`stop` stops and joins it
-    (call it before destroying the node). If the callback raises, the thread stops and keeps the
-    exception in :attr:`error`: the caller re-raises it, so a bug is never silent.
+    run on this thread too, under the same lock. :meth:`start` starts the thread; :meth:`stop`
+    stops and joins it (call it before destroying the node). If the callback raises, the thread
+    stops and keeps the exception in :attr:`error`: the caller re-raises it, so a bug is never
+    silent.
     """
 
     def __init__(self, node, msg_type, topic, callback, qos, *, raw=False, event_callbacks=None):

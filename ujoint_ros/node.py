@@ -16,8 +16,8 @@ model), CDR out. Topics (all relative, so namespaces and remaps work):
 The hot path takes raw bytes and publishes bytes that :mod:`ujoint_ros.cdr` encodes: building
 rclpy message objects would cost several times the whole per-message budget at 1 kHz. Inputs are
 taken on a thread of their own (:mod:`ujoint_ros.input_thread`), not by the executor, whose
-per-message cost at 1 kHz is larger than the node's own work; the executor on the main thread
-serves parameters, diagnostics and QoS events.
+per-message cost at 1 kHz is larger than the node's own work, and with them the input's QoS
+events; the executor on the main thread serves parameters and diagnostics.
 """
 
 import math
@@ -296,9 +296,10 @@ def spin(node):
     """
     Serve ``node`` until shutdown: its input thread takes the inputs, an executor the rest.
 
-    A ``SingleThreadedExecutor`` waits for parameter requests, the diagnostics timer and QoS
-    events (spun with ``spin_once`` in a ``rclpy.ok()`` loop, which every executor of the PyPI
-    wheel honours). If the input thread dies of an exception, it is raised here.
+    A ``SingleThreadedExecutor`` waits for parameter requests and the diagnostics timer (spun
+    with ``spin_once`` in a ``rclpy.ok()`` loop, which every executor of the PyPI wheel
+    honours); the input thread also takes the input's QoS events. If the input thread dies of
+    an exception, it is raised here.
     """
     executor = SingleThreadedExecutor()
     executor.add_node(node)
