@@ -36,7 +36,6 @@ import os
 from pathlib import Path
 import platform
 import shlex
-import signal
 import statistics
 import subprocess
 import sys
@@ -51,7 +50,7 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 
 from ujoint_ros import model  # noqa: E402
-from ujoint_ros.child_env import child_environment  # noqa: E402
+from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
 DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'hotpath': 76}
@@ -243,39 +242,6 @@ def bench_hotpath(args):
 # The live node over DDS
 
 
-class Subject:
-    """A subject process (the node or the relay) with its output in a log file."""
-
-    def __init__(self, name, command, env, log_path, ready='ready:', timeout=30.0):
-        self.name = name
-        self.log_path = log_path
-        self._log = open(log_path, 'w+b')
-        self.process = subprocess.Popen(command, env=env, cwd=REPO, stdout=self._log,
-                                        stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-        deadline = time.monotonic() + timeout
-        while ready not in self.output():
-            if self.process.poll() is not None or time.monotonic() > deadline:
-                self.stop()
-                raise RuntimeError(f'{name} did not start ({shlex.join(command)}):\n'
-                                   f'{self.output()[-3000:]}')
-            time.sleep(0.05)
-
-    def output(self):
-        """Return what the process printed so far."""
-        return Path(self.log_path).read_bytes().decode(errors='replace')
-
-    def stop(self):
-        """Stop the process with SIGINT (then SIGKILL after 10 s)."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(10.0)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        self._log.close()
-
-
 def drive(name, args, workdir, rates):
     """Start subject ``name``, drive it, stop it; return the driver's results."""
     env = environment()
@@ -292,7 +258,8 @@ def drive(name, args, workdir, rates):
                    '--depth', str(QOS_DEPTH)] + (
             ['--best-effort'] if best_effort else [])
     progress(f'dds: starting the {name} (ROS_DOMAIN_ID={domain})')
-    subject = Subject(name, command, env, workdir / f'{name}.log')
+    subject = ChildProcess(command, env, workdir / f'{name}.log', cwd=REPO, name=f'the {name}')
+    subject.wait_for_output('ready:', 30.0)
     result_path = workdir / f'{name}.json'
     try:
         driver = [sys.executable, str(HERE / 'driver.py'), '--subject', name,
@@ -306,7 +273,8 @@ def drive(name, args, workdir, rates):
         if completed.returncode != 0:
             raise RuntimeError(f'driver.py failed for the {name} (exit {completed.returncode})')
     finally:
-        subject.stop()
+        subject.interrupt(10.0)
+        subject.close()
     results = json.loads(result_path.read_text())
     results['log_tail'] = subject.output()[-2000:]
     return results

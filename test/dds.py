@@ -7,8 +7,6 @@ domain of its test's own, so tests neither see each other nor send traffic off t
 """
 
 import os
-import signal
-import subprocess
 import threading
 import time
 
@@ -17,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ujoint_ros.child_env import child_environment, keep_discovery_local
+from ujoint_ros.child_process import child_environment, ChildProcess, keep_discovery_local
 
 keep_discovery_local(os.environ)
 
@@ -30,66 +28,26 @@ def ros_env(domain_id, base=None):
     return child_environment(domain_id, base)
 
 
-class NodeProcess:
+class NodeProcess(ChildProcess):
     """
     A ROS executable run as its own process, stopped with SIGINT as Ctrl-C would.
 
-    ``ready`` is a substring of a log line that says the node is up. Output goes to a file so
-    that a chatty node never blocks on a full pipe.
+    ``ready`` is a substring of a log line that says the node is up; waiting for it fails the
+    test (AssertionError), and so does a node that ignores SIGINT.
     """
 
     def __init__(self, command, env, ready='ready:', log_path=None, timeout=30.0):
-        self.command = list(command)
-        self.log_path = log_path
-        self._log = open(log_path, 'w+b') if log_path else None
-        self.process = subprocess.Popen(
-            self.command, env=env, stdout=self._log or subprocess.DEVNULL,
-            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        super().__init__(command, env, log_path, error=AssertionError)
         if ready:
             self.wait_for_output(ready, timeout)
 
-    def output(self):
-        """Return everything the process printed so far."""
-        if self._log is None:
-            return ''
-        with open(self.log_path, 'rb') as stream:
-            return stream.read().decode(errors='replace')
-
-    def wait_for_output(self, text, timeout=30.0):
-        """Wait until ``text`` appears in the output; fail if the process ends first."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if text in self.output():
-                return
-            if self.process.poll() is not None:
-                raise AssertionError(
-                    f'{self.command} exited with {self.process.returncode} before printing '
-                    f'{text!r}:\n{self.output()}')
-            time.sleep(0.05)
-        raise AssertionError(f'{self.command} did not print {text!r} in {timeout} s:\n'
-                             f'{self.output()}')
-
     def interrupt(self, timeout=15.0):
-        """Send SIGINT, wait for the exit, return the exit code."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-        try:
-            return self.process.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-            raise AssertionError(f'{self.command} ignored SIGINT for {timeout} s:\n'
+        """Send SIGINT, wait for the exit, return the exit code; fail if SIGINT is ignored."""
+        code = super().interrupt(timeout)
+        if code is None:
+            raise AssertionError(f'{self.name} ignored SIGINT for {timeout} s:\n'
                                  f'{self.output()}')
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        if self.process.poll() is None:
-            self.process.kill()
-            self.process.wait()
-        if self._log:
-            self._log.close()
+        return code
 
 
 def run_to_exit(command, env, log_path, timeout=30.0):

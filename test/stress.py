@@ -26,7 +26,7 @@ import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
-from ujoint_ros.child_env import keep_discovery_local
+from ujoint_ros.child_process import keep_discovery_local
 
 keep_discovery_local(os.environ)
 

@@ -22,7 +22,7 @@ from conftest import console_scripts, PACKAGE_NAME, REPO_ROOT, setup_py_argument
 import pytest
 import rclpy
 from rclpy.signals import SignalHandlerOptions
-from ujoint_ros.child_env import child_environment
+from ujoint_ros.child_process import child_environment
 import yaml
 
 CONSOLE_SCRIPTS = console_scripts()

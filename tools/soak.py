@@ -46,7 +46,7 @@ from sensor_msgs.msg import JointState
 REPO_ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO_ROOT))
 
-from ujoint_ros.child_env import child_environment, keep_discovery_local  # noqa: E402
+from ujoint_ros.child_process import child_environment, keep_discovery_local  # noqa: E402
 _POSITION_MARK = 1.2345678901234567e-123
 _SEC_MARK = 0x5A5A1234
 _pack_stamp = struct.Struct('<iI').pack_into

@@ -43,17 +43,14 @@ import argparse
 import math
 import os
 from pathlib import Path
-import signal
-import subprocess
 import sys
-import tempfile
 import time
 from typing import Callable, NamedTuple, Tuple
 
 import numpy as np
 
 from ujoint_ros.bag import BagWriter
-from ujoint_ros.child_env import child_environment, keep_discovery_local
+from ujoint_ros.child_process import child_environment, ChildProcess, keep_discovery_local
 from ujoint_ros.parameters import defaults
 
 #: Output topics of the node, relative to its namespace, with their message types.
@@ -382,43 +379,6 @@ class RecordingError(Exception):
     """A scenario could not be recorded completely; the message says what was missing."""
 
 
-class _NodeProcess:
-    """The node under recording, its output in a temporary file, stopped with SIGINT."""
-
-    def __init__(self, command, env, cwd):
-        self._log = tempfile.TemporaryFile()
-        self.command = command
-        self.process = subprocess.Popen(command, env=env, cwd=cwd, stdin=subprocess.DEVNULL,
-                                        stdout=self._log, stderr=subprocess.STDOUT)
-
-    def output(self):
-        self._log.seek(0)
-        return self._log.read().decode(errors='replace')
-
-    def wait_ready(self, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if 'ready:' in self.output():
-                return
-            if self.process.poll() is not None:
-                raise RecordingError(f'the node exited with {self.process.returncode}:\n'
-                                     f'{self.output()}')
-            time.sleep(0.05)
-        raise RecordingError(f'the node was not ready after {timeout} s:\n{self.output()}')
-
-    def stop(self):
-        """Send SIGINT and wait; return the exit code (killing it after 15 s)."""
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-            try:
-                self.process.wait(15.0)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-        self._log.close()
-        return self.process.returncode
-
-
 # -- recording -------------------------------------------------------------------------------
 
 def _message(msgtype, sample):
@@ -554,12 +514,13 @@ def play_and_record(scenario, params_file, domain_id, period=DEFAULT_PERIOD):
     input_topics, outputs, want = _topics(scenario, samples)
     command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args',
                '--params-file', str(params_file), *scenario.node_arguments()]
-    node_process = _NodeProcess(
+    node_process = ChildProcess(
         # The node runs from this source tree, whatever else is installed.
-        command, child_environment(domain_id, source_tree=_REPO_ROOT), _REPO_ROOT)
+        command, child_environment(domain_id, source_tree=_REPO_ROOT), cwd=_REPO_ROOT,
+        name='the node', error=RecordingError)
     recorder = None
     try:
-        node_process.wait_ready(30.0)
+        node_process.wait_for_output('ready:', 30.0)
         recorder = _Recorder(domain_id, input_topics, outputs)
         recorder.wait_for_matches(scenario.input_topic)
         recorder.play(samples, period)
@@ -571,8 +532,9 @@ def play_and_record(scenario, params_file, domain_id, period=DEFAULT_PERIOD):
     finally:
         if recorder is not None:
             recorder.close()
-        output = node_process.output()
-        code = node_process.stop()
+        node_process.interrupt(15.0)   # killed after 15 s: its negative code is reported
+        node_process.close()
+        output, code = node_process.output(), node_process.process.returncode
     if code != 0 or 'Traceback' in output:
         raise RecordingError(f'the node exited with {code} after SIGINT:\n{output}')
     return recorder.received
