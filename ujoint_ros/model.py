@@ -366,6 +366,25 @@ def _flat_or_float(value):
     return float(value) if value.ndim == 0 else value.reshape(-1)
 
 
+def _sin_cos_from_half_tangent(t, sin_out, cos_out, scratch):
+    """
+    From ``t = tan(x/2)``, write ``sin x`` and ``cos x`` into ``sin_out`` and ``cos_out``.
+
+    ``sin x = 2 t / (1 + t^2)`` and ``cos x = (1 - t)(1 + t) / (1 + t^2)``, arrays of one shape,
+    in place: ``t`` and ``scratch`` are overwritten; ``sin_out`` and
+    ``cos_out`` must be other arrays than ``t``.
+    """
+    np.multiply(t, t, out=scratch)
+    np.add(scratch, 1.0, out=scratch)
+    np.divide(2.0, scratch, out=scratch)
+    np.multiply(t, scratch, out=sin_out)
+    np.subtract(1.0, t, out=cos_out)
+    np.add(t, 1.0, out=t)
+    np.multiply(cos_out, t, out=cos_out)
+    np.multiply(cos_out, scratch, out=cos_out)
+    np.multiply(cos_out, 0.5, out=cos_out)
+
+
 def _solve_blocks(g, inertia, phi1, w1, e1, t1):
     """
     Evaluate :func:`_solve`'s formulas over arrays, block by block, into preallocated outputs.
@@ -415,17 +434,9 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1):
         # (1 - t)(1 + t) / (1 + t^2), within 1.5 ulp. numpy's float64 tan is vectorized and its
         # sin and cos are not: this costs 3 ns a sample instead of 35.
         add(pb, beta, out=th)
-        mul(th, 0.5, out=c)
-        np.tan(c, out=c)
-        mul(c, c, out=y)
-        add(y, 1.0, out=y)
-        div(2.0, y, out=y)
-        mul(c, y, out=s)
-        sub(1.0, c, out=x)
-        add(c, 1.0, out=c)
-        mul(x, c, out=c)
-        mul(c, y, out=c)
-        mul(c, 0.5, out=c)
+        mul(th, 0.5, out=x)
+        np.tan(x, out=x)
+        _sin_cos_from_half_tangent(x, s, c, y)
         # Theorem 1 on the continuous branch, as in _solve; x = sqrt(D).
         mul(c, ta, out=u)
         mul(u, u, out=dd)
@@ -451,15 +462,7 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1):
         mul(x, y, out=x)                      # cos(gamma / 2)
         mul(th, 0.25, out=th)
         np.tan(th, out=th)
-        mul(th, th, out=y)
-        add(y, 1.0, out=y)
-        div(2.0, y, out=y)
-        mul(th, y, out=a1)                    # sin(theta / 2)
-        sub(1.0, th, out=a2)
-        add(th, 1.0, out=th)
-        mul(a2, th, out=a2)
-        mul(a2, y, out=a2)
-        mul(a2, 0.5, out=a2)                  # cos(theta / 2)
+        _sin_cos_from_half_tangent(th, a1, a2, y)   # sin(theta / 2), cos(theta / 2)
         q = quaternion[start:stop]
         mul(a2, z, out=q[:, 0])
         mul(a1, z, out=q[:, 1])
