@@ -3,13 +3,16 @@
 The node's input thread (ujoint_ros.input_thread) in-process over real DDS.
 
 It must take every message itself (the executor beside it never runs the callback), keep
-messages in order, hand a callback's exception to its owner instead of dying silently, and
-stop promptly when asked even with no message arriving.
+messages in order, take the subscription's QoS events on the same thread, hand a callback's
+exception to its owner instead of dying silently, and stop promptly when asked even with no
+message arriving.
 """
 
 import threading
 
 from dds import Probe, RELIABLE_DEEP
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from ujoint_ros.input_thread import InputThread
 
@@ -73,3 +76,32 @@ def test_stop_returns_without_any_message_and_can_be_repeated():
         assert not stopper.is_alive() and not taker.is_alive(), 'stop() hung'
         assert taker.error is None
         taker.stop()   # again: nothing happens (the node's spin and its owner may both stop it)
+
+
+def test_qos_events_are_taken_on_the_input_thread_while_messages_flow():
+    """An incompatible publisher is reported once per publisher, while the input keeps coming."""
+    with Probe(DOMAIN) as probe:
+        seen, events = [], []
+
+        def on_incompatible(info):
+            events.append((threading.current_thread().name, info.total_count))
+
+        taker = InputThread(
+            probe.node, JointState, 'in', lambda message: seen.append(message.position[0]),
+            RELIABLE_DEEP, event_callbacks=SubscriptionEventCallbacks(
+                incompatible_qos=on_incompatible))
+        publisher = probe.publisher(JointState, 'in')
+        taker.start()
+        try:
+            probe.wait_for_subscribers(publisher)
+            best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+            for count in (1, 2):
+                probe.publisher(JointState, 'in', best_effort)
+                for k in range(50):
+                    publisher.publish(numbered(k))
+                assert probe.spin_until(lambda: len(events) == count, 5.0), events
+            assert probe.spin_until(lambda: len(seen) == 100, 10.0), len(seen)
+        finally:
+            taker.stop()
+        assert events == [('input /in', 1), ('input /in', 2)]
+        assert taker.error is None

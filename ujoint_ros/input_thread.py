@@ -7,8 +7,11 @@ subscription, timer, parameter service and guard condition of the node) and wrap
 in a task before it runs it; that alone cost more than half a core here for a relay that computes
 nothing. This thread keeps one wait set that holds only the input subscription, its QoS events
 and a stop guard condition, and after each wake-up takes every message that is waiting before it
-waits again, so a burst costs one wake-up. The executor still serves everything else of the node
-(parameter services, timers) on the main thread.
+waits again, so a burst costs one wake-up. The subscription's QoS events are looked at on the
+same thread, with a wait of their own that does not block, at most every
+:data:`EVENT_POLL_PERIOD` seconds: in the message wait they cost a tenth of a relay's CPU. The
+executor still serves everything else of the node (parameter services, timers) on the main
+thread.
 
 The callback runs on this thread with :attr:`InputThread.lock` held; code on the executor
 thread that touches the state the callback uses (parameter changes, diagnostics) takes the same
@@ -17,6 +20,7 @@ lock, so every message sees one consistent state.
 
 from contextlib import ExitStack
 import threading
+import time
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.guard_condition import GuardCondition
@@ -24,6 +28,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 #: Longest wait (ns) before the thread looks at its stop flag again even without a wake-up.
 _WAIT_NS = 200_000_000
+#: Longest time (s) between two looks at the subscription's QoS events.
+EVENT_POLL_PERIOD = 0.1
 
 
 class _NotForTheExecutor(CallbackGroup):
@@ -96,31 +102,42 @@ class InputThread:
         take, msg_type, raw = handle.take_message, subscription.msg_type, self._raw
         events = list(subscription.event_handlers)
         callback, lock = self._callback, self.lock
+        monotonic, next_event_poll = time.monotonic, 0.0
         try:
             with handle, stop_handle, self._context.handle, ExitStack() as in_use:
                 for event in events:
                     in_use.enter_context(event)
-                wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, len(events), self._context.handle)
+                wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, self._context.handle)
+                event_wait_set = events and _rclpy.WaitSet(
+                    0, 0, 0, 0, 0, len(events), self._context.handle)
                 while not self._stopping and self._context.ok():
                     # rcl_wait clears the entries that are not ready, so they go back each time.
                     wait_set.clear_entities()
                     wait_set.add_subscription(handle)
                     wait_set.add_guard_condition(stop_handle)
-                    for event in events:
-                        event.add_to_wait_set(wait_set)
                     wait_set.wait(_WAIT_NS)
-                    for event in events:
-                        if event.is_ready(wait_set):
-                            self._handle_event(event)
                     while not self._stopping:
                         taken = take(msg_type, raw)
                         if taken is None:
                             break
                         with lock:
                             callback(taken[0])
+                    if events and monotonic() >= next_event_poll:
+                        next_event_poll = monotonic() + EVENT_POLL_PERIOD
+                        self._poll_events(event_wait_set, events)
         except BaseException as error:   # kept for the main thread, which re-raises it
             if self._context.ok() and not self._stopping:
                 self.error = error   # else a wait that shutdown (Ctrl-C) interrupted
+
+    def _poll_events(self, wait_set, events):
+        """Handle the QoS events that are ready now, without waiting for any."""
+        wait_set.clear_entities()
+        for event in events:
+            event.add_to_wait_set(wait_set)
+        wait_set.wait(0)
+        for event in events:
+            if event.is_ready(wait_set):
+                self._handle_event(event)
 
     def _handle_event(self, event):
         """Take a QoS event and call its callback, as an executor would."""
