@@ -3,7 +3,7 @@
 The live node under stress: a flood of inputs far above what it can answer, and bad YAML.
 
 The node is the installed ``lib/ujoint_ros/ujoint_node``, started as its own process on a
-domain of its own (80-82); the flood comes from a second process (``test/stress.py flood``) so
+domain of its own (80-84); the flood comes from a second process (``test/stress.py flood``) so
 that the probe in this process keeps spinning, asking for parameters and counting outputs while
 the flood runs.
 """
@@ -61,9 +61,10 @@ def drained_counts(probe, diagnostics, timeout=15.0):
     return {k: (int(v) if v.isdigit() else v) for k, v in status_values(diagnostics)[-1].items()}
 
 
-@pytest.mark.parametrize('reliability, domain', [('reliable', 80), ('best_effort', 81)])
+@pytest.mark.parametrize('reliability, domain, dds_profile', [
+    ('reliable', 80, False), ('best_effort', 81, False), ('reliable', 84, True)])
 def test_flood_leaves_node_responsive_and_every_input_accounted_for(
-        colcon_install, colcon_install_env, tmp_path, reliability, domain):
+        colcon_install, colcon_install_env, tmp_path, reliability, domain, dds_profile):
     """
     A flood of ~3 s as fast as rclpy publishes: parameters answer, /diagnostics keeps coming.
 
@@ -73,11 +74,19 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
     both: most are lost silently, overwritten in the keep-last history (qos_depth) that the node's
     callback does not empty fast enough, which Fast DDS does not report as lost. After the
     flood a paced stream is answered one for one.
+
+    ``dds_profile``: the node runs with the installed ``config/fastdds_profile.xml`` (its
+    writers ignore NACKs for 5 ms after a send), which must load without an error and must not
+    cost a reliable output.
     """
     env = ros_env(domain, colcon_install_env)
+    node_env = dict(env)
+    if dds_profile:
+        node_env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(
+            colcon_install / 'share' / 'ujoint_ros' / 'config' / 'fastdds_profile.xml')
     profile = stress.qos(reliability, depth=5000)
     command = node_command(colcon_install, '-p', f'qos_reliability:={reliability}')
-    with NodeProcess(command, env, log_path=tmp_path / 'node.log') as node, \
+    with NodeProcess(command, node_env, log_path=tmp_path / 'node.log') as node, \
             Probe(domain) as probe:
         collectors = {topic: stress.RawCollector(probe.node, msg_type, topic, profile)
                       for msg_type, topic in OUTPUTS}
@@ -141,6 +150,7 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
         code = node.interrupt()
         output = node.output()
     assert code == 0 and 'Traceback' not in output, output
+    assert 'XMLPARSER' not in output, output   # how Fast DDS reports a profile it cannot read
 
     flood_stamps = {T0_NS + k * STEP_NS for k in range(sent)}
     outputs_seen = {}
