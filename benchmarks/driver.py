@@ -36,7 +36,6 @@ import time
 import numpy as np
 import psutil
 import rclpy
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -107,10 +106,12 @@ class Driver:
     def __init__(self, context, qos, receive_qos, stamps):
         self.node = rclpy.create_node('ujoint_bench_driver', context=context)
         self.publisher = self.node.create_publisher(JointState, 'input_joint_states', qos)
-        self.lost = 0
+        # No message_lost callback (outputs that never come are counted by stamp): in
+        # rmw_fastrtps 8.4.3 taking that event while Fast DDS reports a lost sample deadlocks
+        # (ros2/rmw_fastrtps#890), as it did here in the flood against the relay with
+        # config/fastdds_profile.xml.
         self.subscription = self.node.create_subscription(
-            JointState, 'output_joint_states', self._on_output, receive_qos, raw=True,
-            event_callbacks=SubscriptionEventCallbacks(message_lost=self._on_lost))
+            JointState, 'output_joint_states', self._on_output, receive_qos, raw=True)
         self.index_of = {int(stamp): index for index, stamp in enumerate(stamps)}
         self.sent_ns = array('q', bytes(8 * len(stamps)))
         self.received_ns = array('q', bytes(8 * len(stamps)))
@@ -132,9 +133,6 @@ class Driver:
         else:
             self.received_ns[index] = now
             self.received += 1
-
-    def _on_lost(self, info):
-        self.lost += info.total_count_change
 
     def received_in(self, phase):
         """Return how many of ``phase``'s inputs have their output back."""
@@ -324,7 +322,6 @@ def run(args):
                             'publish_rate': flood.count / seconds, 'received': got}
         results['duplicates'] = driver.duplicates
         results['unknown_stamps'] = driver.unknown
-        results['driver_reader_lost'] = driver.lost
         if args.save_times:
             np.savez_compressed(args.save_times, sent_ns=np.frombuffer(driver.sent_ns, np.int64),
                                 received_ns=np.frombuffer(driver.received_ns, np.int64),

@@ -17,7 +17,9 @@ Sections (``--only`` picks some):
   its own process, driven over DDS by ``driver.py`` in another: CPU at 1 kHz, latency p50/p99
   at 1 kHz, the highest input rate without a lost output, the driver's own top publish rate.
   A second relay, its subscription on rclpy's ``SingleThreadedExecutor`` as in a plain rclpy
-  node, shows what the input thread saves (1 kHz only).
+  node, shows what the input thread saves (1 kHz only). The node and the relay run once more
+  with the package's optional Fast DDS profile (``config/fastdds_profile.xml``; the relay at
+  1 kHz only).
 - ``replay``: ``python -m ujoint_ros.replay`` over a generated 200k-message bag (messages/s),
   beside a plain read of the same file with the ``mcap`` reader; skipped while the replay or
   the bag module does not exist.
@@ -53,7 +55,12 @@ from ujoint_ros import model  # noqa: E402
 from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
-DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'hotpath': 76}
+DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'relay_profile': 74,
+           'node_profile': 75, 'hotpath': 76}
+#: Subjects driven at every rate step; the others at the first rate (1 kHz) only.
+FULL_RATE_SUBJECTS = ('relay', 'node', 'node_profile')
+#: The package's optional Fast DDS profile, which the ``*_profile`` subjects load.
+DDS_PROFILE = REPO / 'config' / 'fastdds_profile.xml'
 #: QoS history depth of the node (its default qos_depth), the relays and the driver's publisher.
 QOS_DEPTH = 1000
 #: Parameters the node runs with: a 30 degree joint with the default cross (velocity and
@@ -247,8 +254,11 @@ def drive(name, args, workdir, rates):
     env = environment()
     domain = DOMAINS[name]
     env['ROS_DOMAIN_ID'] = str(domain)
+    subject_env = dict(env)
+    if name.endswith('_profile'):
+        subject_env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(DDS_PROFILE)
     best_effort = args.qos == 'best_effort'
-    if name == 'node':
+    if name.startswith('node'):
         command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
         for parameter in NODE_PARAMETERS + (f'qos_reliability:={args.qos}',):
             command += ['-p', parameter]
@@ -258,7 +268,8 @@ def drive(name, args, workdir, rates):
                    '--depth', str(QOS_DEPTH)] + (
             ['--best-effort'] if best_effort else [])
     progress(f'dds: starting the {name} (ROS_DOMAIN_ID={domain})')
-    subject = ChildProcess(command, env, workdir / f'{name}.log', cwd=REPO, name=f'the {name}')
+    subject = ChildProcess(command, subject_env, workdir / f'{name}.log', cwd=REPO,
+                           name=f'the {name}')
     subject.wait_for_output('ready:', 30.0)
     result_path = workdir / f'{name}.json'
     try:
@@ -277,6 +288,8 @@ def drive(name, args, workdir, rates):
         subject.close()
     results = json.loads(result_path.read_text())
     results['log_tail'] = subject.output()[-2000:]
+    if 'XMLPARSER' in results['log_tail']:
+        raise RuntimeError(f'the {name} could not load {DDS_PROFILE}:\n{results["log_tail"]}')
     return results
 
 
@@ -309,16 +322,21 @@ def step_table(raw):
 
 
 def bench_dds(args):
-    """Drive the relay, the node, then the relay on the executor; return rows and raw results."""
+    """Drive every subject of :data:`DOMAINS` but the hotpath; return rows and raw results."""
     raw = {}
     with tempfile.TemporaryDirectory(prefix='ujoint-bench-') as directory:
-        for name in ('relay', 'node', 'relay_executor'):
+        for name in ('relay', 'node', 'relay_executor', 'relay_profile', 'node_profile'):
             raw[name] = drive(name, args, Path(directory),
-                              rates=args.rates[:1] if name == 'relay_executor' else args.rates)
+                              rates=args.rates if name in FULL_RATE_SUBJECTS else args.rates[:1])
 
     def window_median(name, key):
         values = [w[key] for w in raw[name]['windows'] if w[key] is not None]
         return statistics.median(values) if values else math.nan
+
+    def event_thread(name):
+        # Fast DDS names its event thread dds.ev.<n>: the thread the profile spares.
+        return sum(v for k, v in raw[name]['subject_threads_cpu_percent'].items()
+                   if k.startswith('dds.ev'))
 
     rows = [
         row('dds', 'node CPU at 1 kHz', window_median('node', 'subject_cpu_percent'),
@@ -347,6 +365,25 @@ def bench_dds(args):
         row('dds', 'driver CPU at 1 kHz', window_median('node', 'driver_cpu_percent'),
             '% of a core', 'with the relay', window_median('relay', 'driver_cpu_percent'),
             None, lower=True),
+        row('dds', 'with the Fast DDS profile: node CPU at 1 kHz',
+            window_median('node_profile', 'subject_cpu_percent'), '% of a core',
+            'relay with the profile', window_median('relay_profile', 'subject_cpu_percent'),
+            TARGETS['node_cpu_percent'], lower=True),
+        row('dds', 'with the Fast DDS profile: node CPU at 1 kHz / without',
+            window_median('node_profile', 'subject_cpu_percent')
+            / window_median('node', 'subject_cpu_percent'), 'x', 'relay, with / without',
+            window_median('relay_profile', 'subject_cpu_percent')
+            / window_median('relay', 'subject_cpu_percent'), None, lower=True, ratio=False),
+        row('dds', 'with the Fast DDS profile: node event thread (dds.ev) at 1 kHz',
+            event_thread('node_profile'), '% of a core', 'without the profile',
+            event_thread('node'), None, lower=True),
+        row('dds', 'with the Fast DDS profile: latency p99 at 1 kHz',
+            window_median('node_profile', 'p99_us') / 1e3, 'ms', 'relay with the profile',
+            window_median('relay_profile', 'p99_us') / 1e3, TARGETS['node_p99_ms'],
+            lower=True),
+        row('dds', 'with the Fast DDS profile: highest rate without a lost output',
+            sustained_rate(raw['node_profile']), 'inputs/s', 'node without the profile',
+            sustained_rate(raw['node']), TARGETS['node_rate'], lower=False),
     ]
     return rows, raw
 
@@ -533,7 +570,10 @@ def markdown(report):
         'matched by stamp. Rate: steps of a few seconds each, counting inputs whose output never '
         'came. Machine noise: how late the driver itself sent its 1 kHz inputs against their '
         'deadlines (a stall of the whole machine shows there first); when it is as large as '
-        'the latency p99, the p99 measures the machine, not the subject.',
+        'the latency p99, the p99 measures the machine, not the subject. "with the Fast DDS '
+        'profile": the node and the relay again, each with `FASTRTPS_DEFAULT_PROFILES_FILE` '
+        'set to `config/fastdds_profile.xml` (the relay at 1 kHz only); the event thread row '
+        "is the CPU of Fast DDS's `dds.ev` thread of the node over the 1 kHz run.",
         '- replay: wall time of `python -m ujoint_ros.replay INPUT -o OUTPUT --force` on a '
         'generated bag, beside a `python -c` that iterates the same file with '
         '`mcap.reader.make_reader(...).iter_messages()` (no decoding).',
