@@ -87,15 +87,14 @@ def measure(node, count, start_s):
             base(out.sec, out.nanosec, *zero, *s.input_shaft_moment),
             base(out.sec, out.nanosec, *zero, *s.output_shaft_moment)))
     figures['5 encodes'] = per_call_us(encode, outputs)
-    publishers = (node._pub_state, node._pub_orientation, node._pub_cross_wrench,
-                  node._pub_input_wrench, node._pub_output_wrench)
-    publishes = tuple(p.publish for p in publishers)
+    publishes = (node._publish_state, node._publish_orientation, node._publish_cross_wrench,
+                 node._publish_input_wrench, node._publish_output_wrench)
 
     def publish(messages):
         for send, message in zip(publishes, messages):
             send(message)
     figures['5 publishes'] = per_call_us(publish, encoded)
-    relay_publish = node._pub_state.publish
+    relay_publish = node._publish_state
     figures['relay callback (baseline)'] = per_call_us(relay_publish, messages)
     return figures
 

@@ -6,10 +6,11 @@ It subscribes to ``input_joint_states`` (raw CDR bytes) and publishes the same b
 ``output_joint_states``: one message out per message in, nothing computed. Everything else is
 the node's: the same QoS (reliable, keep last, depth 1000 as the node's default ``qos_depth``)
 and, by default, the same input loop (:class:`ujoint_ros.input_thread.InputThread`, the input
-taken on a thread of its own beside a ``SingleThreadedExecutor``). What the node costs beyond
-this relay is what its own work (decode, pipeline, model, five encodes and publishes) costs.
-``--loop executor`` hands the subscription to the ``SingleThreadedExecutor`` instead, as a
-plain rclpy node does: the cost the node's input thread avoids.
+taken on a thread of its own beside a ``SingleThreadedExecutor``) and the same publish (the
+bytes through the publisher's handle). What the node costs beyond this relay is what its own
+work (decode, pipeline, model, five encodes and publishes) costs. ``--loop executor`` hands the
+subscription to the ``SingleThreadedExecutor`` instead and publishes with
+``Publisher.publish``, as a plain rclpy node does: the cost the node's input loop avoids.
 
 Run as ``python benchmarks/relay.py [--depth N] [--best-effort] [--loop own|executor]``; prints
 ``ready:`` once its topics exist and stops on SIGINT.
@@ -33,12 +34,14 @@ class Relay(Node):
         super().__init__('ujoint_bench_relay')
         self.relayed = 0
         self._publisher = self.create_publisher(JointState, 'output_joint_states', qos)
-        self._publish = self._publisher.publish
         self.input = None
         if own_thread:
+            # As the node: bytes out through the publisher's handle, held by the input thread.
+            self._publish = self._publisher.handle.publish_raw
             self.input = InputThread(self, JointState, 'input_joint_states', self._on_input, qos,
-                                     raw=True)
+                                     raw=True, keep_in_use=[self._publisher.handle])
         else:
+            self._publish = self._publisher.publish
             self.create_subscription(JointState, 'input_joint_states', self._on_input, qos,
                                      raw=True)
 

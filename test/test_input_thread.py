@@ -11,7 +11,9 @@ message arriving.
 import threading
 
 from dds import Probe, RELIABLE_DEEP
+import pytest
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from ujoint_ros.input_thread import InputThread
@@ -105,3 +107,28 @@ def test_qos_events_are_taken_on_the_input_thread_while_messages_flow():
             taker.stop()
         assert events == [('input /in', 1), ('input /in', 2)]
         assert taker.error is None
+
+
+def test_handles_kept_in_use_outlive_their_destruction_until_the_thread_stops():
+    """A publisher destroyed while the thread runs keeps publishing for it; stop() frees it."""
+    with Probe(DOMAIN) as probe:
+        relayed = probe.collect(JointState, 'out')
+        relay = probe.node.create_publisher(JointState, 'out', RELIABLE_DEEP)
+        handle = relay.handle
+        taker = InputThread(probe.node, JointState, 'in', lambda data: handle.publish_raw(data),
+                            RELIABLE_DEEP, raw=True, keep_in_use=[handle])
+        publisher = probe.publisher(JointState, 'in')
+        taker.start()
+        try:
+            probe.wait_for_subscribers(publisher)
+            probe.wait_for_subscribers(relay)
+            probe.node.destroy_publisher(relay)   # deferred: the thread holds the handle
+            for k in range(20):
+                publisher.publish(numbered(k))
+            assert probe.spin_until(lambda: len(relayed) == 20, 10.0), (len(relayed), taker.error)
+        finally:
+            taker.stop()
+        assert taker.error is None
+        assert [m.position[0] for m in relayed] == [float(k) for k in range(20)]
+        with pytest.raises(_rclpy.RCLError, match='publisher pointer is invalid'):
+            handle.publish_raw(b'')   # destroyed once the thread let go of it

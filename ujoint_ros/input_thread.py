@@ -57,18 +57,22 @@ class InputThread:
     Subscribe ``node`` to ``topic`` and call ``callback(message)`` on a thread of its own.
 
     ``raw=True`` hands the callback the serialized CDR bytes. ``event_callbacks`` (QoS events)
-    run on this thread too, under the same lock. :meth:`start` starts the thread; :meth:`stop`
-    stops and joins it (call it before destroying the node). If the callback raises, the thread
-    stops and keeps the exception in :attr:`error`: the caller re-raises it, so a bug is never
-    silent.
+    run on this thread too, under the same lock. ``keep_in_use``: rclpy handles (for example
+    publishers' ``handle``) that the callback calls directly; the thread holds them in use while
+    it runs, as it does its subscription's, so that they are not destroyed under it.
+    :meth:`start` starts the thread; :meth:`stop` stops and joins it (call it before destroying
+    the node). If the callback raises, the thread stops and keeps the exception in
+    :attr:`error`: the caller re-raises it, so a bug is never silent.
     """
 
-    def __init__(self, node, msg_type, topic, callback, qos, *, raw=False, event_callbacks=None):
+    def __init__(self, node, msg_type, topic, callback, qos, *, raw=False, event_callbacks=None,
+                 keep_in_use=()):
         self.subscription = node.create_subscription(
             msg_type, topic, callback, qos, raw=raw, event_callbacks=event_callbacks,
             callback_group=_NotForTheExecutor())
         self._callback = callback
         self._raw = raw
+        self._keep_in_use = tuple(keep_in_use)
         self._stop_condition = GuardCondition(None, None, context=node.context)
         self._context = node.context
         self._stopping = False
@@ -105,8 +109,8 @@ class InputThread:
         monotonic, next_event_poll = time.monotonic, 0.0
         try:
             with handle, stop_handle, self._context.handle, ExitStack() as in_use:
-                for event in events:
-                    in_use.enter_context(event)
+                for held in events + list(self._keep_in_use):
+                    in_use.enter_context(held)
                 wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, self._context.handle)
                 event_wait_set = events and _rclpy.WaitSet(
                     0, 0, 0, 0, 0, len(events), self._context.handle)

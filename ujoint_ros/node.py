@@ -104,14 +104,6 @@ class UJointNode(Node):
         self._encode_cross_wrench = cdr.WrenchStampedEncoder(cross).encode
         self._encode_base_wrench = cdr.WrenchStampedEncoder(base).encode
 
-        self.incompatible_qos_events = 0
-        # No message_lost callback: in rmw_fastrtps 8.4.3 (Jazzy) taking that event while Fast
-        # DDS reports a lost sample deadlocks the node (lock-order inversion fixed upstream in
-        # ros2/rmw_fastrtps#890), which a flood of inputs triggers within seconds.
-        events = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
-        self.input = InputThread(self, JointState, 'input_joint_states', self._on_input, qos,
-                                 raw=True, event_callbacks=events)
-        self._subscription = self.input.subscription
         self._pub_state = self.create_publisher(JointState, 'output_joint_states', qos)
         self._pub_orientation = self.create_publisher(
             QuaternionStamped, 'cross_orientation', qos)
@@ -119,6 +111,24 @@ class UJointNode(Node):
         self._pub_input_wrench = self.create_publisher(WrenchStamped, 'input_shaft_wrench', qos)
         self._pub_output_wrench = self.create_publisher(
             WrenchStamped, 'output_shaft_wrench', qos)
+        # The hot path publishes its bytes through the publishers' handles: rclpy's
+        # Publisher.publish wraps each call in Python and a handle context (half of its 1.2 us
+        # here); the input thread holds the handles in use for as long as it runs instead.
+        hot = (self._pub_state, self._pub_orientation, self._pub_cross_wrench,
+               self._pub_input_wrench, self._pub_output_wrench)
+        (self._publish_state, self._publish_orientation, self._publish_cross_wrench,
+         self._publish_input_wrench, self._publish_output_wrench) = (
+            publisher.handle.publish_raw for publisher in hot)
+
+        self.incompatible_qos_events = 0
+        # No message_lost callback: in rmw_fastrtps 8.4.3 (Jazzy) taking that event while Fast
+        # DDS reports a lost sample deadlocks the node (lock-order inversion fixed upstream in
+        # ros2/rmw_fastrtps#890), which a flood of inputs triggers within seconds.
+        events = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
+        self.input = InputThread(self, JointState, 'input_joint_states', self._on_input, qos,
+                                 raw=True, event_callbacks=events,
+                                 keep_in_use=[publisher.handle for publisher in hot])
+        self._subscription = self.input.subscription
         self._pub_markers = self.create_publisher(MarkerArray, 'markers', 10)
         self._pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
@@ -156,15 +166,15 @@ class UJointNode(Node):
             return
         sec, nanosec, s = out.sec, out.nanosec, out.solution
         torque = s.output_torque
-        self._pub_state.publish(
+        self._publish_state(
             self._encode_state(sec, nanosec, s.output_angle, s.output_speed, torque))
-        self._pub_orientation.publish(self._encode_orientation(sec, nanosec, *s.cross_quaternion))
-        self._pub_cross_wrench.publish(
+        self._publish_orientation(self._encode_orientation(sec, nanosec, *s.cross_quaternion))
+        self._publish_cross_wrench(
             self._encode_cross_wrench(sec, nanosec, *_ZERO3, *s.cross_moment))
         if torque is not None:
-            self._pub_input_wrench.publish(
+            self._publish_input_wrench(
                 self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.input_shaft_moment))
-            self._pub_output_wrench.publish(
+            self._publish_output_wrench(
                 self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.output_shaft_moment))
         if self._values['publish_markers']:
             self._publish_markers(out)
