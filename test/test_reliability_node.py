@@ -22,8 +22,10 @@ import stress
 FLOOD_SECONDS = 3.0
 T0_NS = 1_000_000_000 * 1_000_000_000      # 2001-09-09, far from the wall clock
 STEP_NS = 1_000
-#: Longest wait (s) for a parameter service answer during the flood (2 cores, shared).
-ANSWER_TIMEOUT = 8.0
+#: Longest wait (s) for a parameter service answer during the flood (2 cores, shared). Round
+#: trips here took up to 6.8 s, in steps of about 3 s, Fast DDS's heartbeat period (a request
+#: or answer the flood crowded out waits for the next heartbeat): 12 s leaves room for a third.
+ANSWER_TIMEOUT = 12.0
 OUTPUTS = (
     (JointState, 'output_joint_states'),
     (QuaternionStamped, 'cross_orientation'),
