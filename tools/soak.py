@@ -27,10 +27,8 @@ leak of 10 bytes per message is 6 MB in 10 minutes at 1 kHz.
 import argparse
 import os
 from pathlib import Path
-import signal
 import statistics
 import struct
-import subprocess
 import sys
 import tempfile
 import time
@@ -46,7 +44,8 @@ from sensor_msgs.msg import JointState
 REPO_ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO_ROOT))
 
-from ujoint_ros.child_process import child_environment, keep_discovery_local  # noqa: E402
+from ujoint_ros.child_process import (  # noqa: E402
+    child_environment, ChildProcess, keep_discovery_local)
 _POSITION_MARK = 1.2345678901234567e-123
 _SEC_MARK = 0x5A5A1234
 _pack_stamp = struct.Struct('<iI').pack_into
@@ -86,18 +85,6 @@ def node_command(args):
     if args.node_executable:
         return [args.node_executable] + params
     return [sys.executable, '-m', 'ujoint_ros.node'] + params
-
-
-def wait_for_text(log_path, process, text, timeout):
-    """Wait until ``text`` appears in the node's log; raise if the node exits first."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if text in log_path.read_text(errors='replace'):
-            return
-        if process.poll() is not None:
-            break
-        time.sleep(0.05)
-    raise RuntimeError(f'the node did not print {text!r}:\n{log_path.read_text()[-3000:]}')
 
 
 def slope_per_minute(samples):
@@ -307,13 +294,12 @@ def main(argv=None):
     log_path = args.log or Path(tempfile.mkdtemp(prefix='ujoint_soak_')) / 'node.log'
     command = node_command(args)
     print('node: ' + ' '.join(command), flush=True)
-    with open(log_path, 'wb') as log:
-        env = child_environment(args.domain, source_tree=REPO_ROOT)
-        process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL)
+    node = ChildProcess(command, child_environment(args.domain, source_tree=REPO_ROOT),
+                        log_path, name='the node')
+    process = node.process
     soak = None
     try:
-        wait_for_text(log_path, process, 'ready:', 30.0)
+        node.wait_for_output('ready:', 30.0)
         soak = Soak(args, process.pid)
         soak.wait_for_match()
         sent = soak.run()
@@ -324,22 +310,17 @@ def main(argv=None):
         counts, missing = soak.diagnostics, soak.missing_ranges(sent)
         backlog = soak.max_backlog
         alive = process.poll() is None
-        process.send_signal(signal.SIGINT)
-        try:
-            code = process.wait(15.0)
-        except subprocess.TimeoutExpired:
+        code = node.interrupt(15.0)
+        if code is None:
             code = 'none (killed: SIGINT ignored for 15 s)'
         if not alive:
             code = f'{process.returncode} (died during the soak)'
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
+        node.close()
         if soak is not None:
             soak.close()
     print(f'node log: {log_path}')
-    return report(args, sent, answers, samples, code, log_path.read_text(errors='replace'),
-                  counts, missing, backlog)
+    return report(args, sent, answers, samples, code, node.output(), counts, missing, backlog)
 
 
 if __name__ == '__main__':
