@@ -286,10 +286,11 @@ def drive(name, args, workdir, rates):
     finally:
         subject.interrupt(10.0)
         subject.close()
+    output = subject.output()
+    if 'XMLPARSER' in output:   # printed at start-up, so look at all of it, not the tail
+        raise RuntimeError(f'the {name} could not load {DDS_PROFILE}:\n{output}')
     results = json.loads(result_path.read_text())
-    results['log_tail'] = subject.output()[-2000:]
-    if 'XMLPARSER' in results['log_tail']:
-        raise RuntimeError(f'the {name} could not load {DDS_PROFILE}:\n{results["log_tail"]}')
+    results['log_tail'] = output[-2000:]
     return results
 
 
@@ -333,18 +334,18 @@ def bench_dds(args):
         values = [w[key] for w in raw[name]['windows'] if w[key] is not None]
         return statistics.median(values) if values else math.nan
 
+    cpu = {name: window_median(name, 'subject_cpu_percent') for name in raw}
+
     def event_thread(name):
         # Fast DDS names its event thread dds.ev.<n>: the thread the profile spares.
         return sum(v for k, v in raw[name]['subject_threads_cpu_percent'].items()
                    if k.startswith('dds.ev'))
 
     rows = [
-        row('dds', 'node CPU at 1 kHz', window_median('node', 'subject_cpu_percent'),
-            '% of a core', 'relay', window_median('relay', 'subject_cpu_percent'),
+        row('dds', 'node CPU at 1 kHz', cpu['node'], '% of a core', 'relay', cpu['relay'],
             TARGETS['node_cpu_percent'], lower=True),
-        row('dds', 'relay on the rclpy executor: CPU at 1 kHz',
-            window_median('relay_executor', 'subject_cpu_percent'), '% of a core',
-            'relay', window_median('relay', 'subject_cpu_percent'), None, lower=True),
+        row('dds', 'relay on the rclpy executor: CPU at 1 kHz', cpu['relay_executor'],
+            '% of a core', 'relay', cpu['relay'], None, lower=True),
         row('dds', 'latency p50 at 1 kHz', window_median('node', 'p50_us') / 1e3, 'ms',
             'relay', window_median('relay', 'p50_us') / 1e3, None, lower=True),
         row('dds', 'latency p99 at 1 kHz', window_median('node', 'p99_us') / 1e3, 'ms',
@@ -365,15 +366,12 @@ def bench_dds(args):
         row('dds', 'driver CPU at 1 kHz', window_median('node', 'driver_cpu_percent'),
             '% of a core', 'with the relay', window_median('relay', 'driver_cpu_percent'),
             None, lower=True),
-        row('dds', 'with the Fast DDS profile: node CPU at 1 kHz',
-            window_median('node_profile', 'subject_cpu_percent'), '% of a core',
-            'relay with the profile', window_median('relay_profile', 'subject_cpu_percent'),
+        row('dds', 'with the Fast DDS profile: node CPU at 1 kHz', cpu['node_profile'],
+            '% of a core', 'relay with the profile', cpu['relay_profile'],
             TARGETS['node_cpu_percent'], lower=True),
         row('dds', 'with the Fast DDS profile: node CPU at 1 kHz / without',
-            window_median('node_profile', 'subject_cpu_percent')
-            / window_median('node', 'subject_cpu_percent'), 'x', 'relay, with / without',
-            window_median('relay_profile', 'subject_cpu_percent')
-            / window_median('relay', 'subject_cpu_percent'), None, lower=True, ratio=False),
+            cpu['node_profile'] / cpu['node'], 'x', 'relay, with / without',
+            cpu['relay_profile'] / cpu['relay'], None, lower=True, ratio=False),
         row('dds', 'with the Fast DDS profile: node event thread (dds.ev) at 1 kHz',
             event_thread('node_profile'), '% of a core', 'without the profile',
             event_thread('node'), None, lower=True),
@@ -625,10 +623,9 @@ def main(argv=None):
     print(table(rows))
     progress(f'done in {report["duration_s"]:.0f} s')
     if not args.no_write:
-        stem = 'results'
-        (HERE / f'{stem}.json').write_text(json.dumps(report, indent=1) + '\n')
-        (HERE / f'{stem}.md').write_text(markdown(report))
-        progress(f'wrote {HERE / (stem + ".json")} and {HERE / (stem + ".md")}')
+        (HERE / 'results.json').write_text(json.dumps(report, indent=1) + '\n')
+        (HERE / 'results.md').write_text(markdown(report))
+        progress(f'wrote {HERE / "results.json"} and {HERE / "results.md"}')
     return 0
 
 
