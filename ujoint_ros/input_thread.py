@@ -112,8 +112,8 @@ class InputThread:
                 for held in events + list(self._keep_in_use):
                     in_use.enter_context(held)
                 wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, self._context.handle)
-                event_wait_set = events and _rclpy.WaitSet(
-                    0, 0, 0, 0, 0, len(events), self._context.handle)
+                event_wait_set = _rclpy.WaitSet(
+                    0, 0, 0, 0, 0, len(events), self._context.handle) if events else None
                 while not self._stopping and self._context.ok():
                     # rcl_wait clears the entries that are not ready, so they go back each time.
                     wait_set.clear_entities()
