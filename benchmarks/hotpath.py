@@ -4,7 +4,8 @@ The node's per-message Python work, in-process, without DDS delivery: what each 
 
 Builds a real :class:`ujoint_ros.node.UJointNode` (its publishers exist, nothing subscribes) and
 calls its subscription callback directly with pre-serialized inputs that carry velocity and
-effort, then times the callback's parts one by one: decode, pipeline (estimator and model), the
+effort, with every output taken as subscribed and then with none (lazy publishing skips them
+all), then times the callback's parts one by one: decode, pipeline (estimator and model), the
 five encodes, the five publishes. The baseline is the relay's callback (one publish of the
 received bytes). Medians of ``--repeats`` runs of ``--count`` calls each, in us per message.
 
@@ -16,6 +17,7 @@ Run as ``python benchmarks/hotpath.py --domain 76``; prints one JSON object.
 
 import argparse
 import json
+import math
 import os
 import statistics
 import sys
@@ -50,7 +52,13 @@ def inputs(count, start_s):
 def measure(node, count, start_s):
     """Time the callback and its parts once each; return {name: us per message}."""
     messages = inputs(count, start_s)
+    # The callback with all five outputs subscribed (their publishes still go nowhere), then as
+    # the node runs when nothing subscribes: lazy publishing skips every encode and publish.
+    node._subscribed, node._next_subscription_poll = (True,) * 5, math.inf
     figures = {'callback': per_call_us(node._on_input, messages)}
+    node._next_subscription_poll = -math.inf
+    figures['callback, no output subscribed'] = per_call_us(
+        node._on_input, inputs(count, start_s + 50))
 
     decoded = [cdr.decode_joint_state(m) for m in messages]
     figures['decode'] = per_call_us(cdr.decode_joint_state, messages)

@@ -11,7 +11,8 @@ model), CDR out. Topics (all relative, so namespaces and remaps work):
   ``cross_wrench`` (geometry_msgs/WrenchStamped, cross frame: the Euler moment on the cross),
   ``input_shaft_wrench`` and ``output_shaft_wrench`` (WrenchStamped, base frame, only when the
   input carries an effort), ``markers`` (visualization_msgs/MarkerArray, when enabled) and
-  ``/diagnostics`` at 1 Hz.
+  ``/diagnostics`` at 1 Hz. Each of the five outputs is encoded and published only while a
+  subscription matches it (lazy publishing, looked at every 0.1 s).
 
 The hot path takes raw bytes and publishes bytes that :mod:`ujoint_ros.cdr` encodes: building
 rclpy message objects would cost several times the whole per-message budget at 1 kHz. Inputs are
@@ -45,6 +46,8 @@ from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, Join
 from visualization_msgs.msg import MarkerArray
 
 _ZERO3 = (0.0, 0.0, 0.0)
+#: Longest time (s) between two looks at which outputs have a subscription (lazy publishing).
+SUBSCRIPTION_POLL_PERIOD = 0.1
 
 
 class StartupError(Exception):
@@ -119,6 +122,14 @@ class UJointNode(Node):
         (self._publish_state, self._publish_orientation, self._publish_cross_wrench,
          self._publish_input_wrench, self._publish_output_wrench) = (
             publisher.handle.publish_raw for publisher in hot)
+        # Lazy publishing: an output that no subscription matches is neither encoded nor
+        # published (a volatile sample with no reader goes nowhere), which saves a quarter of a
+        # point of a core per output at 1 kHz. Which outputs have a subscription is looked at
+        # on the input thread, at the first input and then at most every
+        # SUBSCRIPTION_POLL_PERIOD s, so a new subscriber gets outputs within 0.1 s.
+        self._hot_handles = tuple(publisher.handle for publisher in hot)
+        self._subscribed = (False,) * len(hot)
+        self._next_subscription_poll = -math.inf
 
         self.incompatible_qos_events = 0
         # No message_lost callback: in rmw_fastrtps 8.4.3 (Jazzy) taking that event while Fast
@@ -148,9 +159,16 @@ class UJointNode(Node):
     def _receive_time_ns(self):
         return self.get_clock().now().nanoseconds
 
+    def _poll_subscriptions(self, now):
+        self._next_subscription_poll = now + SUBSCRIPTION_POLL_PERIOD
+        self._subscribed = tuple(handle.get_subscription_count() > 0
+                                 for handle in self._hot_handles)
+
     def _on_input(self, data):
         self.received += 1
-        self._last_input = time.monotonic()
+        now = self._last_input = time.monotonic()
+        if now >= self._next_subscription_poll:
+            self._poll_subscriptions(now)
         try:
             message = cdr.decode_joint_state(data)
         except cdr.CdrError as error:
@@ -166,16 +184,23 @@ class UJointNode(Node):
             return
         sec, nanosec, s = out.sec, out.nanosec, out.solution
         torque = s.output_torque
-        self._publish_state(
-            self._encode_state(sec, nanosec, s.output_angle, s.output_speed, torque))
-        self._publish_orientation(self._encode_orientation(sec, nanosec, *s.cross_quaternion))
-        self._publish_cross_wrench(
-            self._encode_cross_wrench(sec, nanosec, *_ZERO3, *s.cross_moment))
+        state, orientation, cross, input_wrench, output_wrench = self._subscribed
+        if state:
+            self._publish_state(
+                self._encode_state(sec, nanosec, s.output_angle, s.output_speed, torque))
+        if orientation:
+            self._publish_orientation(
+                self._encode_orientation(sec, nanosec, *s.cross_quaternion))
+        if cross:
+            self._publish_cross_wrench(
+                self._encode_cross_wrench(sec, nanosec, *_ZERO3, *s.cross_moment))
         if torque is not None:
-            self._publish_input_wrench(
-                self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.input_shaft_moment))
-            self._publish_output_wrench(
-                self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.output_shaft_moment))
+            if input_wrench:
+                self._publish_input_wrench(
+                    self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.input_shaft_moment))
+            if output_wrench:
+                self._publish_output_wrench(
+                    self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.output_shaft_moment))
         if self._values['publish_markers']:
             self._publish_markers(out)
 

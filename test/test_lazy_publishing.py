@@ -1,0 +1,86 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+Lazy publishing: the node encodes and publishes only the outputs that a subscription matches.
+
+The node runs in-process in a probe's context, and its input callback is called directly with
+serialized inputs, so that every encode it makes can be counted; the outputs still go out over
+real DDS to the probe.
+"""
+
+import time
+
+from dds import Probe
+from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from ujoint_ros import cdr
+from ujoint_ros.node import SUBSCRIPTION_POLL_PERIOD, UJointNode
+
+DOMAIN = 33
+OUTPUTS = ('_encode_state', '_encode_orientation', '_encode_cross_wrench', '_encode_base_wrench')
+
+
+def inputs(count, first_ms):
+    """Return ``count`` serialized JointState inputs 1 ms apart, with velocity and effort."""
+    stamps = 1_700_000_000_000_000_000 + (first_ms + np.arange(count)) * 1_000_000
+    return cdr.JointStateEncoder('', 'shaft').encode_many(
+        stamps // 1_000_000_000, stamps % 1_000_000_000, 0.01 * np.arange(count),
+        np.full(count, 10.0), np.full(count, 1.5))
+
+
+@pytest.fixture
+def node_and_probe():
+    with Probe(DOMAIN) as probe:
+        node = UJointNode(context=probe.context,
+                          parameter_overrides=[Parameter('shaft_angle', value=0.4)])
+        encodes = dict.fromkeys(OUTPUTS, 0)
+        for name in OUTPUTS:   # count each encode, then do it
+            def counted(*fields, _name=name, _encode=getattr(node, name)):
+                encodes[_name] += 1
+                return _encode(*fields)
+            setattr(node, name, counted)
+        try:
+            yield node, probe, encodes
+        finally:
+            node.destroy_node()
+
+
+def feed(node, messages):
+    """Call the node's input callback with each message, holding its lock as its thread does."""
+    for message in messages:
+        with node.input.lock:
+            node._on_input(message)
+
+
+def test_no_output_is_encoded_while_nothing_subscribes(node_and_probe):
+    node, _, encodes = node_and_probe
+    feed(node, inputs(200, 0))
+    assert node.pipeline.accepted >= 190, 'the inputs were answered'
+    assert encodes == dict.fromkeys(OUTPUTS, 0)
+
+
+def test_a_new_subscriber_gets_its_output_within_the_poll_period(node_and_probe):
+    node, probe, encodes = node_and_probe
+    feed(node, inputs(100, 0))
+    assert encodes == dict.fromkeys(OUTPUTS, 0)
+
+    orientations = probe.collect(QuaternionStamped, 'cross_orientation')
+    assert probe.spin_until(lambda: node._pub_orientation.get_subscription_count() == 1, 15.0)
+    probe.spin_for(0.5)   # the probe's reader accepts the node's writer (discovery is two-sided)
+    time.sleep(SUBSCRIPTION_POLL_PERIOD)
+    feed(node, inputs(50, 100))
+    assert encodes == {'_encode_state': 0, '_encode_orientation': 50,
+                       '_encode_cross_wrench': 0, '_encode_base_wrench': 0}
+    assert probe.spin_until(lambda: len(orientations) == 50, 10.0), len(orientations)
+
+    # Both shaft wrenches share an encoder: one subscribed shaft is one encode per input.
+    probe.collect(WrenchStamped, 'output_shaft_wrench')
+    probe.collect(JointState, 'output_joint_states')
+    assert probe.spin_until(lambda: node._pub_output_wrench.get_subscription_count() == 1
+                            and node._pub_state.get_subscription_count() == 1, 15.0)
+    time.sleep(SUBSCRIPTION_POLL_PERIOD)
+    feed(node, inputs(50, 150))
+    assert encodes == {'_encode_state': 50, '_encode_orientation': 100,
+                       '_encode_cross_wrench': 0, '_encode_base_wrench': 50}
