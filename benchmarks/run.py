@@ -170,8 +170,11 @@ def bench_model(args):
                            / max(np.max(np.abs(getattr(old, f))), 1e-300))
                   for f in model.JointSolution._fields}
     del new, old
+    reused = model.empty_solution(count)   # what out= writes into, again and again
     vector_cases = {
         'torque': lambda: solve(phi1, omega1, epsilon1, torque1, check=False),
+        'torque, into reused outputs (out=)': lambda: solve(
+            phi1, omega1, epsilon1, torque1, check=False, out=reused),
         'no torque': lambda: solve(phi1, omega1, epsilon1, None, check=False),
         'torque, check=True': lambda: solve(phi1, omega1, epsilon1, torque1),
         'before (whole arrays), torque': lambda: whole_array(torque1),
@@ -186,13 +189,15 @@ def bench_model(args):
             start = time.perf_counter()
             call()
             raw['vector'].setdefault(name, []).append(count / (time.perf_counter() - start))
-    # The same work on one block of samples solved again and again: inputs and outputs stay in
-    # cache and the allocator hands back the same memory, so this is the arithmetic alone.
+    # The same work on one block of samples solved again and again into the same outputs:
+    # inputs and outputs stay in cache and no memory is taken, so this is the arithmetic alone.
     block = slice(0, model._BLOCK)
     in_cache = (phi1[block], omega1[block], epsilon1[block], torque1[block])
+    in_cache_out = model.empty_solution(model._BLOCK)
     repeat_count = 50
     for _ in range(args.repeats):
-        seconds = timeit.timeit(lambda: solve(*in_cache, check=False), number=repeat_count)
+        seconds = timeit.timeit(lambda: solve(*in_cache, check=False, out=in_cache_out),
+                                number=repeat_count)
         raw['vector'].setdefault('torque, one block in cache', []).append(
             model._BLOCK * repeat_count / seconds)
     vector = {name: statistics.median(v) for name, v in raw['vector'].items()}
@@ -205,7 +210,8 @@ def bench_model(args):
                         'trivial call', trivial_us, TARGETS['one_sample_us'], lower=True))
     sin = vector['baseline: numpy.sin']
     before = vector['before (whole arrays), torque']
-    for name in ('torque', 'no torque', 'torque, check=True'):
+    for name in ('torque', 'torque, into reused outputs (out=)', 'no torque',
+                 'torque, check=True'):
         rows.append(row('model', f'solve, {count:.0e} samples, {name}', vector[name] / 1e6,
                         'M samples/s', 'numpy.sin', sin / 1e6,
                         TARGETS['vector_samples_per_s'] / 1e6, lower=False))
@@ -240,8 +246,9 @@ def bench_hotpath(args):
     relay = raw['relay callback (baseline)']
     rows = [row('hotpath', f'callback part: {name}', raw[name], 'us', 'relay callback', relay,
                 None, lower=True)
-            for name in ('callback', 'decode', 'pipeline', 'pipeline: estimator',
-                         'pipeline: model solve', '5 encodes', '5 publishes')]
+            for name in ('callback', 'callback, no output subscribed', 'decode', 'pipeline',
+                         'pipeline: estimator', 'pipeline: model solve', '5 encodes',
+                         '5 publishes')]
     return rows, raw
 
 
@@ -554,9 +561,12 @@ def markdown(report):
         'the whole-array evaluation the model used before it worked in blocks of '
         f'{model._BLOCK} samples; the results agree to rounding (largest difference of any '
         f'field {difference:.1e} of its largest value). The floor is what writing the 24 '
-        'output values of a sample into fresh memory costs alone.',
+        'output values of a sample into fresh memory costs alone; "into reused outputs" '
+        'writes into the same arrays each time (`out=`), which takes no fresh memory.',
         "- hotpath: the node's subscription callback called in-process with serialized inputs "
-        '(no DDS delivery, no subscribers), and its parts one by one.',
+        '(no DDS delivery): "callback" encodes and publishes all five outputs as if each had a '
+        'subscriber, "no output subscribed" is the node when nothing subscribes (lazy '
+        'publishing skips every encode and publish); then its parts one by one.',
         '- dds: the node (`python -m ujoint_ros.node`) and the bare relay (`benchmarks/relay.py`,'
         ' same input thread beside a SingleThreadedExecutor, same QoS: reliable, depth '
         f'{QOS_DEPTH}) '

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from test_model_reference import random_rigid_inertia
 
+from ujoint_ros import model
 from ujoint_ros.model import CardanJoint, JointSolution, LOCK_ANGLE, solve
 
 
@@ -262,3 +263,79 @@ def test_edge_values_are_accepted():
     for inertia in ((0.0, 0.0, 0.0), (1.0, 1.0, 2.0), (0.3, 0.1, 0.2)):
         solution = CardanJoint(0.5, 0.0, inertia).solve(0.3, 1.0, 0.2, 1.0)
         assert math.isfinite(solution.output_torque)
+
+
+# --------------------------------------------------------------------------------------------
+# out=: results written into arrays the caller owns
+
+
+def empty_solution(shape):
+    """Return a solution of arrays for inputs of ``shape``, NaN so that an unset value shows."""
+    solution = model.empty_solution(shape)
+    for array in solution:
+        array.fill(np.nan)
+    return solution
+
+
+@pytest.mark.parametrize('count', [7, 8192 * 2 + 5])   # one block; blocks and a partial one
+@pytest.mark.parametrize('with_torque', [True, False])
+def test_out_receives_exactly_what_a_call_without_out_returns(count, with_torque):
+    joint = CardanJoint(0.7, 0.3, (2e-3, 3.5e-3, 1.8e-3))
+    out = empty_solution((count,))
+    for seed in (51, 52):   # the second call overwrites every value of the first
+        arguments = random_arguments(seed, count)
+        inputs = [arguments[k] for k in ('phi1', 'omega1', 'epsilon1')]
+        torque1 = arguments['torque1'] if with_torque else None
+        fresh = joint.solve(*inputs, torque1)
+        written = joint.solve(*inputs, torque1, out=out)
+        for field in JointSolution._fields:
+            value = getattr(written, field)
+            if getattr(fresh, field) is None:
+                assert value is None, field
+                assert np.isnan(getattr(out, field)).all(), f'{field} is left alone'
+                continue
+            assert value is getattr(out, field), f'{field} is the caller array itself'
+            np.testing.assert_array_equal(value, getattr(fresh, field), err_msg=field)
+
+
+def test_out_serves_broadcast_inputs_and_torque_fields_may_be_none():
+    joint = CardanJoint(0.5)
+    phi1 = np.linspace(-3.0, 3.0, 12).reshape(3, 4)
+    omega1 = np.array([1.0, 2.0, 3.0, 4.0])   # broadcast over rows: not the block path
+    out = empty_solution((3, 4))._replace(output_torque=None, input_shaft_moment=None,
+                                          output_shaft_moment=None)
+    written = joint.solve(phi1, omega1, 0.5, out=out)
+    fresh = joint.solve(phi1, omega1, 0.5)
+    for field in JointSolution._fields[:-3]:
+        assert getattr(written, field) is getattr(out, field), field
+        np.testing.assert_array_equal(getattr(written, field), getattr(fresh, field))
+    assert written.output_torque is None
+
+
+def test_bad_out_is_refused_naming_the_field():
+    joint = CardanJoint(0.5)
+    phi1, omega1, torque1 = np.zeros(5), np.ones(5), np.ones(5)
+    good = empty_solution((5,))
+    cases = [
+        (good._replace(body_rate=np.zeros((5, 4))), 'out.body_rate', 'shape (5, 3)'),
+        (good._replace(output_speed=np.zeros(5, dtype=np.float32)), 'out.output_speed',
+         'float32'),
+        (good._replace(cross_moment=np.zeros((3, 5)).T), 'out.cross_moment',
+         'not C-contiguous'),
+        (good._replace(output_angle=np.zeros(10)[::2]), 'out.output_angle',
+         'not C-contiguous'),
+        (good._replace(output_torque=None), 'out.output_torque', 'NoneType'),
+        (good._replace(kinetic_energy=omega1), 'out.kinetic_energy', 'an input'),
+        (good._replace(output_acceleration=good.output_speed), 'out.output_acceleration',
+         'out.output_speed'),
+        (tuple(good), 'JointSolution', 'tuple'),
+    ]
+    read_only = np.zeros(5)
+    read_only.flags.writeable = False
+    cases.append((good._replace(cross_roll=read_only), 'out.cross_roll', 'read-only'))
+    for out, *words in cases:
+        with pytest.raises(ValueError) as error:
+            joint.solve(phi1, omega1, 0.0, torque1, out=out)
+        assert all(word in str(error.value) for word in words), (words, str(error.value))
+    with pytest.raises(ValueError, match='floats'):
+        joint.solve(0.1, 1.0, 0.0, 1.0, out=good)

@@ -185,7 +185,7 @@ class CardanJoint:
         return (f'CardanJoint(shaft_angle={self.shaft_angle!r}, yoke_phase={self.yoke_phase!r},'
                 f' inertia={self.inertia!r})')
 
-    def solve(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True):
+    def solve(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True, out=None):
         """
         Evaluate the joint at one or many input samples.
 
@@ -193,12 +193,20 @@ class CardanJoint:
         (rad/s^2), optionally ``torque1`` input torque (N*m). Floats take the pure-Python path;
         arrays broadcast. ``check=False`` skips the finiteness check of the inputs, for callers
         (the node) that have checked them already.
-        Returns a :class:`JointSolution`.
+
+        ``out``, for arrays only: a :class:`JointSolution` of float64 C-contiguous arrays to
+        write the results into, as numpy's ``out=`` (for example what an earlier call with
+        inputs of the same shape returned). A million samples need 200 MB of outputs, and
+        taking that fresh from the system costs about a third of the whole call; reused
+        arrays do not. Its torque fields are not used (and may be None) without ``torque1``.
+        Returns a :class:`JointSolution` (of ``out``'s arrays when given).
         """
         scalar = _all_floats(phi1, omega1, epsilon1, torque1)
         if check:
             _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
         if scalar:
+            if out is not None:
+                raise ValueError('out= takes arrays for array inputs; these inputs are floats')
             return _solve(math, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1,
                           _tuple)
         phi1 = np.asarray(phi1, dtype=float)
@@ -209,9 +217,34 @@ class CardanJoint:
             # Every field gets the shape of all inputs broadcast together, not only the
             # fields that depend on each input.
             phi1 = np.broadcast_to(phi1, _broadcast_shape(phi1, omega1, epsilon1, torque1))
+        if out is not None:
+            _check_out(out, phi1.shape, torque1 is not None, (phi1, omega1, epsilon1, torque1))
         if _in_blocks(phi1, omega1, epsilon1, torque1):
-            return _solve_blocks(self._geometry, self.inertia, phi1, omega1, epsilon1, torque1)
-        return _solve(np, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1, _stack)
+            return _solve_blocks(self._geometry, self.inertia, phi1, omega1, epsilon1, torque1,
+                                 out)
+        solution = _solve(np, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1,
+                          _stack)
+        if out is None:
+            return solution
+        for target, value in zip(out, solution):
+            if value is not None:
+                np.copyto(target, value)
+        return _solution_of(out, torque1 is not None)
+
+
+def empty_solution(shape, with_torque=True):
+    """
+    Return a :class:`JointSolution` of new, unset float64 arrays for inputs of ``shape``.
+
+    For :meth:`CardanJoint.solve`'s ``out=``: take the memory once, solve many times into it.
+    Without ``with_torque`` the three torque fields are None.
+    """
+    shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
+    arrays = {}
+    for name in JointSolution._fields:
+        trailing = (4,) if name == 'cross_quaternion' else (3,) if name in _VECTORS else ()
+        arrays[name] = np.empty(shape + trailing)
+    return _solution_of(JointSolution(**arrays), with_torque)
 
 
 def solve(shaft_angle, yoke_phase, inertia, phi1, omega1, epsilon1=0.0, torque1=None):
@@ -362,6 +395,45 @@ def _in_blocks(phi1, omega1, epsilon1, torque1):
                for v in (omega1, epsilon1, torque1))
 
 
+def _check_out(out, shape, with_torque, inputs):
+    """Raise ValueError unless ``out`` can take every field of a solution of ``shape``."""
+    if not isinstance(out, JointSolution):
+        raise ValueError(f'out must be a JointSolution of arrays; got {type(out).__name__}')
+    torque_fields = JointSolution._fields[-3:]
+    checked = []
+    for name, target in zip(JointSolution._fields, out):
+        if name in torque_fields and not with_torque:
+            continue
+        expected = shape + ((4,) if name == 'cross_quaternion' else (3,) if name in _VECTORS
+                            else ())
+        if not isinstance(target, np.ndarray):
+            raise ValueError(f'out.{name} must be a numpy array; got {type(target).__name__}')
+        if (target.shape != expected or target.dtype != np.float64
+                or not target.flags.c_contiguous or not target.flags.writeable):
+            raise ValueError(
+                f'out.{name} must be a writeable C-contiguous float64 array of shape '
+                f'{expected}; got {target.dtype} {target.shape}'
+                f'{"" if target.flags.c_contiguous else ", not C-contiguous"}'
+                f'{"" if target.flags.writeable else ", read-only"}')
+        if any(v is not None and np.may_share_memory(target, v) for v in inputs):
+            raise ValueError(f'out.{name} shares memory with an input')
+        for other_name, other in checked:
+            if np.may_share_memory(target, other):
+                raise ValueError(f'out.{name} shares memory with out.{other_name}')
+        checked.append((name, target))
+
+
+#: The fields of a JointSolution that are 3-vectors.
+_VECTORS = ('body_rate', 'body_acceleration', 'cross_moment', 'input_shaft_moment',
+            'output_shaft_moment')
+
+
+def _solution_of(arrays, with_torque):
+    """Return ``arrays`` (a JointSolution) as a result: torque fields None without torque."""
+    return arrays if with_torque else arrays._replace(
+        output_torque=None, input_shaft_moment=None, output_shaft_moment=None)
+
+
 def _flat_or_float(value):
     return float(value) if value.ndim == 0 else value.reshape(-1)
 
@@ -385,9 +457,11 @@ def _sin_cos_from_half_tangent(t, sin_out, cos_out, scratch):
     np.multiply(cos_out, 0.5, out=cos_out)
 
 
-def _solve_blocks(g, inertia, phi1, w1, e1, t1):
+def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
     """
     Evaluate :func:`_solve`'s formulas over arrays, block by block, into preallocated outputs.
+
+    The outputs are new arrays, or ``out``'s (checked by :func:`_check_out`).
 
     A million samples at once make each of the ~150 intermediate arrays 8 MB, so every numpy
     operation streams through main memory; blocks of :data:`_BLOCK` samples keep them in cache.
@@ -404,12 +478,25 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1):
     w1, e1 = _flat_or_float(w1), _flat_or_float(e1)
     t1 = None if t1 is None else _flat_or_float(t1)
     w1_block, e1_block, t1_block = (type(v) is not float for v in (w1, e1, t1))
-    gamma, phi2, w2, e2, energy = (np.empty(count) for _ in range(5))
-    quaternion = np.empty((count, 4))
-    rate, acceleration, moment = (np.empty((count, 3)) for _ in range(3))
-    if t1 is not None:
-        t2 = np.empty(count)
-        input_moment, output_moment = np.empty((count, 3)), np.empty((count, 3))
+    if out is None:
+        gamma, phi2, w2, e2, energy = (np.empty(count) for _ in range(5))
+        quaternion = np.empty((count, 4))
+        rate, acceleration, moment = (np.empty((count, 3)) for _ in range(3))
+        if t1 is not None:
+            t2 = np.empty(count)
+            input_moment, output_moment = np.empty((count, 3)), np.empty((count, 3))
+    else:   # flat views of out's C-contiguous arrays, written in place
+        gamma, phi2, w2, e2, energy = (
+            v.reshape(count) for v in (out.cross_roll, out.output_angle, out.output_speed,
+                                       out.output_acceleration, out.kinetic_energy))
+        quaternion = out.cross_quaternion.reshape(count, 4)
+        rate, acceleration, moment = (
+            v.reshape(count, 3) for v in (out.body_rate, out.body_acceleration,
+                                          out.cross_moment))
+        if t1 is not None:
+            t2 = out.output_torque.reshape(count)
+            input_moment, output_moment = (out.input_shaft_moment.reshape(count, 3),
+                                           out.output_shaft_moment.reshape(count, 3))
     scratch = np.empty((_SCRATCH_ROWS, min(_BLOCK, count)))
 
     i1, i2, i3 = inertia
@@ -599,6 +686,8 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1):
         mul(y, sg, out=f)
         add(f, z, out=block_output[:, 2])
 
+    if out is not None:
+        return _solution_of(out, t1 is not None)
     if t1 is None:
         t2 = input_moment = output_moment = None
     else:

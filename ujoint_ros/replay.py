@@ -37,6 +37,7 @@ import numpy as np
 from ujoint_ros import cdr
 from ujoint_ros.bag import BagError, BagReader, BagWriter, message_definition
 from ujoint_ros.demo import config_path
+from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, load_params_file, NODE_NAME,
                                    SPEC_BY_NAME)
 from ujoint_ros.pipeline import DROP_MALFORMED, DROP_REASONS, JointPipeline, REPAIR_REASONS
@@ -389,6 +390,9 @@ class _Replayer:
         # The pipeline applies every input rule and runs the estimator as in the node; accept()
         # leaves the model to the replay, which solves a block of accepted inputs at once.
         self.pipeline = JointPipeline(joint, settings, values['input_joint'])
+        # The model's outputs, kept from block to block (out=): taking 10 MB fresh for each
+        # block of 50,000 inputs costs a third of the model's time, if little of the replay's.
+        self._solution_arrays = None
         qos, depth = values['qos_reliability'], values['qos_depth']
         topics = summary.topics
         self.channel_state = writer.add_topic(topics.state, JOINT_STATE, qos, depth)
@@ -519,8 +523,11 @@ class _Replayer:
         torque = np.fromiter((0.0 if t is None else t for t in torque1), dtype=np.float64,
                              count=count)
         omega1 = np.array(omega1, dtype=np.float64)
+        if self._solution_arrays is None or len(self._solution_arrays.output_angle) < count:
+            self._solution_arrays = empty_solution(max(count, BLOCK_SIZE))
         solution = self.joint.solve(np.array(phi1, dtype=np.float64), omega1,
-                                    np.array(epsilon1, dtype=np.float64), torque, check=False)
+                                    np.array(epsilon1, dtype=np.float64), torque, check=False,
+                                    out=JointSolution(*(v[:count] for v in self._solution_arrays)))
         self.summary.add_solutions(omega1, torque, has_torque, solution)
         keys = np.array(positions, dtype=np.int64) * 8
         angle, speed = solution.output_angle, solution.output_speed
