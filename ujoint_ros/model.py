@@ -373,11 +373,11 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack):
                          input_moment, output_moment)
 
 
-#: Samples per block of :func:`_solve_blocks`: its 20 scratch rows and the block's outputs stay
-#: in a core's L2 cache (2 MiB here), while numpy's per-call overhead (~0.3 us for each of ~150
-#: calls) stays small beside the block's arithmetic.
+#: Samples per block of :func:`_solve_blocks`: its 22 scratch rows and the block's outputs stay
+#: in a core's L2 cache (2 MiB here), while numpy's per-call overhead (~0.3-0.5 us for each of
+#: ~130 calls) stays small beside the block's arithmetic.
 _BLOCK = 8192
-_SCRATCH_ROWS = 20
+_SCRATCH_ROWS = 22
 
 
 def _in_blocks(phi1, omega1, epsilon1, torque1):
@@ -434,27 +434,35 @@ def _solution_of(arrays, with_torque):
         output_torque=None, input_shaft_moment=None, output_shaft_moment=None)
 
 
-def _flat_or_float(value):
-    return float(value) if value.ndim == 0 else value.reshape(-1)
+def _flat_or_single(value):
+    return value if value.ndim == 0 else value.reshape(-1)
+
+
+def _constant(value):
+    """Return ``value`` as a read-only 0-d float64 array."""
+    array = np.array(value, dtype=np.float64)
+    array.flags.writeable = False
+    return array
+
+
+#: Constants of :func:`_solve_blocks`'s ufunc calls as 0-d arrays: numpy takes one faster than a
+#: Python float (0.30 us a call against 0.44 us here), and over half of a block's calls have one.
+_QUARTER, _HALF, _ONE, _TWO = (_constant(v) for v in (0.25, 0.5, 1.0, 2.0))
 
 
 def _sin_cos_from_half_tangent(t, sin_out, cos_out, scratch):
     """
     From ``t = tan(x/2)``, write ``sin x`` and ``cos x`` into ``sin_out`` and ``cos_out``.
 
-    ``sin x = 2 t / (1 + t^2)`` and ``cos x = (1 - t)(1 + t) / (1 + t^2)``, arrays of one shape,
-    in place: ``t`` and ``scratch`` are overwritten; ``sin_out`` and
-    ``cos_out`` must be other arrays than ``t``.
+    ``sin x = 2 t / (1 + t^2)`` (within 1.5 ulp) and ``cos x = 2 / (1 + t^2) - 1`` (within an
+    ulp of 1: absolute, not relative, near ``cos x = 0``), arrays of one shape; ``scratch`` is
+    overwritten, and ``sin_out`` and ``cos_out`` must be other arrays than ``t``.
     """
     np.multiply(t, t, out=scratch)
-    np.add(scratch, 1.0, out=scratch)
-    np.divide(2.0, scratch, out=scratch)
+    np.add(scratch, _ONE, out=scratch)
+    np.divide(_TWO, scratch, out=scratch)
     np.multiply(t, scratch, out=sin_out)
-    np.subtract(1.0, t, out=cos_out)
-    np.add(t, 1.0, out=t)
-    np.multiply(cos_out, t, out=cos_out)
-    np.multiply(cos_out, scratch, out=cos_out)
-    np.multiply(cos_out, 0.5, out=cos_out)
+    np.subtract(scratch, _ONE, out=cos_out)
 
 
 def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
@@ -463,21 +471,27 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
 
     The outputs are new arrays, or ``out``'s (checked by :func:`_check_out`).
 
-    A million samples at once make each of the ~150 intermediate arrays 8 MB, so every numpy
+    A million samples at once make each of the ~130 intermediate arrays 8 MB, so every numpy
     operation streams through main memory; blocks of :data:`_BLOCK` samples keep them in cache.
-    The formulas are :func:`_solve`'s, with one change of means: ``sin theta``, ``cos theta``
-    and the quaternion's half-angle sines and cosines come from the vectorized ``tan`` of
-    ``theta/2`` and ``theta/4`` and their rational identities (numpy's float64 ``sin`` and
-    ``cos`` are scalar libm loops, ~18 ns a sample each), so the results agree with
-    :func:`_solve` and the float path to rounding (a few 1e-16 relative), not bit for bit.
+    The formulas are :func:`_solve`'s, with changes of means that save numpy passes:
+
+    - ``sin theta``, ``cos theta`` and the quaternion's half-angle sines and cosines come from
+      the vectorized ``tan`` of ``theta/2`` and ``theta/4`` and their rational identities
+      (numpy's float64 ``sin`` and ``cos`` are scalar libm loops, ~18 ns a sample each);
+    - the kinetic energy is ``J omega1^2 / 2`` with the ``J`` of the power balance;
+    - the yoke moments are factored (``-MA = (-s P, c P, -T1)``, ``P = m3 sg + x2 cg``), the
+      axial one being ``-T1`` by the choice of ``x2``.
+
+    So the results agree with :func:`_solve` and the float path to rounding (a few 1e-16
+    relative), not bit for bit.
     """
     shape = phi1.shape
     count = phi1.size
     vector = shape + (3,)
     p = phi1.reshape(-1)
-    w1, e1 = _flat_or_float(w1), _flat_or_float(e1)
-    t1 = None if t1 is None else _flat_or_float(t1)
-    w1_block, e1_block, t1_block = (type(v) is not float for v in (w1, e1, t1))
+    w1, e1 = _flat_or_single(w1), _flat_or_single(e1)
+    t1 = None if t1 is None else _flat_or_single(t1)
+    w1_block, e1_block, t1_block = (v is not None and v.ndim != 0 for v in (w1, e1, t1))
     if out is None:
         gamma, phi2, w2, e2, energy = (np.empty(count) for _ in range(5))
         quaternion = np.empty((count, 4))
@@ -500,54 +514,57 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
     scratch = np.empty((_SCRATCH_ROWS, min(_BLOCK, count)))
 
     i1, i2, i3 = inertia
-    i32, i13, i21, i23 = i3 - i2, i1 - i3, i2 - i1, i2 - i3
     ca, sa, ta, beta, k_beta = g
+    with_beta, with_k_beta = beta != 0.0, k_beta != 0.0
     sa2 = sa * sa
-    ca_m1 = ca - 1.0
-    df_scale = ca * sa2 * 2.0
-    two_ta2 = 2.0 * ta * ta
-    half_pi = 0.5 * math.pi
+    (i1, i2, i3, i32, i13, i21, i23, ca, ta, beta, k_beta, sa2, ca_m1, df_scale, two_ta2,
+     half_pi) = (_constant(v) for v in (
+         i1, i2, i3, i3 - i2, i1 - i3, i2 - i1, i2 - i3, ca, ta, beta, k_beta, sa2, ca - 1.0,
+         ca * sa2 * 2.0, 2.0 * ta * ta, 0.5 * math.pi))
     mul, add, sub, div = np.multiply, np.add, np.subtract, np.divide
+    full_rows = tuple(scratch)   # every block but a last, shorter one
     for start in range(0, count, _BLOCK):
         stop = min(start + _BLOCK, count)
         n = stop - start
-        th, s, c, x, y, z, u, dd, sg, cg, f, w1sq, g1, dg1, r1, r2, r3, a1, a2, a3 = (
-            row[:n] for row in scratch)
+        (th, s, c, ssq, sc, x, y, z, u, dd, sg, cg, f, w1sq, g1, dg1, r1, r2, r3, a1, a2,
+         a3) = full_rows if n == _BLOCK else (row[:n] for row in scratch)
         pb = p[start:stop]
         wb = w1[start:stop] if w1_block else w1
         eb = e1[start:stop] if e1_block else e1
 
-        # sin theta and cos theta from t = tan(theta/2): 2 t / (1 + t^2) and
-        # (1 - t)(1 + t) / (1 + t^2), within 1.5 ulp. numpy's float64 tan is vectorized and its
-        # sin and cos are not: this costs 3 ns a sample instead of 35.
-        add(pb, beta, out=th)
-        mul(th, 0.5, out=x)
+        # sin theta and cos theta from t = tan(theta/2), within 1.5 ulp (see
+        # _sin_cos_from_half_tangent). numpy's float64 tan is vectorized and its sin and cos
+        # are not: this costs 3 ns a sample instead of 35.
+        theta = add(pb, beta, out=th) if with_beta else pb
+        mul(theta, _HALF, out=x)
         np.tan(x, out=x)
         _sin_cos_from_half_tangent(x, s, c, y)
+        mul(s, s, out=ssq)
+        mul(s, c, out=sc)
         # Theorem 1 on the continuous branch, as in _solve; x = sqrt(D).
         mul(c, ta, out=u)
         mul(u, u, out=dd)
-        add(dd, 1.0, out=dd)
+        add(dd, _ONE, out=dd)
         np.sqrt(dd, out=x)
         np.arctan(u, out=y)
         sub(half_pi, y, out=gamma[start:stop])
-        div(1.0, x, out=sg)
-        div(u, x, out=cg)
+        div(_ONE, x, out=sg)
+        mul(u, sg, out=cg)
 
         # Quaternion. gamma / 2 = pi/4 - psi with tan psi = w = u / (1 + sqrt(D)) (|w| < 1),
-        # so cos(gamma/2), sin(gamma/2) = (1 +- w) / sqrt(2 (1 + w^2)); with t = tan(theta/4),
-        # sin(theta/2) = 2 t / (1 + t^2) and cos(theta/2) = (1 - t)(1 + t) / (1 + t^2).
-        add(x, 1.0, out=x)
+        # so cos(gamma/2), sin(gamma/2) = (1 +- w) / sqrt(2 (1 + w^2)); sin(theta/2) and
+        # cos(theta/2) from tan(theta/4) as sin theta and cos theta from tan(theta/2).
+        add(x, _ONE, out=x)
         div(u, x, out=x)
         mul(x, x, out=y)
-        add(y, 1.0, out=y)
-        div(0.5, y, out=y)
+        add(y, _ONE, out=y)
+        div(_HALF, y, out=y)
         np.sqrt(y, out=y)
-        sub(1.0, x, out=z)
+        sub(_ONE, x, out=z)
         mul(z, y, out=z)                      # sin(gamma / 2)
-        add(x, 1.0, out=x)
+        add(x, _ONE, out=x)
         mul(x, y, out=x)                      # cos(gamma / 2)
-        mul(th, 0.25, out=th)
+        mul(theta, _QUARTER, out=th)
         np.tan(th, out=th)
         _sin_cos_from_half_tangent(th, a1, a2, y)   # sin(theta / 2), cos(theta / 2)
         q = quaternion[start:stop]
@@ -556,22 +573,21 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
         mul(a1, x, out=q[:, 2])
         mul(a2, x, out=q[:, 3])
 
-        # Output angle and its derivatives; x = den, then f'.
-        mul(s, c, out=x)
-        mul(x, ca_m1, out=x)
+        # Output angle and its derivatives; x = den = 1 - sin^2 a sin^2 theta, then f'.
+        mul(sc, ca_m1, out=x)
         mul(c, c, out=y)
-        mul(s, s, out=z)
-        mul(z, ca, out=z)
+        mul(ssq, ca, out=z)
         add(y, z, out=y)
         np.arctan2(x, y, out=x)
-        add(pb, x, out=x)
-        sub(x, k_beta, out=phi2[start:stop])
-        mul(s, sa2, out=x)
-        mul(x, s, out=x)
-        sub(1.0, x, out=x)
+        if with_k_beta:
+            add(pb, x, out=x)
+            sub(x, k_beta, out=phi2[start:stop])
+        else:
+            add(pb, x, out=phi2[start:stop])
+        mul(ssq, sa2, out=x)
+        sub(_ONE, x, out=x)
         div(ca, x, out=f)
-        mul(s, df_scale, out=y)
-        mul(y, c, out=y)
+        mul(sc, df_scale, out=y)
         mul(x, x, out=x)
         div(y, x, out=x)
         mul(wb, wb, out=w1sq)
@@ -583,8 +599,7 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
         # Body rate and acceleration of the cross; z = omega1 * rate1.
         mul(s, ta, out=g1)
         div(g1, dd, out=g1)
-        mul(s, two_ta2, out=dg1)
-        mul(dg1, s, out=dg1)
+        mul(ssq, two_ta2, out=dg1)
         add(dd, dg1, out=dg1)
         mul(u, dg1, out=dg1)
         mul(dd, dd, out=x)
@@ -607,29 +622,19 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
         block_acceleration[:, 0], block_acceleration[:, 1], block_acceleration[:, 2] = (
             a1, a2, a3)
 
-        # Euler's equations and the kinetic energy.
-        block_moment = moment[start:stop]
-        m1, m2, m3 = block_moment[:, 0], block_moment[:, 1], block_moment[:, 2]
-        for m, inertia_k, acc, difference, rate_a, rate_b in (
-                (m1, i1, a1, i32, r2, r3), (m2, i2, a2, i13, r3, r1), (m3, i3, a3, i21, r1, r2)):
-            mul(acc, inertia_k, out=m)
+        # Euler's equations, each moment in place of its acceleration (a row of its own: numpy
+        # loops over a column of the (n, 3) output without SIMD); then x = J = g.I.g, the
+        # inertia about the input axis, and the kinetic energy J omega1^2 / 2 (= Omega.I.Omega
+        # / 2, as Omega = omega1 g).
+        for acc, inertia_k, difference, rate_a, rate_b in (
+                (a1, i1, i32, r2, r3), (a2, i2, i13, r3, r1), (a3, i3, i21, r1, r2)):
+            mul(acc, inertia_k, out=acc)
             mul(rate_a, difference, out=x)
             mul(x, rate_b, out=x)
-            add(m, x, out=m)
-        mul(r1, i1, out=x)
-        mul(x, r1, out=x)
-        mul(r2, i2, out=y)
-        mul(y, r2, out=y)
-        add(x, y, out=x)
-        mul(r3, i3, out=y)
-        mul(y, r3, out=y)
-        add(x, y, out=x)
-        mul(x, 0.5, out=energy[start:stop])
-        if t1 is None:
-            continue
-
-        # Power balance: x = J, z = J', then T2.
-        tb = t1[start:stop] if t1_block else t1
+            add(acc, x, out=acc)
+        m1, m2, m3 = a1, a2, a3
+        block_moment = moment[start:stop]
+        block_moment[:, 0], block_moment[:, 1], block_moment[:, 2] = m1, m2, m3
         mul(g1, i1, out=x)
         mul(x, g1, out=x)
         mul(sg, i2, out=y)
@@ -638,53 +643,50 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
         mul(cg, i3, out=y)
         mul(y, cg, out=y)
         add(x, y, out=x)
+        mul(x, w1sq, out=y)
+        mul(y, _HALF, out=energy[start:stop])
+        if t1 is None:
+            continue
+
+        # Power balance with z = J'/2 = g1 (I1 g1' + (I2 - I3) sin gamma cos gamma).
+        tb = t1[start:stop] if t1_block else t1
         mul(sg, i23, out=y)
         mul(y, cg, out=y)
         mul(dg1, i1, out=z)
         add(z, y, out=z)
-        mul(g1, 2.0, out=y)
-        mul(y, z, out=z)
+        mul(z, g1, out=z)
         mul(x, eb, out=x)
         sub(tb, x, out=x)
-        mul(z, 0.5, out=z)
         mul(z, w1sq, out=z)
         sub(x, z, out=x)
         div(x, f, out=t2[start:stop])
 
-        # Yoke moments: x = x2, y = y2; f is free again.
+        # Yoke moments, as in _solve; x = x2, z = P = m3 sg + x2 cg, so that
+        # -MA = -(m3 pb + x2 n) = (-s P, c P, -T1); then y = y2 and z = y2 cg, so that
+        # -MB = -(m1 pa + y2 n) = (-(m1 c + s y2 cg), c y2 cg - m1 s, y2 sg).
         mul(m3, cg, out=x)
         sub(x, tb, out=x)
         div(x, sg, out=x)
-        np.negative(m2, out=y)
-        sub(y, x, out=y)
+        mul(m3, sg, out=z)
+        mul(x, cg, out=f)
+        add(z, f, out=z)
         block_input = input_moment[start:stop]
-        mul(m3, s, out=z)
-        mul(z, sg, out=z)
-        mul(x, s, out=f)
-        mul(f, cg, out=f)
-        add(z, f, out=z)
-        np.negative(z, out=block_input[:, 0])
-        mul(m3, c, out=z)
-        mul(z, sg, out=z)
-        mul(x, c, out=f)
-        mul(f, cg, out=f)
-        add(z, f, out=block_input[:, 1])
-        mul(x, sg, out=z)
-        mul(m3, cg, out=f)
-        sub(z, f, out=block_input[:, 2])
+        mul(s, z, out=f)
+        np.negative(f, out=block_input[:, 0])
+        mul(c, z, out=block_input[:, 1])
+        np.negative(tb, out=block_input[:, 2])
+        add(m2, x, out=y)
+        np.negative(y, out=y)
+        mul(y, cg, out=z)
         block_output = output_moment[start:stop]
-        mul(m1, c, out=z)
-        mul(y, s, out=f)
-        mul(f, cg, out=f)
-        add(z, f, out=z)
-        np.negative(z, out=block_output[:, 0])
-        mul(y, c, out=z)
-        mul(z, cg, out=z)
-        mul(m1, s, out=f)
-        sub(z, f, out=block_output[:, 1])
-        mul(s, 0.0, out=z)
-        mul(y, sg, out=f)
-        add(f, z, out=block_output[:, 2])
+        mul(m1, c, out=f)
+        mul(z, s, out=x)
+        add(f, x, out=f)
+        np.negative(f, out=block_output[:, 0])
+        mul(z, c, out=f)
+        mul(m1, s, out=x)
+        sub(f, x, out=block_output[:, 1])
+        mul(y, sg, out=block_output[:, 2])
 
     if out is not None:
         return _solution_of(out, t1 is not None)
