@@ -123,8 +123,8 @@ class UJointNode(Node):
          self._publish_input_wrench, self._publish_output_wrench) = (
             publisher.handle.publish_raw for publisher in hot)
         # Lazy publishing: an output that no subscription matches is neither encoded nor
-        # published (a volatile sample with no reader goes nowhere), which saves a quarter of a
-        # point of a core per output at 1 kHz. Which outputs have a subscription is looked at
+        # published (a volatile sample with no reader goes nowhere), which saves about a third of
+        # a point of a core per output at 1 kHz. Which outputs have a subscription is looked at
         # on the input thread, at the first input and then at most every
         # SUBSCRIPTION_POLL_PERIOD s, so a new subscriber gets outputs within 0.1 s.
         self._hot_handles = tuple(publisher.handle for publisher in hot)
