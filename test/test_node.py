@@ -276,6 +276,8 @@ def test_every_input_case_is_counted_in_diagnostics(start_node):
     assert float(values['speed_ratio_min']) == pytest.approx(math.cos(math.radians(30)))
     assert float(values['speed_ratio_max']) == pytest.approx(1 / math.cos(math.radians(30)))
     assert values['_level'] == b'\x01', 'drops make the status a warning'
+    assert values['outputs.subscribed'] == '/output_joint_states, /input_shaft_wrench', (
+        'the outputs that lazy publishing serves: those the probe subscribed to')
 
 
 def test_input_without_velocity_warms_up_then_answers(start_node):

@@ -127,6 +127,7 @@ class UJointNode(Node):
         # a point of a core per output at 1 kHz. Which outputs have a subscription is looked at
         # on the input thread, at the first input and then at most every
         # SUBSCRIPTION_POLL_PERIOD s, so a new subscriber gets outputs within 0.1 s.
+        self._hot_publishers = hot
         self._hot_handles = tuple(publisher.handle for publisher in hot)
         self._subscribed = (False,) * len(hot)
         self._next_subscription_poll = -math.inf
@@ -304,7 +305,10 @@ class UJointNode(Node):
         pairs += [(f'dropped.{reason}', str(pipeline.drops[reason])) for reason in DROP_REASONS]
         pairs += [(f'repaired.{reason}', str(pipeline.repairs[reason]))
                   for reason in REPAIR_REASONS]
+        subscribed = [publisher.topic_name for publisher in self._hot_publishers
+                      if publisher.get_subscription_count() > 0]
         pairs += [
+            ('outputs.subscribed', ', '.join(subscribed) or 'none'),
             ('qos.incompatible_events', str(self.incompatible_qos_events)),
             ('qos.lost_messages', 'not counted'),
             ('shaft_angle_rad', f'{alpha:.9g}'),
