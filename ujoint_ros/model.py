@@ -240,11 +240,8 @@ def empty_solution(shape, with_torque=True):
     Without ``with_torque`` the three torque fields are None.
     """
     shape = (shape,) if isinstance(shape, (int, np.integer)) else tuple(shape)
-    arrays = {}
-    for name in JointSolution._fields:
-        trailing = (4,) if name == 'cross_quaternion' else (3,) if name in _VECTORS else ()
-        arrays[name] = np.empty(shape + trailing)
-    return _solution_of(JointSolution(**arrays), with_torque)
+    return _solution_of(JointSolution(*(np.empty(_field_shape(name, shape))
+                                        for name in JointSolution._fields)), with_torque)
 
 
 def solve(shaft_angle, yoke_phase, inertia, phi1, omega1, epsilon1=0.0, torque1=None):
@@ -404,8 +401,7 @@ def _check_out(out, shape, with_torque, inputs):
     for name, target in zip(JointSolution._fields, out):
         if name in torque_fields and not with_torque:
             continue
-        expected = shape + ((4,) if name == 'cross_quaternion' else (3,) if name in _VECTORS
-                            else ())
+        expected = _field_shape(name, shape)
         if not isinstance(target, np.ndarray):
             raise ValueError(f'out.{name} must be a numpy array; got {type(target).__name__}')
         if (target.shape != expected or target.dtype != np.float64
@@ -426,6 +422,11 @@ def _check_out(out, shape, with_torque, inputs):
 #: The fields of a JointSolution that are 3-vectors.
 _VECTORS = ('body_rate', 'body_acceleration', 'cross_moment', 'input_shaft_moment',
             'output_shaft_moment')
+
+
+def _field_shape(name, shape):
+    """Return the shape of JointSolution field ``name`` for inputs of ``shape``."""
+    return shape + ((4,) if name == 'cross_quaternion' else (3,) if name in _VECTORS else ())
 
 
 def _solution_of(arrays, with_torque):
@@ -469,7 +470,7 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
     """
     Evaluate :func:`_solve`'s formulas over arrays, block by block, into preallocated outputs.
 
-    The outputs are new arrays, or ``out``'s (checked by :func:`_check_out`).
+    The outputs are ``out``'s arrays (checked by :func:`_check_out`), or new ones.
 
     A million samples at once make each of the ~130 intermediate arrays 8 MB, so every numpy
     operation streams through main memory; blocks of :data:`_BLOCK` samples keep them in cache.
@@ -485,32 +486,24 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
     So the results agree with :func:`_solve` and the float path to rounding (a few 1e-16
     relative), not bit for bit.
     """
-    shape = phi1.shape
     count = phi1.size
-    vector = shape + (3,)
     p = phi1.reshape(-1)
     w1, e1 = _flat_or_single(w1), _flat_or_single(e1)
     t1 = None if t1 is None else _flat_or_single(t1)
     w1_block, e1_block, t1_block = (v is not None and v.ndim != 0 for v in (w1, e1, t1))
     if out is None:
-        gamma, phi2, w2, e2, energy = (np.empty(count) for _ in range(5))
-        quaternion = np.empty((count, 4))
-        rate, acceleration, moment = (np.empty((count, 3)) for _ in range(3))
-        if t1 is not None:
-            t2 = np.empty(count)
-            input_moment, output_moment = np.empty((count, 3)), np.empty((count, 3))
-    else:   # flat views of out's C-contiguous arrays, written in place
-        gamma, phi2, w2, e2, energy = (
-            v.reshape(count) for v in (out.cross_roll, out.output_angle, out.output_speed,
-                                       out.output_acceleration, out.kinetic_energy))
-        quaternion = out.cross_quaternion.reshape(count, 4)
-        rate, acceleration, moment = (
-            v.reshape(count, 3) for v in (out.body_rate, out.body_acceleration,
-                                          out.cross_moment))
-        if t1 is not None:
-            t2 = out.output_torque.reshape(count)
-            input_moment, output_moment = (out.input_shaft_moment.reshape(count, 3),
-                                           out.output_shaft_moment.reshape(count, 3))
+        out = empty_solution(phi1.shape, with_torque=t1 is not None)
+    # Flat views of out's C-contiguous arrays, written in place.
+    gamma, phi2, w2, e2, energy = (
+        v.reshape(count) for v in (out.cross_roll, out.output_angle, out.output_speed,
+                                   out.output_acceleration, out.kinetic_energy))
+    quaternion = out.cross_quaternion.reshape(count, 4)
+    rate, acceleration, moment = (
+        v.reshape(count, 3) for v in (out.body_rate, out.body_acceleration, out.cross_moment))
+    if t1 is not None:
+        t2 = out.output_torque.reshape(count)
+        input_moment, output_moment = (out.input_shaft_moment.reshape(count, 3),
+                                       out.output_shaft_moment.reshape(count, 3))
     scratch = np.empty((_SCRATCH_ROWS, min(_BLOCK, count)))
 
     i1, i2, i3 = inertia
@@ -688,18 +681,7 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
         sub(f, x, out=block_output[:, 1])
         mul(y, sg, out=block_output[:, 2])
 
-    if out is not None:
-        return _solution_of(out, t1 is not None)
-    if t1 is None:
-        t2 = input_moment = output_moment = None
-    else:
-        t2 = t2.reshape(shape)
-        input_moment, output_moment = input_moment.reshape(vector), output_moment.reshape(vector)
-    return JointSolution(
-        gamma.reshape(shape), quaternion.reshape(shape + (4,)), phi2.reshape(shape),
-        w2.reshape(shape), e2.reshape(shape), rate.reshape(vector),
-        acceleration.reshape(vector), moment.reshape(vector), energy.reshape(shape), t2,
-        input_moment, output_moment)
+    return _solution_of(out, t1 is not None)
 
 
 def _tuple(*components):
