@@ -160,10 +160,13 @@ class UJointNode(Node):
     def _receive_time_ns(self):
         return self.get_clock().now().nanoseconds
 
+    def _matched_outputs(self):
+        """Return, for each of the five outputs, whether a subscription matches it."""
+        return tuple(handle.get_subscription_count() > 0 for handle in self._hot_handles)
+
     def _poll_subscriptions(self, now):
         self._next_subscription_poll = now + SUBSCRIPTION_POLL_PERIOD
-        self._subscribed = tuple(handle.get_subscription_count() > 0
-                                 for handle in self._hot_handles)
+        self._subscribed = self._matched_outputs()
 
     def _on_input(self, data):
         self.received += 1
@@ -305,8 +308,8 @@ class UJointNode(Node):
         pairs += [(f'dropped.{reason}', str(pipeline.drops[reason])) for reason in DROP_REASONS]
         pairs += [(f'repaired.{reason}', str(pipeline.repairs[reason]))
                   for reason in REPAIR_REASONS]
-        subscribed = [publisher.topic_name for publisher in self._hot_publishers
-                      if publisher.get_subscription_count() > 0]
+        subscribed = [publisher.topic_name for publisher, matched
+                      in zip(self._hot_publishers, self._matched_outputs()) if matched]
         pairs += [
             ('outputs.subscribed', ', '.join(subscribed) or 'none'),
             ('qos.incompatible_events', str(self.incompatible_qos_events)),
