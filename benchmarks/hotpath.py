@@ -54,8 +54,13 @@ def measure(node, count, start_s):
     messages = inputs(count, start_s)
     # The callback with all five outputs subscribed (their publishes still go nowhere), then as
     # the node runs when nothing subscribes: lazy publishing skips every encode and publish.
-    node._subscribed, node._next_subscription_poll = (True,) * 5, math.inf
+    node._next_subscription_poll = math.inf
+    node._set_subscribed((True,) * 5)
     figures = {'callback': per_call_us(node._on_input, messages)}
+    # As in the DDS benchmark, where the driver subscribes to output_joint_states alone.
+    node._set_subscribed((True,) + (False,) * 4)
+    figures['callback, output_joint_states subscribed'] = per_call_us(
+        node._on_input, inputs(count, start_s + 25))
     node._next_subscription_poll = -math.inf
     figures['callback, no output subscribed'] = per_call_us(
         node._on_input, inputs(count, start_s + 50))

@@ -246,7 +246,8 @@ def bench_hotpath(args):
     relay = raw['relay callback (baseline)']
     rows = [row('hotpath', f'callback part: {name}', raw[name], 'us', 'relay callback', relay,
                 None, lower=True)
-            for name in ('callback', 'callback, no output subscribed', 'decode', 'pipeline',
+            for name in ('callback', 'callback, output_joint_states subscribed',
+                         'callback, no output subscribed', 'decode', 'pipeline',
                          'pipeline: estimator', 'pipeline: model solve', '5 encodes',
                          '5 publishes')]
     return rows, raw
@@ -565,8 +566,10 @@ def markdown(report):
         'writes into the same arrays each time (`out=`), which takes no fresh memory.',
         "- hotpath: the node's subscription callback called in-process with serialized inputs "
         '(no DDS delivery): "callback" encodes and publishes all five outputs as if each had a '
-        'subscriber, "no output subscribed" is the node when nothing subscribes (lazy '
-        'publishing skips every encode and publish); then its parts one by one.',
+        'subscriber (and computes the whole solution), "output_joint_states subscribed" is the '
+        'node as the DDS benchmark runs it (one encode and publish, the output state alone '
+        'from the model), "no output subscribed" is the node when nothing subscribes (lazy '
+        'publishing skips every encode and publish, and the model); then its parts one by one.',
         '- dds: the node (`python -m ujoint_ros.node`) and the bare relay (`benchmarks/relay.py`,'
         ' same input thread beside a SingleThreadedExecutor, same QoS: reliable, depth '
         f'{QOS_DEPTH}) '

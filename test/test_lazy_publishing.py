@@ -16,6 +16,7 @@ import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr
+from ujoint_ros.model import CardanJoint
 from ujoint_ros.node import SUBSCRIPTION_POLL_PERIOD, UJointNode
 
 DOMAIN = 33
@@ -84,3 +85,37 @@ def test_a_new_subscriber_gets_its_output_within_the_poll_period(node_and_probe)
     feed(node, inputs(50, 150))
     assert encodes == {'_encode_state': 50, '_encode_orientation': 100,
                        '_encode_cross_wrench': 0, '_encode_base_wrench': 50}
+
+
+def test_the_model_computes_what_the_subscribed_outputs_need(node_and_probe):
+    """Only output_joint_states subscribed: the output state alone, and it equals solve's."""
+    node, probe, _ = node_and_probe
+    joint = node.pipeline.joint
+    calls = {'solve': [], 'output_state': []}
+    for name in calls:   # record each call's inputs, then make it
+        def recorded(*inputs, _name=name, _call=getattr(joint, name), **options):
+            calls[_name].append(inputs)
+            return _call(*inputs, **options)
+        setattr(joint, name, recorded)
+    feed(node, inputs(100, 0))
+    assert calls == {'solve': [], 'output_state': []}, 'nothing subscribed: no model call'
+
+    states = probe.collect(JointState, 'output_joint_states')
+    assert probe.spin_until(lambda: node._pub_state.get_subscription_count() == 1, 15.0)
+    probe.spin_for(0.5)
+    time.sleep(SUBSCRIPTION_POLL_PERIOD)
+    feed(node, inputs(50, 100))
+    assert len(calls['output_state']) == 50 and calls['solve'] == []
+    assert probe.spin_until(lambda: len(states) == 50, 10.0), len(states)
+    expected = CardanJoint(joint.shaft_angle, joint.yoke_phase, joint.inertia).solve(
+        *np.array(calls['output_state']).T)
+    for field, got in (('output_angle', [m.position[0] for m in states]),
+                       ('output_speed', [m.velocity[0] for m in states]),
+                       ('output_torque', [m.effort[0] for m in states])):
+        np.testing.assert_allclose(got, getattr(expected, field), rtol=1e-13, atol=1e-13,
+                                   err_msg=field)
+
+    # Markers draw the whole joint: with them on, the callback takes the whole solution.
+    node.set_parameters([Parameter('publish_markers', value=True)])
+    feed(node, inputs(10, 150))
+    assert len(calls['solve']) == 10 and len(calls['output_state']) == 50

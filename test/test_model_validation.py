@@ -71,6 +71,40 @@ def test_float_path_equals_the_array_path_for_every_field(with_torque):
             assert_close(value, getattr(arrays, field)[n], field)
 
 
+@pytest.mark.parametrize('with_torque', [True, False])
+def test_output_state_equals_the_output_fields_of_solve(with_torque):
+    """output_state gives solve's output angle, speed and torque, near the lock angle too."""
+    arguments = random_arguments(43, 80)
+    arguments['shaft_angle'][:10] = np.linspace(1.5, 1.57, 10)   # T up to 1250
+    arguments['shaft_angle'][10] = 0.0
+    for n in range(80):
+        a, beta, inertia, phi1, omega1, epsilon1, torque1 = (
+            v[n] for v in arguments.values())
+        torque1 = float(torque1) if with_torque else None
+        joint = CardanJoint(float(a), float(beta), tuple(float(v) for v in inertia))
+        inputs = (float(phi1), float(omega1), float(epsilon1), torque1)
+        state, full = joint.output_state(*inputs), joint.solve(*inputs)
+        assert isinstance(state, model.OutputState)
+        for field in model.OutputState._fields:
+            if not with_torque and field == 'output_torque':
+                assert state.output_torque is None and full.output_torque is None
+                continue
+            expected = getattr(full, field)
+            assert abs(getattr(state, field) - expected) <= 1e-12 * max(1.0, abs(expected)), (
+                field, n, getattr(state, field), expected)
+
+
+def test_output_state_refuses_arrays_and_non_finite_inputs():
+    """output_state is the one-float path: arrays and nan are refused with a reason."""
+    joint = CardanJoint(0.3)
+    with pytest.raises(ValueError, match='floats'):
+        joint.output_state(np.zeros(3), 1.0)
+    with pytest.raises(ValueError, match='omega1 must be finite'):
+        joint.output_state(0.1, math.nan)
+    with pytest.raises(ValueError, match='torque1 must be finite'):
+        joint.output_state(0.1, 1.0, 0.0, math.inf)
+
+
 def test_joint_solve_on_arrays_equals_solve():
     """CardanJoint.solve with arrays equals the module-level solve with the same joint."""
     arguments = random_arguments(42, 200)

@@ -102,6 +102,17 @@ class JointSolution(NamedTuple):
     output_shaft_moment: object
 
 
+class OutputState(NamedTuple):
+    """The output shaft's state alone (:meth:`CardanJoint.output_state`), floats."""
+
+    #: output shaft angle phi2 (rad), about +d, zero at input zero
+    output_angle: float
+    #: output shaft speed omega2 (rad/s)
+    output_speed: float
+    #: output torque T2 (N*m) about +d, or None without an input torque
+    output_torque: object
+
+
 def validate_shaft_angle(shaft_angle):
     """Raise ValueError unless every shaft angle is finite and in [0, pi/2) rad."""
     a = np.asarray(shaft_angle, dtype=float)
@@ -230,6 +241,43 @@ class CardanJoint:
             if value is not None:
                 np.copyto(target, value)
         return _solution_of(out, torque1 is not None)
+
+    def output_state(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True):
+        """
+        Return the output shaft's state alone for one float sample: an :class:`OutputState`.
+
+        The same ``output_angle``, ``output_speed`` and ``output_torque`` as :meth:`solve`
+        (to rounding), for the callers that need nothing else: a node whose only subscribed
+        output is the output JointState, a chained joint. It skips the cross's orientation,
+        rates and moments, a third of the cost of :meth:`solve` here. The torque's ``J`` and
+        ``J'`` take ``sin^2 gamma = 1 / D``, ``cos^2 gamma = u^2 / D`` and
+        ``sin gamma cos gamma = u / D`` (``u = T cos theta``, ``D = 1 + u^2``), so no square
+        root and no ``gamma``. Arguments and units as :meth:`solve`; floats only.
+        """
+        if check:
+            if not _all_floats(phi1, omega1, epsilon1, torque1):
+                raise ValueError('output_state takes floats; solve takes arrays')
+            _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
+        g = self._geometry
+        ca, sa, ta = g.cos_a, g.sin_a, g.tan_a
+        theta = phi1 + g.beta
+        s = math.sin(theta)
+        c = math.cos(theta)
+        phi2 = phi1 + math.atan2(s * c * (ca - 1.0), c * c + s * s * ca) - g.k_beta
+        sa2 = sa * sa
+        den = 1.0 - sa2 * s * s
+        f = ca / den
+        if torque1 is None:
+            return OutputState(phi2, f * omega1, None)
+        i1, i2, i3 = self.inertia
+        u = ta * c
+        dd = 1.0 + u * u
+        g1 = ta * s / dd
+        dg1 = ta * c * (dd + 2.0 * ta * ta * s * s) / (dd * dd)
+        j = i1 * g1 * g1 + (i2 + i3 * u * u) / dd
+        dj = 2.0 * g1 * (i1 * dg1 + (i2 - i3) * u / dd)
+        return OutputState(phi2, f * omega1,
+                           (torque1 - j * epsilon1 - 0.5 * dj * omega1 * omega1) / f)
 
 
 def empty_solution(shape, with_torque=True):

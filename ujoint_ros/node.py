@@ -48,6 +48,9 @@ from visualization_msgs.msg import MarkerArray
 _ZERO3 = (0.0, 0.0, 0.0)
 #: Longest time (s) between two looks at which outputs have a subscription (lazy publishing).
 SUBSCRIPTION_POLL_PERIOD = 0.1
+# What the input callback computes (UJointNode._work): the model's whole solution, its output
+# state alone, or no model call at all.
+_WORK_FULL, _WORK_STATE, _WORK_NONE = 'full solution', 'output state', 'input rules only'
 
 
 class StartupError(Exception):
@@ -131,6 +134,10 @@ class UJointNode(Node):
         self._hot_handles = tuple(publisher.handle for publisher in hot)
         self._subscribed = (False,) * len(hot)
         self._next_subscription_poll = -math.inf
+        # What the callback computes follows from the same matches: the whole solution, the
+        # output state alone (output_joint_states the only output subscribed: a third of the
+        # model's cost) or, with nothing subscribed, only the input rules and their counts.
+        self._work = _WORK_NONE
 
         self.incompatible_qos_events = 0
         # No message_lost callback: in rmw_fastrtps 8.4.3 (Jazzy) taking that event while Fast
@@ -166,7 +173,16 @@ class UJointNode(Node):
 
     def _poll_subscriptions(self, now):
         self._next_subscription_poll = now + SUBSCRIPTION_POLL_PERIOD
-        self._subscribed = self._matched_outputs()
+        self._set_subscribed(self._matched_outputs())
+
+    def _set_subscribed(self, subscribed):
+        """Serve the outputs flagged in ``subscribed`` (five bools), computing what they need."""
+        self._subscribed = subscribed
+        state, *others = subscribed
+        if self._values['publish_markers'] or any(others):
+            self._work = _WORK_FULL
+        else:
+            self._work = _WORK_STATE if state else _WORK_NONE
 
     def _on_input(self, data):
         self.received += 1
@@ -180,9 +196,16 @@ class UJointNode(Node):
             self.get_logger().warn(f'dropped a malformed JointState: {error}',
                                    throttle_duration_sec=5.0)
             return
+        work = self._work
+        if work is _WORK_NONE:
+            if self.pipeline.accept(message.sec, message.nanosec, message.name,
+                                    message.position, message.velocity, message.effort,
+                                    self._receive_time_ns) is None:
+                self._warn_drop()
+            return
         out = self.pipeline.process(message.sec, message.nanosec, message.name,
                                     message.position, message.velocity, message.effort,
-                                    self._receive_time_ns)
+                                    self._receive_time_ns, state_only=work is _WORK_STATE)
         if out is None:   # every input without outputs is counted as a drop
             self._warn_drop()
             return
@@ -268,6 +291,8 @@ class UJointNode(Node):
         if names & set(ESTIMATOR_PARAMETERS):
             self.pipeline.set_estimator_settings(estimator_settings(self._values))
             self.get_logger().info('estimator restarted with new settings')
+        if 'publish_markers' in names:
+            self._set_subscribed(self._subscribed)   # markers need the whole solution
 
     # -- diagnostics ---------------------------------------------------------------------------
 

@@ -55,7 +55,7 @@ class PipelineOutput(NamedTuple):
     omega1: float
     epsilon1: float
     torque1: object
-    #: the model's JointSolution (floats and tuples)
+    #: the model's JointSolution (floats and tuples), or its OutputState (``state_only``)
     solution: object
 
 
@@ -95,19 +95,23 @@ class JointPipeline:
         """Count a drop the caller decided on (for example a message that did not decode)."""
         self.drops[reason] += 1
 
-    def process(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
+    def process(self, sec, nanosec, name, position, velocity, effort, receive_time_ns,
+                state_only=False):
         """
         Apply the input rules to one message and solve; return a :class:`PipelineOutput` or None.
 
-        The arguments are those of :meth:`accept`.
+        The arguments are those of :meth:`accept`. With ``state_only`` the solution is the
+        model's :class:`ujoint_ros.model.OutputState` (output angle, speed and torque alone, a
+        third of the cost), for a caller that publishes nothing else.
         """
-        accepted = self.accept(sec, nanosec, name, position, velocity, effort, receive_time_ns)
+        accepted = self._accept(sec, nanosec, name, position, velocity, effort, receive_time_ns)
         if accepted is None:
             return None
-        sec, nanosec, phi1, omega1, epsilon1, torque1, _ = accepted
-        solution = self.joint.solve(float(phi1), float(omega1), float(epsilon1),
-                                    None if torque1 is None else float(torque1), check=False)
-        return PipelineOutput(sec, nanosec, phi1, omega1, epsilon1, torque1, solution)
+        _, _, phi1, omega1, epsilon1, torque1 = accepted
+        solve = self.joint.output_state if state_only else self.joint.solve
+        solution = solve(float(phi1), float(omega1), float(epsilon1),
+                         None if torque1 is None else float(torque1), check=False)
+        return PipelineOutput(*accepted, solution)
 
     def accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
         """
@@ -120,6 +124,11 @@ class JointPipeline:
         ``receive_time_ns`` stands in for a zero header stamp: int ns, or a callable returning
         it (the node reads its clock only when it has to).
         """
+        accepted = self._accept(sec, nanosec, name, position, velocity, effort, receive_time_ns)
+        return None if accepted is None else PipelineOutput(*accepted, None)
+
+    def _accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
+        """Return :meth:`accept`'s fields but the solution, as a plain tuple (none to build)."""
         count = len(name)
         if count == 0 or len(position) == 0:
             self.drops[DROP_EMPTY] += 1
@@ -202,4 +211,4 @@ class JointPipeline:
                 self.estimator.reset()   # its state overflowed: start again
             return None
         self.accepted += 1
-        return PipelineOutput(sec, nanosec, phi1, omega1, epsilon1, torque1, None)
+        return sec, nanosec, phi1, omega1, epsilon1, torque1
