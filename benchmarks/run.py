@@ -16,11 +16,10 @@ Sections (``--only`` picks some):
 - ``dds``: the live node and the bare relay (``relay.py``, on the node's input thread), each in
   its own process, driven over DDS by ``driver.py`` in another: CPU at 1 kHz, latency p50/p99
   at 1 kHz, the highest input rate without a lost output, the driver's own top publish rate.
-  The node runs as shipped, with the package's Fast DDS profile (``config/fastdds_profile.xml``,
-  which its ``main`` loads), and the relays with the same profile. A second relay, its
-  subscription on rclpy's ``SingleThreadedExecutor`` as in a plain rclpy node, shows what the
-  input thread saves (1 kHz only). The node and the relay run once more with Fast DDS's
-  defaults (``UJOINT_FASTDDS_PROFILE=off``; the relay at 1 kHz only).
+  A second relay, its subscription on rclpy's ``SingleThreadedExecutor`` as in a plain rclpy
+  node, shows what the input thread saves (1 kHz only). The node and the relay run once more
+  with the package's optional Fast DDS profile (``config/fastdds_profile.xml``; the relay at
+  1 kHz only).
 - ``replay``: ``python -m ujoint_ros.replay`` over a generated 200k-message bag (messages/s),
   beside a plain read of the same file with the ``mcap`` reader; skipped while the replay or
   the bag module does not exist.
@@ -56,12 +55,11 @@ from ujoint_ros import model  # noqa: E402
 from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
-DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'relay_fastdds_defaults': 74,
-           'node_fastdds_defaults': 75, 'hotpath': 76}
+DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'relay_profile': 74,
+           'node_profile': 75, 'hotpath': 76}
 #: Subjects driven at every rate step; the others at the first rate (1 kHz) only.
-FULL_RATE_SUBJECTS = ('relay', 'node', 'node_fastdds_defaults')
-#: The package's Fast DDS profile: the node loads it by itself, the relays are given it, but
-#: the ``*_fastdds_defaults`` subjects run without.
+FULL_RATE_SUBJECTS = ('relay', 'node', 'node_profile')
+#: The package's optional Fast DDS profile, which the ``*_profile`` subjects load.
 DDS_PROFILE = REPO / 'config' / 'fastdds_profile.xml'
 #: QoS history depth of the node (its default qos_depth), the relays and the driver's publisher.
 QOS_DEPTH = 1000
@@ -265,9 +263,7 @@ def drive(name, args, workdir, rates):
     domain = DOMAINS[name]
     env['ROS_DOMAIN_ID'] = str(domain)
     subject_env = dict(env)
-    if name.endswith('_fastdds_defaults'):
-        subject_env['UJOINT_FASTDDS_PROFILE'] = 'off'
-    elif name.startswith('relay'):
+    if name.endswith('_profile'):
         subject_env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(DDS_PROFILE)
     best_effort = args.qos == 'best_effort'
     if name.startswith('node'):
@@ -301,8 +297,6 @@ def drive(name, args, workdir, rates):
     output = subject.output()
     if 'XMLPARSER' in output:   # printed at start-up, so look at all of it, not the tail
         raise RuntimeError(f'the {name} could not load {DDS_PROFILE}:\n{output}')
-    if name == 'node' and 'Fast DDS profile: ' not in output:   # not '... not loaded: why'
-        raise RuntimeError(f'the node did not load its Fast DDS profile:\n{output[-2000:]}')
     results = json.loads(result_path.read_text())
     results['log_tail'] = output[-2000:]
     return results
@@ -340,8 +334,7 @@ def bench_dds(args):
     """Drive every subject of :data:`DOMAINS` but the hotpath; return rows and raw results."""
     raw = {}
     with tempfile.TemporaryDirectory(prefix='ujoint-bench-') as directory:
-        for name in ('relay', 'node', 'relay_executor', 'relay_fastdds_defaults',
-                     'node_fastdds_defaults'):
+        for name in ('relay', 'node', 'relay_executor', 'relay_profile', 'node_profile'):
             raw[name] = drive(name, args, Path(directory),
                               rates=args.rates if name in FULL_RATE_SUBJECTS else args.rates[:1])
 
@@ -381,24 +374,22 @@ def bench_dds(args):
         row('dds', 'driver CPU at 1 kHz', window_median('node', 'driver_cpu_percent'),
             '% of a core', 'with the relay', window_median('relay', 'driver_cpu_percent'),
             None, lower=True),
-        row('dds', "with Fast DDS's defaults: node CPU at 1 kHz", cpu['node_fastdds_defaults'],
-            '% of a core', "relay with Fast DDS's defaults", cpu['relay_fastdds_defaults'],
+        row('dds', 'with the Fast DDS profile: node CPU at 1 kHz', cpu['node_profile'],
+            '% of a core', 'relay with the profile', cpu['relay_profile'],
             TARGETS['node_cpu_percent'], lower=True),
-        row('dds', "node CPU at 1 kHz, the package's profile / Fast DDS's defaults",
-            cpu['node'] / cpu['node_fastdds_defaults'], 'x', 'relay, the same',
-            cpu['relay'] / cpu['relay_fastdds_defaults'], None, lower=True, ratio=False),
-        row('dds', 'node event thread (dds.ev) at 1 kHz', event_thread('node'), '% of a core',
-            "with Fast DDS's defaults", event_thread('node_fastdds_defaults'), None,
+        row('dds', 'with the Fast DDS profile: node CPU at 1 kHz / without',
+            cpu['node_profile'] / cpu['node'], 'x', 'relay, with / without',
+            cpu['relay_profile'] / cpu['relay'], None, lower=True, ratio=False),
+        row('dds', 'with the Fast DDS profile: node event thread (dds.ev) at 1 kHz',
+            event_thread('node_profile'), '% of a core', 'without the profile',
+            event_thread('node'), None, lower=True),
+        row('dds', 'with the Fast DDS profile: latency p99 at 1 kHz',
+            window_median('node_profile', 'p99_us') / 1e3, 'ms', 'relay with the profile',
+            window_median('relay_profile', 'p99_us') / 1e3, TARGETS['node_p99_ms'],
             lower=True),
-        row('dds', "with Fast DDS's defaults: latency p99 at 1 kHz",
-            window_median('node_fastdds_defaults', 'p99_us') / 1e3, 'ms',
-            "relay with Fast DDS's defaults",
-            window_median('relay_fastdds_defaults', 'p99_us') / 1e3, TARGETS['node_p99_ms'],
-            lower=True),
-        row('dds', "with Fast DDS's defaults: highest rate without a lost output",
-            sustained_rate(raw['node_fastdds_defaults']), 'inputs/s',
-            "node with the package's profile", sustained_rate(raw['node']),
-            TARGETS['node_rate'], lower=False),
+        row('dds', 'with the Fast DDS profile: highest rate without a lost output',
+            sustained_rate(raw['node_profile']), 'inputs/s', 'node without the profile',
+            sustained_rate(raw['node']), TARGETS['node_rate'], lower=False),
     ]
     return rows, raw
 
@@ -590,13 +581,10 @@ def markdown(report):
         'matched by stamp. Rate: steps of a few seconds each, counting inputs whose output never '
         'came. Machine noise: how late the driver itself sent its 1 kHz inputs against their '
         'deadlines (a stall of the whole machine shows there first); when it is as large as '
-        'the latency p99, the p99 measures the machine, not the subject. The node runs as '
-        'shipped: its `main` loads `config/fastdds_profile.xml`; the relays are given the same '
-        'profile (`FASTRTPS_DEFAULT_PROFILES_FILE`). "with Fast DDS\'s defaults": the node '
-        'and the relay again without it (`UJOINT_FASTDDS_PROFILE=off` for the node; the relay '
-        'at 1 kHz only); '
-        "the event thread row is the CPU of Fast DDS's `dds.ev` thread of the node over the "
-        '1 kHz run.',
+        'the latency p99, the p99 measures the machine, not the subject. "with the Fast DDS '
+        'profile": the node and the relay again, each with `FASTRTPS_DEFAULT_PROFILES_FILE` '
+        'set to `config/fastdds_profile.xml` (the relay at 1 kHz only); the event thread row '
+        "is the CPU of Fast DDS's `dds.ev` thread of the node over the 1 kHz run.",
         '- replay: wall time of `python -m ujoint_ros.replay INPUT -o OUTPUT --force` on a '
         'generated bag, beside a `python -c` that iterates the same file with '
         '`mcap.reader.make_reader(...).iter_messages()` (no decoding).',

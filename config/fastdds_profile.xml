@@ -2,10 +2,11 @@
 <!--
   SPDX-License-Identifier: Apache-2.0
 
-  The Fast DDS profile of ujoint_node: its main() points FASTRTPS_DEFAULT_PROFILES_FILE here for
-  its own process unless Fast DDS is configured otherwise (ujoint_ros/fastdds.py says when);
-  UJOINT_FASTDDS_PROFILE=off runs the node with Fast DDS's defaults. About a sixth less CPU at
-  1 kHz (benchmarks/).
+  Optional Fast DDS profile for ujoint_node: about a fifth less CPU at 1 kHz (benchmarks/).
+  Use it for the node's process only:
+
+    FASTRTPS_DEFAULT_PROFILES_FILE=$(ros2 pkg prefix ujoint_ros)/share/ujoint_ros/config/fastdds_profile.xml \
+      ros2 run ujoint_ros ujoint_node
 
   Why: with Fast DDS's default nack suppression of 0 s, every sample a reliable writer sends
   schedules an event at once on the participant's event thread (dds.ev), which then waits for

@@ -21,7 +21,19 @@ import time
 
 import numpy as np
 
-from ujoint_ros.parameters import check_parameters, config_path, load_params_file
+from ujoint_ros.parameters import check_parameters, load_params_file
+
+
+def config_path():
+    """Return the installed ``share/ujoint_ros/config/ujoint.yaml``, else the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory('ujoint_ros')) / 'config' / 'ujoint.yaml'
+        if installed.is_file():
+            return installed
+    except (ImportError, LookupError, OSError, ValueError):   # no ament index, or not installed
+        pass
+    return Path(__file__).resolve().parent.parent / 'config' / 'ujoint.yaml'
 
 
 def print_revolution(joint, speed=1.0, torque=1.0, steps=12, stream=None):

@@ -38,7 +38,6 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr
-from ujoint_ros.fastdds import SWITCH, use_package_profile
 from ujoint_ros.input_thread import InputThread
 from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
                                    JOINT_PARAMETERS, NODE_NAME, SPECS)
@@ -382,13 +381,7 @@ def spin(node):
 
 
 def main(args=None):
-    """
-    Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with.
-
-    The process loads the package's Fast DDS profile unless the user configured Fast DDS
-    otherwise (:mod:`ujoint_ros.fastdds`): a process of its own is what that profile needs.
-    """
-    profile, left_alone = use_package_profile()
+    """Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with."""
     try:
         rclpy.init(args=args)
     except RuntimeError as error:   # rclpy's RCLError: a params file that rcl cannot parse
@@ -398,9 +391,6 @@ def main(args=None):
     code = 0
     try:
         node = UJointNode()
-        node.get_logger().info(
-            f'Fast DDS profile: {profile} ({SWITCH}=off runs without it)' if profile else
-            f'Fast DDS profile of the package not loaded: {left_alone}')
         spin(node)
     except StartupError as error:
         rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')
