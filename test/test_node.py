@@ -8,6 +8,7 @@ exit code 0 and no traceback.
 """
 
 import math
+from pathlib import Path
 import time
 
 from dds import assert_start_refused, NodeProcess, Probe, ros_env, run_to_exit
@@ -29,11 +30,11 @@ def start_node(colcon_install, colcon_install_env, tmp_path, request):
     """Start the installed node with extra ``--ros-args``; stop it with SIGINT at the end."""
     started = []
 
-    def start(domain_id, *ros_args, ready='ready:'):
+    def start(domain_id, *ros_args, ready='ready:', env=None):
         executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
         config = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'ujoint.yaml'
         command = [str(executable), '--ros-args', '--params-file', str(config), *ros_args]
-        node = NodeProcess(command, ros_env(domain_id, colcon_install_env),
+        node = NodeProcess(command, {**ros_env(domain_id, colcon_install_env), **(env or {})},
                            ready=ready, log_path=tmp_path / f'node{len(started)}.log')
         started.append(node)
         return node
@@ -384,3 +385,58 @@ def test_incompatible_qos_is_reported_and_the_input_still_served(start_node):
             joint_state(10**9 + k * 10**6, ['input_shaft'], [0.01 * k], [10.0])
             for k in range(20)])
         assert probe.spin_until(lambda: len(states) == 20, 10.0), len(states)
+
+
+def event_thread_wake_ups(pid):
+    """Return how often Fast DDS's event threads (dds.ev.*) of process ``pid`` have slept."""
+    total = 0
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        if (task / 'comm').read_text().startswith('dds.ev'):
+            for line in (task / 'status').read_text().splitlines():
+                if line.startswith('voluntary_ctxt_switches:'):
+                    total += int(line.split()[1])
+    return total
+
+
+@pytest.mark.parametrize('with_profile', [True, False])
+def test_the_optional_fast_dds_profile_spares_the_event_thread(start_node, colcon_install,
+                                                               with_profile):
+    """
+    The installed config/fastdds_profile.xml loads and does what the README says.
+
+    With it, Fast DDS's event thread wakes every 5 ms, not for each sample the node sends
+    (about three times per sample without).
+    """
+    domain = 27
+    profile = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'fastdds_profile.xml'
+    node = start_node(domain, env={'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)}
+                      if with_profile else {})
+    assert 'XMLPARSER' not in node.output(), node.output()
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        t0 = 1_700_000_000 * 1_000_000_000
+
+        def send(first, count):   # at 1 kHz, as a joint_state_broadcaster would
+            start = time.monotonic()
+            for k in range(first, first + count):
+                publisher.publish(joint_state(t0 + k * 1_000_000, ['shaft'], [1e-3 * k], [1.0]))
+                time.sleep(max(0.0, start + (k - first + 1) * 1e-3 - time.monotonic()))
+
+        # Until the node's writer has matched the probe (lazy publishing then serves it) and
+        # discovery has settled: its events are not counted.
+        for first in range(0, 10_000, 100):
+            send(first, 100)
+            if probe.spin_until(lambda: len(states) > 0, 0.5):
+                break
+        probe.spin_for(1.0)
+        answered, count = len(states), 1000
+        before = event_thread_wake_ups(node.process.pid)
+        send(first + 100, count)
+        assert probe.spin_until(lambda: len(states) == answered + count, 15.0), len(states)
+        per_sample = (event_thread_wake_ups(node.process.pid) - before) / count
+    if with_profile:
+        assert per_sample < 0.8, per_sample
+    else:
+        assert per_sample > 1.5, per_sample
