@@ -19,6 +19,8 @@
     # QoS of the input and of every output (read-only).
     qos_reliability: reliable           # reliable | best_effort
     qos_depth: 1000
+    # Threads (read-only): the one CPU core for every thread of the process; -1 = any.
+    pin_to_cpu: -1
     # Diagnostics and 3-D view.
     stale_timeout: 1.0                  # s
     lock_warning_angle: 1.3089969389957472   # rad (75 deg)

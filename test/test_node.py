@@ -9,6 +9,7 @@ exit code 0 and no traceback.
 
 import math
 from pathlib import Path
+import re
 import time
 
 from dds import assert_start_refused, NodeProcess, Probe, ros_env, run_to_exit
@@ -308,6 +309,8 @@ def test_input_without_velocity_warms_up_then_answers(start_node):
     ('shaft_angle:=steep', 'shaft_angle'),
     ('qos_depth:=many', 'qos_depth'),
     ('qos_reliability:=sometimes', 'qos_reliability'),
+    ('pin_to_cpu:=-2', 'pin_to_cpu'),
+    ('pin_to_cpu:=1000', 'may run on CPUs'),
 ])
 def test_bad_start_up_parameter_exits_with_a_message(colcon_install, colcon_install_env,
                                                      tmp_path, argument, words):
@@ -407,7 +410,7 @@ def test_the_optional_fast_dds_profile_spares_the_event_thread(start_node, colco
     With it, Fast DDS's event thread wakes every 5 ms, not for each sample the node sends
     (about three times per sample without).
     """
-    domain = 27
+    domain = 34
     profile = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'fastdds_profile.xml'
     node = start_node(domain, env={'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)}
                       if with_profile else {})
@@ -440,3 +443,24 @@ def test_the_optional_fast_dds_profile_spares_the_event_thread(start_node, colco
         assert per_sample < 0.8, per_sample
     else:
         assert per_sample > 1.5, per_sample
+
+
+def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node):
+    """pin_to_cpu:=0: each thread (the input thread, Fast DDS's) may run on CPU 0 alone."""
+    domain = 35
+    node = start_node(domain, '-p', 'pin_to_cpu:=0')
+    node.wait_for_output('every thread of this process runs on CPU 0', 10.0)
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        probe.wait_for_publishers('/output_joint_states')
+        t0 = 1_700_000_000 * 1_000_000_000
+        publish_all(probe, publisher, [joint_state(t0 + k * 1_000_000, ['shaft'], [1e-3 * k],
+                                                   [1.0]) for k in range(50)])
+        assert probe.spin_until(lambda: len(states) == 50, 10.0), len(states)
+    tasks = list(Path(f'/proc/{node.process.pid}/task').iterdir())
+    assert len(tasks) > 5, 'the input thread and Fast DDS threads are there'
+    allowed = {(task / 'comm').read_text().strip(): re.search(
+        r'Cpus_allowed_list:\s*(\S+)', (task / 'status').read_text()).group(1) for task in tasks}
+    assert set(allowed.values()) == {'0'}, allowed

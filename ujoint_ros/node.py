@@ -22,6 +22,7 @@ events; the executor on the main thread serves parameters and diagnostics.
 """
 
 import math
+import os
 import sys
 import time
 
@@ -98,6 +99,8 @@ class UJointNode(Node):
             joint, settings = check_parameters(self._values)
         except ValueError as error:
             raise StartupError(str(error)) from None
+        if self._values['pin_to_cpu'] >= 0:
+            _check_cpu(self._values['pin_to_cpu'])   # before 'ready', though main() pins
         self.add_on_set_parameters_callback(self._check_parameter_change)
         self.add_post_set_parameters_callback(self._apply_parameter_change)
 
@@ -380,6 +383,28 @@ def spin(node):
         raise node.input.error
 
 
+def _check_cpu(cpu):
+    allowed = sorted(os.sched_getaffinity(0))
+    if cpu not in allowed:
+        raise StartupError(f'pin_to_cpu {cpu}: this process may run on CPUs {allowed} only')
+
+
+def pin_process_to_cpu(cpu):
+    """
+    Run every thread of this process, and every thread it starts later, on CPU ``cpu``.
+
+    Linux only (``/proc/self/task``); raises StartupError naming the CPUs the process may use
+    when ``cpu`` is not one of them. A thread inherits the affinity of the thread that starts
+    it, so the input thread, started after this, runs there too.
+    """
+    _check_cpu(cpu)
+    for task in os.listdir('/proc/self/task'):
+        try:
+            os.sched_setaffinity(int(task), {cpu})
+        except ProcessLookupError:   # a thread that ended meanwhile
+            pass
+
+
 def main(args=None):
     """Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with."""
     try:
@@ -391,6 +416,10 @@ def main(args=None):
     code = 0
     try:
         node = UJointNode()
+        cpu = node.get_parameter('pin_to_cpu').value
+        if cpu >= 0:
+            pin_process_to_cpu(cpu)
+            node.get_logger().info(f'every thread of this process runs on CPU {cpu}')
         spin(node)
     except StartupError as error:
         rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')

@@ -74,6 +74,13 @@ SPECS = (
         'At 1 kHz depth 10 loses messages in bursts, and depth 100 whenever a busy machine '
         'stalls the node for 0.1 s.', read_only=True, bounds=(1, 100000)),
     ParameterSpec(
+        'pin_to_cpu', -1,
+        'CPU core that every thread of the ujoint_node process runs on (its input thread, '
+        "the executor, Fast DDS's threads): they wake one another for each message, and on "
+        'one core that costs less. -1 leaves the affinity alone. Applied by the executable at '
+        'start-up, not by a UJointNode in a process of your own.', read_only=True,
+        bounds=(-1, 1023)),
+    ParameterSpec(
         'stale_timeout', 1.0,
         'Age of the last input (s) after which /diagnostics warns that the input is stale.',
         bounds=(0.001, 3600.0)),
