@@ -29,7 +29,13 @@ def test_demo_summary_agrees_with_the_model(tmp_path):
 
     joint, _ = check_parameters(defaults())
     alpha = joint.shaft_angle
-    assert summary['inputs'] == summary['outputs'] > 0.5 * rate * duration
+    # Every input is answered; a few may be answered before the listener's output subscription
+    # has matched the node's writer (discovery runs both ways), and volatile QoS does not
+    # deliver those later.
+    assert summary['unanswered'] == 0, summary
+    assert summary['inputs'] == summary['outputs'] + summary['inputs_before_first_output']
+    assert summary['outputs'] > 0.5 * rate * duration
+    assert summary['inputs_before_first_output'] < 0.2 * rate * duration
     # theta = 0 is the first sample; theta = pi/2 is passed within one 15 mrad sample step.
     assert math.cos(alpha) - 1e-12 <= summary['ratio_min'] <= math.cos(alpha) * (1 + 1e-4)
     assert (1 / math.cos(alpha)) * (1 - 1e-4) <= summary['ratio_max'] <= 1 / math.cos(alpha)

@@ -73,6 +73,10 @@ class Summary:
              'output_secondary_couple'), 0.0)
         self.counts = dict.fromkeys(('inputs', 'outputs'), 0)
         self.last = None
+        # Stamp (ns) of the earliest output: inputs before it were answered before this
+        # listener's output subscription had matched the node (volatile QoS: never delivered).
+        self.first_output_ns = None
+        self._outputs_first = {}   # outputs that arrived before their input: stamp -> values
         alpha = joint.shaft_angle
         self._d = (0.0, math.sin(alpha), math.cos(alpha))
 
@@ -80,22 +84,40 @@ class Summary:
         """Keep the input speed by stamp, to pair it with its output."""
         self.counts['inputs'] += 1
         if message.velocity:
-            self.inputs[_stamp_ns(message)] = (message.position[0], message.velocity[0])
+            stamp, entry = _stamp_ns(message), (message.position[0], message.velocity[0])
+            output = self._outputs_first.pop(stamp, None)
+            if output is None:
+                self.inputs[stamp] = entry
+            else:
+                self._pair(entry, output)
         if message.effort:
             self.peak['input_torque'] = max(self.peak['input_torque'], abs(message.effort[0]))
 
     def on_output(self, message):
         """Pair an output with its input and update the speed-ratio extremes."""
         self.counts['outputs'] += 1
-        entry = self.inputs.pop(_stamp_ns(message), None)
-        if entry is not None and abs(entry[1]) > 1e-9:
-            ratio = message.velocity[0] / entry[1]
-            self.ratio_min = min(self.ratio_min, ratio)
-            self.ratio_max = max(self.ratio_max, ratio)
-            self.last = (entry[0], entry[1], message.position[0], message.velocity[0], ratio,
-                         message.effort[0] if message.effort else math.nan)
+        stamp = _stamp_ns(message)
+        if self.first_output_ns is None or stamp < self.first_output_ns:
+            self.first_output_ns = stamp
+        output = (message.position[0], message.velocity[0],
+                  message.effort[0] if message.effort else math.nan)
+        entry = self.inputs.pop(stamp, None)
+        if entry is None:
+            # The node's output can reach this listener before the drive's input does.
+            self._outputs_first[stamp] = output
+        else:
+            self._pair(entry, output)
         if message.effort:
             self.peak['output_torque'] = max(self.peak['output_torque'], abs(message.effort[0]))
+
+    def _pair(self, entry, output):
+        phi1, omega1 = entry
+        phi2, omega2, torque2 = output
+        if abs(omega1) > 1e-9:
+            ratio = omega2 / omega1
+            self.ratio_min = min(self.ratio_min, ratio)
+            self.ratio_max = max(self.ratio_max, ratio)
+            self.last = (phi1, omega1, phi2, omega2, ratio, torque2)
 
     def on_cross(self, message):
         """Peak magnitude of the Euler moment on the cross."""
@@ -129,7 +151,11 @@ class Summary:
     def as_dict(self):
         """Return the summary as plain numbers."""
         alpha = self.joint.shaft_angle
+        first = self.first_output_ns
+        early = sum(1 for stamp in self.inputs if first is None or stamp < first)
         return {
+            # inputs (with a velocity) without an output: before the first output, and after
+            'inputs_before_first_output': early, 'unanswered': len(self.inputs) - early,
             'shaft_angle': alpha, 'cos_alpha': math.cos(alpha),
             'inverse_cos_alpha': 1.0 / math.cos(alpha),
             'ratio_min': self.ratio_min, 'ratio_max': self.ratio_max,
@@ -140,7 +166,9 @@ class Summary:
         stream = stream or sys.stdout
         s = self.as_dict()
         print('\nSummary', file=stream)
-        print(f'  inputs {s["inputs"]}, outputs {s["outputs"]}', file=stream)
+        print(f'  inputs {s["inputs"]}, outputs {s["outputs"]}; unanswered {s["unanswered"]}'
+              f' (and {s["inputs_before_first_output"]} answered before the outputs reached '
+              'this listener)', file=stream)
         print(f'  omega2/omega1 observed in [{s["ratio_min"]:.6f}, {s["ratio_max"]:.6f}]; '
               f'cos a = {s["cos_alpha"]:.6f}, 1/cos a = {s["inverse_cos_alpha"]:.6f}',
               file=stream)
@@ -210,9 +238,9 @@ def run_live(args):
                 print(f'\nujoint_node exited with code {node.returncode}', file=sys.stderr)
                 code = 1
                 break
-        # Let the last outputs arrive.
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline and summary.inputs:
+        # Let the last outputs arrive (a sample repaired after a loss may take a heartbeat).
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline and summary.as_dict()['unanswered']:
             rclpy.spin_once(listener, timeout_sec=0.02)
     except KeyboardInterrupt:
         pass

@@ -38,6 +38,7 @@ from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -218,8 +219,10 @@ def parameter_declarations():
             read_only=True, integer=(0, 1000))),
         ('qos_reliability', 'reliable', _descriptor(
             'publisher reliability', read_only=True, constraints='one of: reliable, best_effort')),
-        ('qos_depth', 100, _descriptor(
-            'publisher history depth (messages)', read_only=True, integer=(1, 100000))),
+        ('qos_depth', 1000, _descriptor(
+            "publisher history depth (messages), as the node's: a reader that stalls for longer "
+            'than depth / rate loses the samples overwritten meanwhile', read_only=True,
+            integer=(1, 100000))),
     )
 
 
@@ -280,6 +283,20 @@ class DriveNode(Node):
             if parameter.name == 'rate' and self._timer is not None:
                 self._timer.timer_period_ns = int(round(_NS_PER_S / parameter.value))
 
+    def wait_until_delivered(self, timeout_s=2.0):
+        """
+        Wait until every matched reader has acknowledged every sample (reliable QoS).
+
+        Without this, the process may exit with its last samples still on the way to a reader
+        that lags (a busy node), and they are lost with the writer. Returns whether they all
+        arrived within ``timeout_s``; logs a warning when not.
+        """
+        delivered = self._publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+        if not delivered:
+            self.get_logger().warning(
+                f'not every sample was acknowledged within {timeout_s} s of the end')
+        return delivered
+
     def _tick(self):
         now_ns = self.get_clock().now().nanoseconds
         if self._start_ns is None:
@@ -319,6 +336,7 @@ def main(args=None):
     try:
         node = DriveNode()
         rclpy.spin_until_future_complete(node, node.finished)
+        node.wait_until_delivered()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterException as error:
