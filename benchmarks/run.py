@@ -17,7 +17,8 @@ Sections (``--only`` picks some):
   its own process, driven over DDS by ``driver.py`` in another: CPU at 1 kHz, latency p50/p99
   at 1 kHz, the highest input rate without a lost output, the driver's own top publish rate.
   A second relay, its subscription on rclpy's ``SingleThreadedExecutor`` as in a plain rclpy
-  node, shows what the input thread saves (1 kHz only). The node and the relay run once more
+  node, shows what the input thread saves (1 kHz only), and the node runs once more with
+  ``pin_to_cpu:=1`` (1 kHz only). The node and the relay run once more
   with the package's optional Fast DDS profile (``config/fastdds_profile.xml``; the relay at
   1 kHz only).
 - ``replay``: ``python -m ujoint_ros.replay`` over a generated 200k-message bag (messages/s),
@@ -56,7 +57,7 @@ from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E4
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
 DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'relay_profile': 74,
-           'node_profile': 75, 'hotpath': 76}
+           'node_profile': 75, 'hotpath': 76, 'node_pinned': 77}
 #: Subjects driven at every rate step; the others at the first rate (1 kHz) only.
 FULL_RATE_SUBJECTS = ('relay', 'node', 'node_profile')
 #: The package's optional Fast DDS profile, which the ``*_profile`` subjects load.
@@ -268,7 +269,8 @@ def drive(name, args, workdir, rates):
     best_effort = args.qos == 'best_effort'
     if name.startswith('node'):
         command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
-        for parameter in NODE_PARAMETERS + (f'qos_reliability:={args.qos}',):
+        for parameter in NODE_PARAMETERS + (f'qos_reliability:={args.qos}',) + (
+                ('pin_to_cpu:=1',) if name == 'node_pinned' else ()):
             command += ['-p', parameter]
     else:
         loop = 'executor' if name == 'relay_executor' else 'own'
@@ -334,7 +336,8 @@ def bench_dds(args):
     """Drive every subject of :data:`DOMAINS` but the hotpath; return rows and raw results."""
     raw = {}
     with tempfile.TemporaryDirectory(prefix='ujoint-bench-') as directory:
-        for name in ('relay', 'node', 'relay_executor', 'relay_profile', 'node_profile'):
+        for name in ('relay', 'node', 'relay_executor', 'relay_profile', 'node_profile',
+                     'node_pinned'):
             raw[name] = drive(name, args, Path(directory),
                               rates=args.rates if name in FULL_RATE_SUBJECTS else args.rates[:1])
 
@@ -374,6 +377,12 @@ def bench_dds(args):
         row('dds', 'driver CPU at 1 kHz', window_median('node', 'driver_cpu_percent'),
             '% of a core', 'with the relay', window_median('relay', 'driver_cpu_percent'),
             None, lower=True),
+        row('dds', 'with pin_to_cpu:=1 (every thread on one core): node CPU at 1 kHz',
+            cpu['node_pinned'], '% of a core', 'node unpinned', cpu['node'],
+            TARGETS['node_cpu_percent'], lower=True),
+        row('dds', 'with pin_to_cpu:=1: latency p99 at 1 kHz',
+            window_median('node_pinned', 'p99_us') / 1e3, 'ms', 'node unpinned',
+            window_median('node', 'p99_us') / 1e3, TARGETS['node_p99_ms'], lower=True),
         row('dds', 'with the Fast DDS profile: node CPU at 1 kHz', cpu['node_profile'],
             '% of a core', 'relay with the profile', cpu['relay_profile'],
             TARGETS['node_cpu_percent'], lower=True),
@@ -581,7 +590,8 @@ def markdown(report):
         'matched by stamp. Rate: steps of a few seconds each, counting inputs whose output never '
         'came. Machine noise: how late the driver itself sent its 1 kHz inputs against their '
         'deadlines (a stall of the whole machine shows there first); when it is as large as '
-        'the latency p99, the p99 measures the machine, not the subject. "with the Fast DDS '
+        'the latency p99, the p99 measures the machine, not the subject. "with pin_to_cpu:=1": '
+        'the node with every thread on CPU 1 (1 kHz only). "with the Fast DDS '
         'profile": the node and the relay again, each with `FASTRTPS_DEFAULT_PROFILES_FILE` '
         'set to `config/fastdds_profile.xml` (the relay at 1 kHz only); the event thread row '
         "is the CPU of Fast DDS's `dds.ev` thread of the node over the 1 kHz run.",
