@@ -9,7 +9,8 @@ import sys
 from dds import ros_env
 import numpy as np
 import pytest
-from ujoint_ros.demo import main as demo_main
+from sensor_msgs.msg import JointState
+from ujoint_ros.demo import main as demo_main, Summary
 from ujoint_ros.drive import profile_state, ProfileSettings
 from ujoint_ros.model import CardanJoint
 from ujoint_ros.parameters import check_parameters, defaults
@@ -70,3 +71,27 @@ def test_offline_demo_prints_one_revolution(capsys):
     assert min(ratios) == pytest.approx(math.cos(alpha), abs=1e-5)
     assert max(ratios) == pytest.approx(1 / math.cos(alpha), abs=1e-5)
     assert CardanJoint(alpha).shaft_angle == alpha
+
+
+def test_summary_pairs_inputs_and_outputs_in_either_order():
+    """An output may reach the listener before its input; inputs before the first output."""
+    joint = CardanJoint(0.5)
+
+    def state(stamp_ns, position, velocity):
+        message = JointState(name=['j'], position=[position], velocity=[velocity])
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+        return message
+
+    summary = Summary(joint)
+    summary.on_input(state(1_000, 0.0, 2.0))                 # answered before we listened
+    summary.on_output(state(3_000, 0.1, 2.0 * math.cos(0.5)))   # before its input
+    summary.on_input(state(3_500, 0.15, 2.0))                # after the first output: none
+    summary.on_input(state(3_000, 0.1, 2.0))
+    summary.on_input(state(4_000, 0.2, 2.0))
+    summary.on_output(state(4_000, 0.2, 2.0 / math.cos(0.5)))
+    counts = summary.as_dict()
+    assert (counts['inputs'], counts['outputs']) == (4, 2)
+    assert counts['inputs_before_first_output'] == 1
+    assert counts['unanswered'] == 1, 'the input at 3.5 us has no output'
+    assert counts['ratio_min'] == pytest.approx(math.cos(0.5))
+    assert counts['ratio_max'] == pytest.approx(1.0 / math.cos(0.5))
