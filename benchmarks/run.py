@@ -21,6 +21,9 @@ Sections (``--only`` picks some):
   ``pin_to_cpu:=1`` (1 kHz only). The node and the relay run once more
   with the package's optional Fast DDS profile (``config/fastdds_profile.xml``; the relay at
   1 kHz only).
+- ``paired``: two subjects side by side on one 1 kHz input stream (``paired.py``), their CPU
+  over the same seconds, which a busy machine slows alike: the node beside the relay, and the
+  node with ``pin_to_cpu:=1`` beside the node.
 - ``replay``: ``python -m ujoint_ros.replay`` over a generated 200k-message bag (messages/s),
   beside a plain read of the same file with the ``mcap`` reader; skipped while the replay or
   the bag module does not exist.
@@ -57,7 +60,7 @@ from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E4
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
 DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'relay_profile': 74,
-           'node_profile': 75, 'hotpath': 76, 'node_pinned': 77}
+           'node_profile': 75, 'hotpath': 76, 'node_pinned': 77, 'paired': 78}
 #: Subjects driven at every rate step; the others at the first rate (1 kHz) only.
 FULL_RATE_SUBJECTS = ('relay', 'node', 'node_profile')
 #: The package's optional Fast DDS profile, which the ``*_profile`` subjects load.
@@ -433,6 +436,38 @@ print(count)
 """
 
 
+PAIRS = {
+    # name: (baseline a, its parameters, subject b, its parameters)
+    'node beside the relay': ('relay', [], 'node', []),
+    'node with pin_to_cpu:=1 beside the node': ('node', [], 'node', ['pin_to_cpu:=1']),
+}
+
+
+def bench_paired(args):
+    """Run paired.py for every pair of :data:`PAIRS`; return rows and raw results."""
+    env = environment()
+    raw, rows = {}, []
+    for name, (a, a_parameters, b, b_parameters) in PAIRS.items():
+        progress(f'paired: {name}, {args.cpu_duration:g} s at 1 kHz')
+        command = [sys.executable, str(HERE / 'paired.py'), '--domain',
+                   str(DOMAINS['paired']), '--a', a, '--b', b,
+                   '--duration', str(args.cpu_duration)]
+        for parameter in a_parameters:
+            command += ['--a-param', parameter]
+        for parameter in b_parameters:
+            command += ['--b-param', parameter]
+        completed = subprocess.run(command, env=env, cwd=REPO, capture_output=True, text=True,
+                                   timeout=args.cpu_duration + 300, check=False)
+        if completed.returncode != 0:
+            raise RuntimeError(f'paired.py failed for {name}:\n{completed.stderr[-3000:]}')
+        raw[name] = result = json.loads(completed.stdout.strip().splitlines()[-1])
+        rows.append(row('paired', f'{name}: CPU at 1 kHz over the same seconds, b / a '
+                        f'(b {result["b"]["cpu_percent"]:.1f} % of a core)',
+                        result['b_over_a'], 'x', f'{a} CPU (% of a core)',
+                        result['a']['cpu_percent'], None, lower=True, ratio=False))
+    return rows, raw
+
+
 def bench_replay(args):
     """Time the replay and a plain mcap read of the same bag; return rows and raw figures."""
     missing = [m for m in ('ujoint_ros.replay', 'ujoint_ros.bag')
@@ -595,6 +630,11 @@ def markdown(report):
         'profile": the node and the relay again, each with `FASTRTPS_DEFAULT_PROFILES_FILE` '
         'set to `config/fastdds_profile.xml` (the relay at 1 kHz only); the event thread row '
         "is the CPU of Fast DDS's `dds.ev` thread of the node over the 1 kHz run.",
+        '- paired: `benchmarks/paired.py` runs two subjects at once, each in a namespace of its '
+        'own, on the one 1 kHz input stream it publishes, and takes the ratio of their CPU '
+        '(psutil `cpu_times()`) in each 3 s window, then the median: both see the same moments '
+        'of the machine, so the ratio holds on a busy one, where the figures of the dds section '
+        'move two- or threefold.',
         '- replay: wall time of `python -m ujoint_ros.replay INPUT -o OUTPUT --force` on a '
         'generated bag, beside a `python -c` that iterates the same file with '
         '`mcap.reader.make_reader(...).iter_messages()` (no decoding).',
@@ -605,8 +645,10 @@ def markdown(report):
 def main(argv=None):
     """Run the selected sections, print the table, write the results."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
-    parser.add_argument('--only', nargs='+', choices=('model', 'hotpath', 'dds', 'replay'),
-                        default=['model', 'hotpath', 'dds', 'replay'], help='sections to run')
+    parser.add_argument('--only', nargs='+',
+                        choices=('model', 'hotpath', 'dds', 'paired', 'replay'),
+                        default=['model', 'hotpath', 'dds', 'paired', 'replay'],
+                        help='sections to run')
     parser.add_argument('--repeats', type=int, default=5, help='runs per model figure')
     parser.add_argument('--samples', type=int, default=1_000_000, help='vectorized samples')
     parser.add_argument('--cpu-duration', type=float, default=30.0,
@@ -628,8 +670,8 @@ def main(argv=None):
     date = datetime.datetime.now().astimezone().isoformat(timespec='seconds')
     rows, raw = [], {}
     sections = {'model': bench_model, 'hotpath': bench_hotpath, 'dds': bench_dds,
-                'replay': bench_replay}
-    for name in ('model', 'hotpath', 'dds', 'replay'):
+                'paired': bench_paired, 'replay': bench_replay}
+    for name in ('model', 'hotpath', 'dds', 'paired', 'replay'):
         if name in args.only:
             section_rows, raw[name] = sections[name](args)
             rows += section_rows

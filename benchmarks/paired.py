@@ -1,0 +1,164 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+Two subjects side by side on one input stream: their CPU over the same seconds.
+
+Run one after the other, a subject and its baseline see different moments of a shared machine,
+and on a busy one every CPU figure moves by a factor of two or three. Run together, on the same
+1 kHz stream, both see the same moments: the ratio of their CPU in each window is what the
+difference between them costs, whatever the machine does meanwhile.
+
+Each subject runs in its own process in a namespace of its own (``/a``, ``/b``), its
+``input_joint_states`` remapped to the one ``/input_joint_states`` this driver publishes (CDR
+inputs with velocity and effort, reliable, depth 1000), and this driver subscribes to each
+``/<ns>/output_joint_states`` (so lazy publishing serves that output). CPU: psutil
+``cpu_times()`` of each process per window; the first window is left out (start-up).
+
+Run as ``python benchmarks/paired.py --domain 78 --a node --b node --b-param pin_to_cpu:=1``
+(``node`` is ``python -m ujoint_ros.node``, ``relay`` is ``benchmarks/relay.py``); prints one
+JSON object.
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import statistics
+import sys
+import time
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+import psutil  # noqa: E402
+
+from ujoint_ros import cdr  # noqa: E402
+from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
+
+#: Parameters every node subject runs with, as the DDS benchmark's node.
+NODE_PARAMETERS = ('shaft_angle:=0.5235987755982988', 'qos_depth:=1000')
+COMMANDS = {
+    'node': [sys.executable, '-m', 'ujoint_ros.node'],
+    'relay': [sys.executable, str(HERE / 'relay.py'), '--depth', '1000'],
+}
+
+
+def subject_command(kind, namespace, parameters):
+    """Return the command line of subject ``kind`` in ``namespace`` with ``parameters``."""
+    command = COMMANDS[kind] + ['--ros-args', '-r', f'__ns:=/{namespace}',
+                                '-r', 'input_joint_states:=/input_joint_states']
+    for parameter in (NODE_PARAMETERS if kind == 'node' else ()) + tuple(parameters):
+        command += ['-p', parameter]
+    return command
+
+
+def inputs(count):
+    """Return ``count`` CDR JointState inputs 1 ms apart, with velocity and effort."""
+    index = np.arange(count)
+    stamps = 1_700_000_000 * 10**9 + index * 1_000_000
+    return cdr.JointStateEncoder('', 'input_shaft').encode_many(
+        stamps // 10**9, stamps % 10**9, np.mod(0.01 * index, 2 * np.pi) - np.pi,
+        np.full(count, 10.0), np.full(count, 1.5))
+
+
+def run(args):
+    """Start both subjects, drive them, stop them; return the results."""
+    env = child_environment(args.domain)
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    import rclpy
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    subjects = {}
+    try:
+        for key, kind, parameters in (('a', args.a, args.a_param), ('b', args.b, args.b_param)):
+            subjects[key] = ChildProcess(subject_command(kind, key, parameters), env,
+                                         cwd=REPO, name=f'subject {key} ({kind})')
+        for subject in subjects.values():
+            subject.wait_for_output('ready:', 30.0)
+        rclpy.init()
+        node = rclpy.create_node('ujoint_bench_paired')
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        received = dict.fromkeys(subjects, 0)
+
+        def counter(key):
+            def count(_):
+                received[key] += 1
+            return count
+        for key in subjects:
+            node.create_subscription(JointState, f'/{key}/output_joint_states', counter(key),
+                                     qos, raw=True)
+        publisher = node.create_publisher(JointState, '/input_joint_states', qos)
+        deadline = time.monotonic() + 30.0
+        while (publisher.get_subscription_count() < 2 or any(
+                node.count_publishers(f'/{key}/output_joint_states') < 1 for key in subjects)):
+            if time.monotonic() > deadline:
+                raise RuntimeError('the subjects did not match within 30 s')
+            rclpy.spin_once(node, timeout_sec=0.05)
+        for _ in range(20):   # discovery settles both ways
+            rclpy.spin_once(node, timeout_sec=0.05)
+
+        processes = {key: psutil.Process(s.process.pid) for key, s in subjects.items()}
+        count = int(args.duration * 1000)
+        window = int(args.window * 1000)
+        marks = []
+        start = time.monotonic()
+        for k, message in enumerate(inputs(count)):
+            if k % window == 0:
+                marks.append((time.monotonic(), {key: sum(p.cpu_times()[:2])
+                                                 for key, p in processes.items()}))
+            publisher.publish(message)
+            while True:   # take outputs while waiting for the next send time
+                rclpy.spin_once(node, timeout_sec=0)
+                late = time.monotonic() - (start + (k + 1) * 1e-3)
+                if late >= 0:
+                    break
+                time.sleep(min(-late, 2e-4))
+        marks.append((time.monotonic(), {key: sum(p.cpu_times()[:2])
+                                         for key, p in processes.items()}))
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.01)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    finally:
+        for subject in subjects.values():
+            subject.interrupt(10.0)
+            subject.close()
+
+    cpu = {key: [] for key in subjects}
+    for (t0, c0), (t1, c1) in zip(marks[1:-1], marks[2:]):   # the first window is start-up
+        for key in subjects:
+            cpu[key].append(100.0 * (c1[key] - c0[key]) / (t1 - t0))
+    ratios = [b / a for a, b in zip(cpu['a'], cpu['b'])]
+    return {
+        'a': {'kind': args.a, 'parameters': args.a_param, 'cpu_percent_windows': cpu['a'],
+              'cpu_percent': statistics.median(cpu['a'])},
+        'b': {'kind': args.b, 'parameters': args.b_param, 'cpu_percent_windows': cpu['b'],
+              'cpu_percent': statistics.median(cpu['b'])},
+        'b_over_a_windows': ratios, 'b_over_a': statistics.median(ratios),
+        'sent': count, 'received': received,
+    }
+
+
+def main(argv=None):
+    """Parse the arguments, run, print JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
+    parser.add_argument('--domain', type=int, required=True, help='ROS_DOMAIN_ID (70-79)')
+    parser.add_argument('--a', choices=sorted(COMMANDS), required=True, help='the baseline')
+    parser.add_argument('--b', choices=sorted(COMMANDS), required=True, help='the subject')
+    parser.add_argument('--a-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a parameter of a (repeatable)')
+    parser.add_argument('--b-param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a parameter of b (repeatable)')
+    parser.add_argument('--duration', type=float, default=24.0, help='s of 1 kHz input')
+    parser.add_argument('--window', type=float, default=3.0, help='s per CPU window')
+    args = parser.parse_args(argv)
+    print(json.dumps(run(args)))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
