@@ -30,17 +30,15 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO))
 
-import numpy as np  # noqa: E402
+from hotpath import inputs  # noqa: E402
 import psutil  # noqa: E402
-
-from ujoint_ros import cdr  # noqa: E402
+# The node's parameters and the QoS depth of the DDS benchmark, so both run the same subjects.
+from run import NODE_PARAMETERS, QOS_DEPTH  # noqa: E402
 from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
 
-#: Parameters every node subject runs with, as the DDS benchmark's node.
-NODE_PARAMETERS = ('shaft_angle:=0.5235987755982988', 'qos_depth:=1000')
 COMMANDS = {
     'node': [sys.executable, '-m', 'ujoint_ros.node'],
-    'relay': [sys.executable, str(HERE / 'relay.py'), '--depth', '1000'],
+    'relay': [sys.executable, str(HERE / 'relay.py'), '--depth', str(QOS_DEPTH)],
 }
 
 
@@ -53,18 +51,9 @@ def subject_command(kind, namespace, parameters):
     return command
 
 
-def inputs(count):
-    """Return ``count`` CDR JointState inputs 1 ms apart, with velocity and effort."""
-    index = np.arange(count)
-    stamps = 1_700_000_000 * 10**9 + index * 1_000_000
-    return cdr.JointStateEncoder('', 'input_shaft').encode_many(
-        stamps // 10**9, stamps % 10**9, np.mod(0.01 * index, 2 * np.pi) - np.pi,
-        np.full(count, 10.0), np.full(count, 1.5))
-
-
 def run(args):
     """Start both subjects, drive them, stop them; return the results."""
-    env = child_environment(args.domain)
+    env = child_environment(args.domain, source_tree=REPO)   # relay.py imports ujoint_ros
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -79,7 +68,7 @@ def run(args):
             subject.wait_for_output('ready:', 30.0)
         rclpy.init()
         node = rclpy.create_node('ujoint_bench_paired')
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
                          reliability=ReliabilityPolicy.RELIABLE)
         received = dict.fromkeys(subjects, 0)
 
@@ -105,7 +94,7 @@ def run(args):
         window = int(args.window * 1000)
         marks = []
         start = time.monotonic()
-        for k, message in enumerate(inputs(count)):
+        for k, message in enumerate(inputs(count, 1_700_000_000)):
             if k % window == 0:
                 marks.append((time.monotonic(), {key: sum(p.cpu_times()[:2])
                                                  for key, p in processes.items()}))
