@@ -148,14 +148,25 @@ class Summary:
         return (f't={elapsed:5.1f} s  phi1={phi1:8.3f} rad  w1={w1:7.3f}  w2={w2:7.3f} rad/s  '
                 f'w2/w1={ratio:7.5f}  T2={t2:7.4f} N*m  outputs={self.counts["outputs"]}')
 
+    def inputs_without_output(self):
+        """Return how many inputs have no output: ``(before the first output, after it)``."""
+        first = self.first_output_ns
+        before = sum(1 for stamp in self.inputs if first is None or stamp < first)
+        return before, len(self.inputs) - before
+
+    def awaits_outputs(self):
+        """Return whether outputs are still due: none has come yet, or an input lacks one."""
+        if self.first_output_ns is None:
+            return bool(self.inputs)
+        return self.inputs_without_output()[1] > 0
+
     def as_dict(self):
         """Return the summary as plain numbers."""
         alpha = self.joint.shaft_angle
-        first = self.first_output_ns
-        early = sum(1 for stamp in self.inputs if first is None or stamp < first)
+        early, unanswered = self.inputs_without_output()
         return {
             # inputs (with a velocity) without an output: before the first output, and after
-            'inputs_before_first_output': early, 'unanswered': len(self.inputs) - early,
+            'inputs_before_first_output': early, 'unanswered': unanswered,
             'shaft_angle': alpha, 'cos_alpha': math.cos(alpha),
             'inverse_cos_alpha': 1.0 / math.cos(alpha),
             'ratio_min': self.ratio_min, 'ratio_max': self.ratio_max,
@@ -240,7 +251,7 @@ def run_live(args):
                 break
         # Let the last outputs arrive (a sample repaired after a loss may take a heartbeat).
         deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline and summary.as_dict()['unanswered']:
+        while time.monotonic() < deadline and summary.awaits_outputs():
             rclpy.spin_once(listener, timeout_sec=0.02)
     except KeyboardInterrupt:
         pass
