@@ -357,6 +357,17 @@ def test_decoder_rejects_a_wrong_encapsulation_header(header, kind):
         DECODERS[kind](header + data[4:])
 
 
+def test_decoder_checks_the_header_of_a_message_laid_out_as_the_last_one():
+    """A buffer of the last message's size and names takes the reused layout; its header too."""
+    data = cdr.encode_joint_state(1, 2, 'f', ['a'], [1.0], [2.0], [3.0])
+    assert cdr.decode_joint_state(data).position == (1.0,)
+    for header in (b'\x00\x00\x00\x00', b'\x00\x02\x00\x00', b'\x01\x01\x00\x00'):
+        with pytest.raises(cdr.CdrError, match='encapsulation header .* at byte 0'):
+            cdr.decode_joint_state(header + data[4:])
+    again = cdr.encode_joint_state(3, 4, 'f', ['a'], [5.0], [6.0], [7.0])
+    assert cdr.decode_joint_state(again) == (3, 4, 'f', ['a'], (5.0,), (6.0,), (7.0,))
+
+
 def test_decoder_ignores_the_option_bytes_and_trailing_bytes():
     """Header option bytes and bytes after the message do not change the result."""
     data = cdr.encode_joint_state(1, 2, 'f', ['a'], [1.0], [2.0], [3.0])

@@ -314,6 +314,26 @@ def test_gap_longer_than_max_gap_resets_and_shorter_does_not():
     assert estimator.last_reset_reason == 'gap'
 
 
+def test_step_gives_what_update_gives_as_a_plain_tuple():
+    """The pipeline calls step, after its own checks: update without the wrapping."""
+    rng = np.random.default_rng(7)
+    stamps = np.cumsum(rng.choice([1e-3, 2e-3, 0.3, -0.01], size=600, p=[0.9, 0.06, 0.02, 0.02]))
+    by_update, by_step = InputEstimator(), InputEstimator()
+    resets = set()
+    for t, z, v, given in zip(stamps, rng.normal(size=600), rng.normal(size=600),
+                              rng.random(600) < 0.5):
+        velocity = float(v) if given else None
+        expected = by_update.update(float(t), float(z), velocity)
+        got = by_step.step(float(t), float(z), velocity)
+        assert got == (None if expected is None else tuple(expected))
+        assert got is None or type(got) is tuple
+        assert by_step.last_reset_reason == by_update.last_reset_reason
+        resets.add(by_update.last_reset_reason)
+    assert resets == {None, 'gap', 'backwards'}   # the stream took every branch
+    with pytest.raises(ValueError, match='dt == 0'):
+        by_step.step(float(stamps[-1]), 0.0)
+
+
 def test_reset_forgets_every_sample():
     estimator = InputEstimator()
     estimator.update(0.0, 0.0)

@@ -53,6 +53,10 @@ _float64_unpackers = {count: struct.Struct(f'<{count}d').unpack_from
                       for count in range(1, _CACHED_COUNT_LIMIT + 1)}
 
 
+#: A NamedTuple's tuple made without its generated ``__new__``, which costs a third more.
+_new_tuple = tuple.__new__
+
+
 class CdrError(ValueError):
     """A buffer that is not a valid CDR encoding of the expected message type."""
 
@@ -246,65 +250,74 @@ def decode_joint_state(buf):
     The strings are the slow part, and a publisher repeats them: when the bytes from the
     frame_id up to the end of the names equal those of the previous call, their decoded values
     are reused (those bytes alone determine them, padding included). The three sequences then
-    usually repeat their lengths too: when the buffer also has the previous one's size, one
-    precompiled struct reads counts and values at once, and only if the three counts it read
-    are the previous ones are its values taken (else the general path decodes the message).
+    usually repeat their lengths too: when the buffer also has the size of the last message
+    decoded in full, one precompiled struct reads the header, the stamp, the counts and the
+    values at once, and only if the header is CDR little-endian and the three counts it read
+    are that message's are its values taken (else the general path decodes the message, and
+    raises for a bad one).
     """
     global _last_joint_state_tail
     if buf.__class__ is not bytes:
         buf = _as_bytes(buf)
+    tail = _last_joint_state_tail
+    if tail is not None and len(buf) == tail.size and buf.startswith(tail.names, 12):
+        fields = tail.unpack(buf)
+        v, e = tail.velocity_count_at, tail.effort_count_at
+        if (fields[0] & 0xFFFF == _CDR_LE_REPRESENTATION
+                and (fields[3], fields[v], fields[e]) == tail.counts):
+            return _new_tuple(JointStateFields, (
+                fields[1], fields[2], tail.frame_id, list(tail.name), fields[4:v],
+                fields[v + 1:e], fields[e + 1:]))
     sec, nanosec, frame_id_length = _stamped_start(buf, 'JointState')
     last = _last_joint_state_names
     if last is not None and buf.startswith(last[0], 12):
         _, frame_id, name, offset = last
         name = list(name)
-        tail = _last_joint_state_tail
-        if tail is not None and tail.size == len(buf) and tail.offset == offset:
-            fields = tail.unpack(buf, offset)
-            v, e = tail.velocity_count_at, tail.effort_count_at
-            if (fields[0], fields[v], fields[e]) == tail.counts:
-                return JointStateFields(sec, nanosec, frame_id, name, fields[1:v],
-                                        fields[v + 1:e], fields[e + 1:])
     else:
         frame_id, name, offset = _joint_state_names(buf, frame_id_length)
-    names_end = offset
     position, offset = _float64_sequence_at(buf, offset, 'JointState', 'position')
     velocity, offset = _float64_sequence_at(buf, offset, 'JointState', 'velocity')
     effort, offset = _float64_sequence_at(buf, offset, 'JointState', 'effort')
     if offset == len(buf):   # trailing bytes would make the size a poor key: keep none then
         _last_joint_state_tail = _JointStateTail.of(
-            len(buf), names_end, (len(position), len(velocity), len(effort)))
+            len(buf), _last_joint_state_names, (len(position), len(velocity), len(effort)))
     return JointStateFields(sec, nanosec, frame_id, name, position, velocity, effort)
 
 
 class _JointStateTail(NamedTuple):
     """
-    The layout of a JointState's three float64 sequences, for buffers of ``size`` bytes.
+    The layout of a whole JointState of ``size`` bytes whose frame_id and names are ``names``.
 
-    ``unpack(buf, offset)`` returns, in order, the position count, the positions, the velocity
-    count (at index ``velocity_count_at``), the velocities, the effort count (at
-    ``effort_count_at``), the efforts; padding as in :func:`_float64_sequence_at`.
+    ``names`` are the bytes from 12 (the frame_id length) to the end of the names, which decode
+    to ``frame_id`` and ``name``. ``unpack(buf)`` returns, in order, the encapsulation header
+    word, sec, nanosec, the position count (index 3), the positions, the velocity count (at
+    index ``velocity_count_at``), the velocities, the effort count (at ``effort_count_at``),
+    the efforts; padding as in :func:`_float64_sequence_at`.
     """
 
     size: int
-    offset: int
+    names: bytes
+    frame_id: str
+    name: tuple
     counts: tuple
     unpack: object
     velocity_count_at: int
     effort_count_at: int
 
     @classmethod
-    def of(cls, size, offset, counts):
-        layout, at = ['<'], offset
+    def of(cls, size, names_entry, counts):
+        names, frame_id, name, at = names_entry
+        layout = ['<IiI', f'{len(names)}x']
         for count in counts:
             aligned = (at + 3) & -4
             pad = aligned & 4 if count else 0   # 8-alignment relative to the body at byte 4
             layout.append(f'{aligned - at}xI{pad}x{count}d')
             at = aligned + 4 + pad + 8 * count
         position_count, velocity_count, _ = counts
-        velocity_count_at = 1 + position_count
-        return cls(size, offset, counts, struct.Struct(''.join(layout)).unpack_from,
-                   velocity_count_at, velocity_count_at + 1 + velocity_count)
+        velocity_count_at = 4 + position_count
+        return cls(size, names, frame_id, name, counts,
+                   struct.Struct(''.join(layout)).unpack_from, velocity_count_at,
+                   velocity_count_at + 1 + velocity_count)
 
 
 #: The :class:`_JointStateTail` of the last JointState decoded in full, or None.

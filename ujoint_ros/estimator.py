@@ -166,26 +166,37 @@ class InputEstimator:
                              f'position={position!r}')
         if velocity is not None and not math.isfinite(velocity):
             raise ValueError(f'velocity must be finite or None; got {velocity!r}')
+        estimate = self.step(t, position, velocity)
+        return None if estimate is None else Estimate(*estimate)
+
+    def step(self, t, position, velocity=None):
+        """
+        Take one sample as :meth:`update` does, for a caller that has checked it is finite.
+
+        Returns ``(omega, epsilon)`` as a plain tuple, or None during warm-up; raises
+        ValueError, changing nothing, on a repeated stamp.
+        """
+        last_t = self._last_t
         reset_reason = None
-        if self._last_t is not None:
-            dt = t - self._last_t
+        if last_t is not None:
+            dt = t - last_t
             if dt == 0.0:
                 raise ValueError(f'repeated stamp t={t!r} s (dt == 0)')
             if dt < 0.0:
                 reset_reason = 'backwards'
             elif dt > self._max_gap:
                 reset_reason = 'gap'
-        if reset_reason is not None:
-            self.reset()
+            if reset_reason is not None:
+                self.reset()
         self.last_reset_reason = reset_reason
         speed_known = self._update_position(t, position)
         self._last_t = t
         if velocity is not None:
             epsilon = self._update_velocity(t, velocity)
-            return Estimate(velocity, 0.0 if self._zero_epsilon else epsilon)
+            return velocity, 0.0 if self._zero_epsilon else epsilon
         if not speed_known:
             return None
-        return Estimate(self._speed, 0.0 if self._zero_epsilon else self._acceleration)
+        return self._speed, 0.0 if self._zero_epsilon else self._acceleration
 
     def _update_position(self, t, position):
         """Run the g-h-k filter on one position; return whether it has a speed yet."""

@@ -6,8 +6,9 @@ Why: at 1 kHz the rclpy ``SingleThreadedExecutor`` rebuilds its whole wait set (
 subscription, timer, parameter service and guard condition of the node) and wraps each callback
 in a task before it runs it; that alone cost more than half a core here for a relay that computes
 nothing. This thread keeps one wait set that holds only the input subscription, its QoS events
-and a stop guard condition, and after each wake-up takes every message that is waiting before it
-waits again, so a burst costs one wake-up. The subscription's QoS events are looked at on the
+and a stop guard condition, and takes one message per wait: a wait returns at once while
+messages are queued, so a burst costs no sleep, and at 1 kHz, where each wake-up finds one
+message, no take comes back empty. The subscription's QoS events are looked at on the
 same thread, with a wait of their own that does not block, at most every
 :data:`EVENT_POLL_PERIOD` seconds: in the message wait they cost a tenth of a relay's CPU. The
 executor still serves everything else of the node (parameter services, timers) on the main
@@ -120,10 +121,12 @@ class InputThread:
                     wait_set.add_subscription(handle)
                     wait_set.add_guard_condition(stop_handle)
                     wait_set.wait(_WAIT_NS)
-                    while not self._stopping:
-                        taken = take(msg_type, raw)
-                        if taken is None:
-                            break
+                    # One message per wait (see the module docstring): taking until a take
+                    # finds nothing cost one empty take per message at 1 kHz.
+                    if self._stopping:
+                        break
+                    taken = take(msg_type, raw)
+                    if taken is not None:
                         with lock:
                             callback(taken[0])
                     if events and monotonic() >= next_event_poll:

@@ -102,6 +102,10 @@ class JointSolution(NamedTuple):
     output_shaft_moment: object
 
 
+#: A NamedTuple's tuple made without its generated ``__new__``, which costs a third more.
+_new_tuple = tuple.__new__
+
+
 class OutputState(NamedTuple):
     """The output shaft's state alone (:meth:`CardanJoint.output_state`), floats."""
 
@@ -268,7 +272,7 @@ class CardanJoint:
         den = 1.0 - sa2 * s * s
         f = ca / den
         if torque1 is None:
-            return OutputState(phi2, f * omega1, None)
+            return _new_tuple(OutputState, (phi2, f * omega1, None))
         i1, i2, i3 = self.inertia
         u = ta * c
         dd = 1.0 + u * u
@@ -276,8 +280,8 @@ class CardanJoint:
         dg1 = ta * c * (dd + 2.0 * ta * ta * s * s) / (dd * dd)
         j = i1 * g1 * g1 + (i2 + i3 * u * u) / dd
         dj = 2.0 * g1 * (i1 * dg1 + (i2 - i3) * u / dd)
-        return OutputState(phi2, f * omega1,
-                           (torque1 - j * epsilon1 - 0.5 * dj * omega1 * omega1) / f)
+        return _new_tuple(OutputState, (
+            phi2, f * omega1, (torque1 - j * epsilon1 - 0.5 * dj * omega1 * omega1) / f))
 
 
 def empty_solution(shape, with_torque=True):

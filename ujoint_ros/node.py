@@ -208,7 +208,7 @@ class UJointNode(Node):
             return
         out = self.pipeline.process(message.sec, message.nanosec, message.name,
                                     message.position, message.velocity, message.effort,
-                                    self._receive_time_ns, state_only=work is _WORK_STATE)
+                                    self._receive_time_ns, work is _WORK_STATE)
         if out is None:   # every input without outputs is counted as a drop
             self._warn_drop()
             return

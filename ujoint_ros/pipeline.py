@@ -40,6 +40,9 @@ REPAIR_GAP = 'gap'
 REPAIR_REASONS = (REPAIR_NON_FINITE_VELOCITY, REPAIR_NON_FINITE_EFFORT, REPAIR_ZERO_STAMP,
                   REPAIR_STAMP_BACKWARDS, REPAIR_GAP)
 
+#: A NamedTuple's tuple made without its generated ``__new__``, which costs a third more.
+_new_tuple = tuple.__new__
+
 _RESET_REPAIRS = {'backwards': REPAIR_STAMP_BACKWARDS, 'gap': REPAIR_GAP}
 
 
@@ -77,6 +80,7 @@ class JointPipeline:
         self.repairs = collections.Counter()
         self.accepted = 0
         self._last_stamp_ns = None
+        self._max_gap_ns = estimator_settings.max_gap * 1e9
         # The estimator works in float seconds since the first stamp: epoch seconds as floats
         # would lose a quarter of a microsecond, 2e-4 of a 1 kHz sample interval.
         self._origin_ns = None
@@ -88,6 +92,7 @@ class JointPipeline:
     def set_estimator_settings(self, settings):
         """Restart the estimator with new settings."""
         self.estimator = InputEstimator(settings)
+        self._max_gap_ns = settings.max_gap * 1e9
         self._last_stamp_ns = None
         self._origin_ns = None
 
@@ -109,9 +114,8 @@ class JointPipeline:
             return None
         _, _, phi1, omega1, epsilon1, torque1 = accepted
         solve = self.joint.output_state if state_only else self.joint.solve
-        solution = solve(float(phi1), float(omega1), float(epsilon1),
-                         None if torque1 is None else float(torque1), check=False)
-        return PipelineOutput(*accepted, solution)
+        return _new_tuple(PipelineOutput, (*accepted, solve(phi1, omega1, epsilon1, torque1,
+                                                            check=False)))
 
     def accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
         """
@@ -181,7 +185,7 @@ class JointPipeline:
 
         if previous_ns is not None and (
                 stamp_ns < previous_ns
-                or stamp_ns - previous_ns > self.estimator.settings.max_gap * 1e9):
+                or stamp_ns - previous_ns > self._max_gap_ns):
             # The estimator starts again here, and so does its time origin: float seconds
             # counted from a stamp far away cannot tell stamps 1 ns apart (dt == 0 raises).
             self.repairs[REPAIR_STAMP_BACKWARDS if stamp_ns < previous_ns else REPAIR_GAP] += 1
@@ -190,8 +194,8 @@ class JointPipeline:
         if self._origin_ns is None:
             self._origin_ns = stamp_ns
         try:
-            estimate = self.estimator.update((stamp_ns - self._origin_ns) * 1e-9, phi1,
-                                             measured_speed)
+            estimate = self.estimator.step((stamp_ns - self._origin_ns) * 1e-9, phi1,
+                                           measured_speed)
         except ValueError:
             # Stamps 1 ns apart after 52 days without a restart: float seconds cannot tell them.
             self.drops[DROP_DUPLICATE_STAMP] += 1
