@@ -65,17 +65,18 @@ def measure(node, count, start_s):
     figures['callback, no output subscribed'] = per_call_us(
         node._on_input, inputs(count, start_s + 50))
 
+    # The parts as the node calls them: read_joint_state, then process_read.
+    read = [cdr.read_joint_state(m) for m in messages]
     decoded = [cdr.decode_joint_state(m) for m in messages]
-    figures['decode'] = per_call_us(cdr.decode_joint_state, messages)
+    figures['decode'] = per_call_us(cdr.read_joint_state, messages)
     node.pipeline.set_estimator_settings(node.pipeline.estimator.settings)
     clock = node._receive_time_ns
-    process = node.pipeline.process
+    process = node.pipeline.process_read
     outputs = []
 
-    def pipeline(m):
-        outputs.append(process(m.sec, m.nanosec, m.name, m.position, m.velocity, m.effort,
-                               clock))
-    figures['pipeline'] = per_call_us(pipeline, decoded)
+    def pipeline(r):
+        outputs.append(process(*r, clock))
+    figures['pipeline'] = per_call_us(pipeline, read)
     outputs = [o for o in outputs if o is not None]
     estimator = node.pipeline.estimator
     samples = [(k * 1e-3, m.position[0], m.velocity[0]) for k, m in enumerate(decoded)]

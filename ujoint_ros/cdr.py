@@ -245,54 +245,77 @@ def decode_joint_state(buf):
     Decode a CDR ``sensor_msgs/msg/JointState`` into a :class:`JointStateFields`.
 
     ``buf`` is bytes (what rclpy hands a ``raw=True`` subscription), bytearray or memoryview.
-    Raises :class:`CdrError` for anything that is not a valid encoding.
+    Raises :class:`CdrError` for anything that is not a valid encoding. Messages laid out as the
+    one before cost one struct unpack (see :func:`read_joint_state`).
+    """
+    layout, sec, nanosec, values = read_joint_state(buf)
+    v, e = layout.velocity_count_at, layout.effort_count_at
+    return _new_tuple(JointStateFields, (sec, nanosec, layout.frame_id, list(layout.name),
+                                         values[4:v], values[v + 1:e], values[e + 1:]))
+
+
+def read_joint_state(buf):
+    """
+    Decode a CDR ``sensor_msgs/msg/JointState`` as ``(layout, sec, nanosec, values)``.
+
+    ``layout`` is its :class:`JointStateLayout`: frame_id, names and sequence lengths. For a
+    stream from one publisher it is one object while the messages keep their layout, so the
+    caller can work out once what the names mean. ``values`` is a flat tuple holding the
+    positions, velocities and efforts, where :meth:`JointStateLayout.value_indices` says.
+    ``buf`` and errors as :func:`decode_joint_state`.
 
     The strings are the slow part, and a publisher repeats them: when the bytes from the
     frame_id up to the end of the names equal those of the previous call, their decoded values
     are reused (those bytes alone determine them, padding included). The three sequences then
     usually repeat their lengths too: when the buffer also has the size of the last message
-    decoded in full, one precompiled struct reads the header, the stamp, the counts and the
+    decoded in full, the layout's struct reads the header, the stamp, the counts and the
     values at once, and only if the header is CDR little-endian and the three counts it read
-    are that message's are its values taken (else the general path decodes the message, and
-    raises for a bad one).
+    are the layout's are they taken (else the general path decodes the message, and raises
+    for a bad one).
     """
-    global _last_joint_state_tail
     if buf.__class__ is not bytes:
         buf = _as_bytes(buf)
-    tail = _last_joint_state_tail
-    if tail is not None and len(buf) == tail.size and buf.startswith(tail.names, 12):
-        fields = tail.unpack(buf)
-        v, e = tail.velocity_count_at, tail.effort_count_at
-        if (fields[0] & 0xFFFF == _CDR_LE_REPRESENTATION
-                and (fields[3], fields[v], fields[e]) == tail.counts):
-            return _new_tuple(JointStateFields, (
-                fields[1], fields[2], tail.frame_id, list(tail.name), fields[4:v],
-                fields[v + 1:e], fields[e + 1:]))
-    sec, nanosec, frame_id_length = _stamped_start(buf, 'JointState')
+    layout = _last_joint_state_layout
+    if layout is not None and len(buf) == layout.size and buf.startswith(layout.names, 12):
+        values = layout.unpack(buf)
+        if (values[0] & 0xFFFF == _CDR_LE_REPRESENTATION and (
+                values[3], values[layout.velocity_count_at], values[layout.effort_count_at])
+                == layout.counts):
+            return layout, values[1], values[2], values
+    layout = _read_layout(buf)
+    values = layout.unpack(buf)
+    return layout, values[1], values[2], values
+
+
+def _read_layout(buf):
+    """Check a whole JointState and return its layout (kept for the next call if it can be)."""
+    global _last_joint_state_layout
+    _, _, frame_id_length = _stamped_start(buf, 'JointState')
     last = _last_joint_state_names
-    if last is not None and buf.startswith(last[0], 12):
-        _, frame_id, name, offset = last
-        name = list(name)
-    else:
-        frame_id, name, offset = _joint_state_names(buf, frame_id_length)
-    position, offset = _float64_sequence_at(buf, offset, 'JointState', 'position')
-    velocity, offset = _float64_sequence_at(buf, offset, 'JointState', 'velocity')
-    effort, offset = _float64_sequence_at(buf, offset, 'JointState', 'effort')
+    if last is None or not buf.startswith(last[0], 12):
+        _joint_state_names(buf, frame_id_length)
+    names_entry = _last_joint_state_names
+    offset = names_entry[3]
+    counts = []
+    for field in ('position', 'velocity', 'effort'):
+        values, offset = _float64_sequence_at(buf, offset, 'JointState', field)
+        counts.append(len(values))
+    layout = JointStateLayout.of(len(buf), names_entry, tuple(counts))
     if offset == len(buf):   # trailing bytes would make the size a poor key: keep none then
-        _last_joint_state_tail = _JointStateTail.of(
-            len(buf), _last_joint_state_names, (len(position), len(velocity), len(effort)))
-    return JointStateFields(sec, nanosec, frame_id, name, position, velocity, effort)
+        _last_joint_state_layout = layout
+    return layout
 
 
-class _JointStateTail(NamedTuple):
+class JointStateLayout(NamedTuple):
     """
     The layout of a whole JointState of ``size`` bytes whose frame_id and names are ``names``.
 
     ``names`` are the bytes from 12 (the frame_id length) to the end of the names, which decode
-    to ``frame_id`` and ``name``. ``unpack(buf)`` returns, in order, the encapsulation header
-    word, sec, nanosec, the position count (index 3), the positions, the velocity count (at
-    index ``velocity_count_at``), the velocities, the effort count (at ``effort_count_at``),
-    the efforts; padding as in :func:`_float64_sequence_at`.
+    to ``frame_id`` and ``name`` (a tuple); ``counts`` the lengths of the position, velocity and
+    effort sequences. ``unpack(buf)`` returns, in order, the encapsulation header word, sec,
+    nanosec, the position count (index 3), the positions, the velocity count (at index
+    ``velocity_count_at``), the velocities, the effort count (at ``effort_count_at``), the
+    efforts; padding as in :func:`_float64_sequence_at`.
     """
 
     size: int
@@ -306,6 +329,7 @@ class _JointStateTail(NamedTuple):
 
     @classmethod
     def of(cls, size, names_entry, counts):
+        """Lay out a message from its names (as :func:`_joint_state_names` keeps them)."""
         names, frame_id, name, at = names_entry
         layout = ['<IiI', f'{len(names)}x']
         for count in counts:
@@ -319,9 +343,21 @@ class _JointStateTail(NamedTuple):
                    struct.Struct(''.join(layout)).unpack_from, velocity_count_at,
                    velocity_count_at + 1 + velocity_count)
 
+    def value_indices(self, joint):
+        """
+        Return where joint ``joint``'s position, velocity and effort are in ``values``.
 
-#: The :class:`_JointStateTail` of the last JointState decoded in full, or None.
-_last_joint_state_tail = None
+        Three indices into what :func:`read_joint_state` returns; the velocity's or the
+        effort's is None when the message has no such sequence.
+        """
+        _, velocity_count, effort_count = self.counts
+        return (4 + joint,
+                self.velocity_count_at + 1 + joint if velocity_count else None,
+                self.effort_count_at + 1 + joint if effort_count else None)
+
+
+#: The :class:`JointStateLayout` of the last JointState decoded in full, or None.
+_last_joint_state_layout = None
 
 
 def _fixed_float64_start(buf, offset, count, type_name, field):

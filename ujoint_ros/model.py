@@ -104,6 +104,7 @@ class JointSolution(NamedTuple):
 
 #: A NamedTuple's tuple made without its generated ``__new__``, which costs a third more.
 _new_tuple = tuple.__new__
+_sin, _cos, _atan2 = math.sin, math.cos, math.atan2
 
 
 class OutputState(NamedTuple):
@@ -193,8 +194,12 @@ class CardanJoint:
         self.yoke_phase = float(yoke_phase)
         self.inertia = tuple(float(v) for v in inertia)
         a = self.shaft_angle
-        self._geometry = _Geometry(math.cos(a), math.sin(a), math.tan(a), self.yoke_phase,
-                                   _output_correction(math, math.cos(a), self.yoke_phase))
+        self._geometry = g = _Geometry(math.cos(a), math.sin(a), math.tan(a), self.yoke_phase,
+                                       _output_correction(math, math.cos(a), self.yoke_phase))
+        # output_state's constants, read with one attribute lookup (it runs once per message).
+        i1, i2, i3 = self.inertia
+        self._state_constants = (g.cos_a, g.cos_a - 1.0, g.sin_a * g.sin_a, g.tan_a,
+                                 2.0 * g.tan_a * g.tan_a, g.beta, g.k_beta, i1, i2, i3, i2 - i3)
 
     def __repr__(self):
         return (f'CardanJoint(shaft_angle={self.shaft_angle!r}, yoke_phase={self.yoke_phase!r},'
@@ -262,24 +267,21 @@ class CardanJoint:
             if not _all_floats(phi1, omega1, epsilon1, torque1):
                 raise ValueError('output_state takes floats; solve takes arrays')
             _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
-        g = self._geometry
-        ca, sa, ta = g.cos_a, g.sin_a, g.tan_a
-        theta = phi1 + g.beta
-        s = math.sin(theta)
-        c = math.cos(theta)
-        phi2 = phi1 + math.atan2(s * c * (ca - 1.0), c * c + s * s * ca) - g.k_beta
-        sa2 = sa * sa
+        ca, ca_m1, sa2, ta, two_ta2, beta, k_beta, i1, i2, i3, i23 = self._state_constants
+        theta = phi1 + beta
+        s = _sin(theta)
+        c = _cos(theta)
+        phi2 = phi1 + _atan2(s * c * ca_m1, c * c + s * s * ca) - k_beta
         den = 1.0 - sa2 * s * s
         f = ca / den
         if torque1 is None:
             return _new_tuple(OutputState, (phi2, f * omega1, None))
-        i1, i2, i3 = self.inertia
         u = ta * c
         dd = 1.0 + u * u
         g1 = ta * s / dd
-        dg1 = ta * c * (dd + 2.0 * ta * ta * s * s) / (dd * dd)
+        dg1 = ta * c * (dd + two_ta2 * s * s) / (dd * dd)
         j = i1 * g1 * g1 + (i2 + i3 * u * u) / dd
-        dj = 2.0 * g1 * (i1 * dg1 + (i2 - i3) * u / dd)
+        dj = 2.0 * g1 * (i1 * dg1 + i23 * u / dd)
         return _new_tuple(OutputState, (
             phi2, f * omega1, (torque1 - j * epsilon1 - 0.5 * dj * omega1 * omega1) / f))
 

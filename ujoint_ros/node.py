@@ -193,7 +193,7 @@ class UJointNode(Node):
         if now >= self._next_subscription_poll:
             self._poll_subscriptions(now)
         try:
-            message = cdr.decode_joint_state(data)
+            layout, sec, nanosec, values = cdr.read_joint_state(data)
         except cdr.CdrError as error:
             self.pipeline.drop(DROP_MALFORMED)
             self.get_logger().warn(f'dropped a malformed JointState: {error}',
@@ -201,14 +201,12 @@ class UJointNode(Node):
             return
         work = self._work
         if work is _WORK_NONE:
-            if self.pipeline.accept(message.sec, message.nanosec, message.name,
-                                    message.position, message.velocity, message.effort,
-                                    self._receive_time_ns) is None:
+            if self.pipeline.accept_read(layout, sec, nanosec, values,
+                                         self._receive_time_ns) is None:
                 self._warn_drop()
             return
-        out = self.pipeline.process(message.sec, message.nanosec, message.name,
-                                    message.position, message.velocity, message.effort,
-                                    self._receive_time_ns, work is _WORK_STATE)
+        out = self.pipeline.process_read(layout, sec, nanosec, values, self._receive_time_ns,
+                                         work is _WORK_STATE)
         if out is None:   # every input without outputs is counted as a drop
             self._warn_drop()
             return

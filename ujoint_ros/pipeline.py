@@ -5,7 +5,10 @@ What happens to one input JointState, the same for the live node and the offline
 :class:`JointPipeline` takes the decoded fields of one input message, applies the input rules
 (drops, repairs, estimator resets), estimates the missing speed and acceleration, calls the
 model, and counts what it did by reason. No rclpy here: the node and the replay are adapters
-around it, which is what makes their numbers identical.
+around it, which is what makes their numbers identical. Both hand it messages as
+:func:`ujoint_ros.cdr.read_joint_state` reads them (:meth:`JointPipeline.process_read`): the
+rules that depend on a message's layout alone (its names and sequence lengths) are then
+worked out once per layout, not once per message.
 """
 
 import collections
@@ -81,6 +84,9 @@ class JointPipeline:
         self.accepted = 0
         self._last_stamp_ns = None
         self._max_gap_ns = estimator_settings.max_gap * 1e9
+        # What the last message layout seen by accept_read or process_read means: the
+        # layout, and where its input joint's values are (or why it is dropped).
+        self._read_layout = self._read_at = None
         # The estimator works in float seconds since the first stamp: epoch seconds as floats
         # would lose a quarter of a microsecond, 2e-4 of a 1 kHz sample interval.
         self._origin_ns = None
@@ -109,7 +115,22 @@ class JointPipeline:
         model's :class:`ujoint_ros.model.OutputState` (output angle, speed and torque alone, a
         third of the cost), for a caller that publishes nothing else.
         """
-        accepted = self._accept(sec, nanosec, name, position, velocity, effort, receive_time_ns)
+        return self._solve(
+            self._accept(sec, nanosec, name, position, velocity, effort, receive_time_ns),
+            state_only)
+
+    def process_read(self, layout, sec, nanosec, values, receive_time_ns, state_only=False):
+        """
+        :meth:`process` for a message as :func:`ujoint_ros.cdr.read_joint_state` returns it.
+
+        ``layout`` its :class:`ujoint_ros.cdr.JointStateLayout`, ``sec`` and ``nanosec`` its
+        stamp, ``values`` its flat tuple of sequences. What the layout means (which joint is the
+        input, or why its messages are dropped) is worked out once per layout object.
+        """
+        return self._solve(self._accept_read(layout, sec, nanosec, values, receive_time_ns),
+                           state_only)
+
+    def _solve(self, accepted, state_only):
         if accepted is None:
             return None
         _, _, phi1, omega1, epsilon1, torque1 = accepted
@@ -131,29 +152,64 @@ class JointPipeline:
         accepted = self._accept(sec, nanosec, name, position, velocity, effort, receive_time_ns)
         return None if accepted is None else PipelineOutput(*accepted, None)
 
-    def _accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
-        """Return :meth:`accept`'s fields but the solution, as a plain tuple (none to build)."""
+    def accept_read(self, layout, sec, nanosec, values, receive_time_ns):
+        """:meth:`accept` for a message as :meth:`process_read` takes it."""
+        accepted = self._accept_read(layout, sec, nanosec, values, receive_time_ns)
+        return None if accepted is None else PipelineOutput(*accepted, None)
+
+    def joint_index(self, name, position_count, velocity_count, effort_count):
+        """
+        Return which joint of a message is the input, or why such a message is dropped.
+
+        The rules that depend on the message's layout alone: its names and the lengths of its
+        position, velocity and effort sequences (a velocity or effort of length 0 is absent).
+        Returns the joint's index in them, or the drop reason, a ``str``; counts nothing. The
+        answer is the same for every message of one layout, so a caller that sees a stream of
+        alike messages asks once.
+        """
         count = len(name)
-        if count == 0 or len(position) == 0:
-            self.drops[DROP_EMPTY] += 1
-            return None
-        if (len(position) != count or (velocity and len(velocity) != count)
-                or (effort and len(effort) != count)):
-            self.drops[DROP_LENGTH_MISMATCH] += 1
-            return None
+        if count == 0 or position_count == 0:
+            return DROP_EMPTY
+        if (position_count != count or (velocity_count and velocity_count != count)
+                or (effort_count and effort_count != count)):
+            return DROP_LENGTH_MISMATCH
         if self.input_joint:
             try:
-                index = name.index(self.input_joint)
+                return name.index(self.input_joint)
             except ValueError:
-                self.drops[DROP_JOINT_MISSING] += 1
-                return None
-        elif count == 1:
-            index = 0
-        else:
-            self.drops[DROP_NOT_SINGLE_JOINT] += 1
-            return None
+                return DROP_JOINT_MISSING
+        if count == 1:
+            return 0
+        return DROP_NOT_SINGLE_JOINT
 
-        phi1 = position[index]
+    def _accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
+        """Return :meth:`accept`'s fields but the solution, as a plain tuple (none to build)."""
+        index = self.joint_index(name, len(position), len(velocity), len(effort))
+        if index.__class__ is str:
+            self.drops[index] += 1
+            return None
+        return self._accept_values(sec, nanosec, position[index],
+                                   velocity[index] if velocity else None,
+                                   effort[index] if effort else None, receive_time_ns)
+
+    def _accept_read(self, layout, sec, nanosec, values, receive_time_ns):
+        """Return :meth:`accept_read`'s fields but the solution, as :meth:`_accept` does."""
+        if layout is not self._read_layout:
+            index = self.joint_index(layout.name, *layout.counts)
+            self._read_layout = layout
+            self._read_at = index if index.__class__ is str else layout.value_indices(index)
+        at = self._read_at
+        if at.__class__ is str:
+            self.drops[at] += 1
+            return None
+        position_at, velocity_at, effort_at = at
+        return self._accept_values(sec, nanosec, values[position_at],
+                                   None if velocity_at is None else values[velocity_at],
+                                   None if effort_at is None else values[effort_at],
+                                   receive_time_ns)
+
+    def _accept_values(self, sec, nanosec, phi1, measured_speed, torque1, receive_time_ns):
+        """Apply the rules on the input joint's values, after :meth:`joint_index`."""
         if not math.isfinite(phi1):
             self.drops[DROP_NON_FINITE_POSITION] += 1
             return None
@@ -170,18 +226,12 @@ class JointPipeline:
             return None
         self._last_stamp_ns = stamp_ns
 
-        measured_speed = None
-        if velocity:
-            measured_speed = velocity[index]
-            if not math.isfinite(measured_speed):
-                self.repairs[REPAIR_NON_FINITE_VELOCITY] += 1
-                measured_speed = None
-        torque1 = None
-        if effort:
-            torque1 = effort[index]
-            if not math.isfinite(torque1):
-                self.repairs[REPAIR_NON_FINITE_EFFORT] += 1
-                torque1 = None
+        if measured_speed is not None and not math.isfinite(measured_speed):
+            self.repairs[REPAIR_NON_FINITE_VELOCITY] += 1
+            measured_speed = None
+        if torque1 is not None and not math.isfinite(torque1):
+            self.repairs[REPAIR_NON_FINITE_EFFORT] += 1
+            torque1 = None
 
         if previous_ns is not None and (
                 stamp_ns < previous_ns

@@ -424,8 +424,8 @@ class _Replayer:
         """
         summary = self.summary
         pipeline = self.pipeline
-        process = pipeline.accept
-        decode = cdr.decode_joint_state
+        process = pipeline.accept_read
+        read_message = cdr.read_joint_state
         malformed = cdr.CdrError
         input_topic = self.input_topic
         copy = self.copy
@@ -441,12 +441,11 @@ class _Replayer:
                 if message.topic == input_topic:
                     summary.inputs += 1
                     try:
-                        fields = decode(message.data)
+                        layout, sec, nanosec, values = read_message(message.data)
                     except malformed:
                         pipeline.drop(DROP_MALFORMED)
                     else:
-                        out = process(fields.sec, fields.nanosec, fields.name, fields.position,
-                                      fields.velocity, fields.effort, message.log_time)
+                        out = process(layout, sec, nanosec, values, message.log_time)
                         if out is not None:
                             append_row(out)
                             append_position(index)
