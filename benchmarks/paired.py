@@ -7,11 +7,17 @@ and on a busy one every CPU figure moves by a factor of two or three. Run togeth
 1 kHz stream, both see the same moments: the ratio of their CPU in each window is what the
 difference between them costs, whatever the machine does meanwhile.
 
-Each subject runs in its own process in a namespace of its own (``/a``, ``/b``), its
+Each subject runs in its own process in a namespace of its own (``/first``, ``/second``), its
 ``input_joint_states`` remapped to the one ``/input_joint_states`` this driver publishes (CDR
 inputs with velocity and effort, reliable, depth 1000), and this driver subscribes to each
 ``/<ns>/output_joint_states`` (so lazy publishing serves that output). CPU: psutil
 ``cpu_times()`` of each process per window; the first window is left out (start-up).
+
+Two alike subjects do not cost alike: of two nodes, the one started (and matched, and served)
+first took 2-4 % more here, and in other setups the second took up to 6 % more, a bias as large
+as the differences measured. So the pair runs twice, ``a`` first and then ``b`` first, and
+``b_over_a`` is the geometric mean of the two passes' ratios (each the median over its
+windows), in which the order's factor cancels.
 
 Run as ``python benchmarks/paired.py --domain 78 --a node --b node --b-param pin_to_cpu:=1``
 (``node`` is ``python -m ujoint_ros.node``, ``relay`` is ``benchmarks/relay.py``); prints one
@@ -20,6 +26,7 @@ JSON object.
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
 import statistics
@@ -52,18 +59,34 @@ def subject_command(kind, namespace, parameters):
 
 
 def run(args):
-    """Start both subjects, drive them, stop them; return the results."""
+    """Measure the pair in both orders; return both passes and their geometric mean."""
+    passes = [run_pass(args, ('a', 'b')), run_pass(args, ('b', 'a'))]
+    return {
+        'a': {'kind': args.a, 'parameters': args.a_param,
+              'cpu_percent': statistics.median(p['a']['cpu_percent'] for p in passes)},
+        'b': {'kind': args.b, 'parameters': args.b_param,
+              'cpu_percent': statistics.median(p['b']['cpu_percent'] for p in passes)},
+        'b_over_a': math.sqrt(passes[0]['b_over_a'] * passes[1]['b_over_a']),
+        'passes': passes,
+    }
+
+
+def run_pass(args, order):
+    """Start the subjects in ``order`` (keys 'a', 'b'), drive them, stop them; return results."""
     env = child_environment(args.domain, source_tree=REPO)   # relay.py imports ujoint_ros
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
     import rclpy
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
+    roles = {'a': (args.a, args.a_param), 'b': (args.b, args.b_param)}
+    namespaces = dict(zip(order, ('first', 'second')))
     subjects = {}
     try:
-        for key, kind, parameters in (('a', args.a, args.a_param), ('b', args.b, args.b_param)):
-            subjects[key] = ChildProcess(subject_command(kind, key, parameters), env,
-                                         cwd=REPO, name=f'subject {key} ({kind})')
+        for key in order:
+            kind, parameters = roles[key]
+            subjects[key] = ChildProcess(subject_command(kind, namespaces[key], parameters),
+                                         env, cwd=REPO, name=f'subject {key} ({kind})')
         for subject in subjects.values():
             subject.wait_for_output('ready:', 30.0)
         rclpy.init()
@@ -77,12 +100,13 @@ def run(args):
                 received[key] += 1
             return count
         for key in subjects:
-            node.create_subscription(JointState, f'/{key}/output_joint_states', counter(key),
-                                     qos, raw=True)
+            node.create_subscription(JointState, f'/{namespaces[key]}/output_joint_states',
+                                     counter(key), qos, raw=True)
         publisher = node.create_publisher(JointState, '/input_joint_states', qos)
         deadline = time.monotonic() + 30.0
         while (publisher.get_subscription_count() < 2 or any(
-                node.count_publishers(f'/{key}/output_joint_states') < 1 for key in subjects)):
+                node.count_publishers(f'/{namespaces[key]}/output_joint_states') < 1
+                for key in subjects)):
             if time.monotonic() > deadline:
                 raise RuntimeError('the subjects did not match within 30 s')
             rclpy.spin_once(node, timeout_sec=0.05)
@@ -128,7 +152,7 @@ def run(args):
         'b': {'kind': args.b, 'parameters': args.b_param, 'cpu_percent_windows': cpu['b'],
               'cpu_percent': statistics.median(cpu['b'])},
         'b_over_a_windows': ratios, 'b_over_a': statistics.median(ratios),
-        'sent': count, 'received': received,
+        'first': order[0], 'sent': count, 'received': received,
     }
 
 

@@ -634,7 +634,8 @@ def markdown(report):
         'own, on the one 1 kHz input stream it publishes, and takes the ratio of their CPU '
         '(psutil `cpu_times()`) in each 3 s window, then the median: both see the same moments '
         'of the machine, so the ratio holds on a busy one, where the figures of the dds section '
-        'move two- or threefold.',
+        'move two- or threefold. It runs each pair twice, each subject started first once, and '
+        'gives the geometric mean of the two ratios: the subject started second costs more.',
         '- replay: wall time of `python -m ujoint_ros.replay INPUT -o OUTPUT --force` on a '
         'generated bag, beside a `python -c` that iterates the same file with '
         '`mcap.reader.make_reader(...).iter_messages()` (no decoding).',
