@@ -106,6 +106,11 @@ def test_a_layout_is_one_object_while_messages_keep_it():
     assert (values_again[position_at], values_again[velocity_at]) == (6.0, 8.0)
     other = cdr.encode_joint_state(1, 6, 'f', ['a', 'c'], [5.0, 6.0], [7.0, 8.0], [])
     assert cdr.read_joint_state(other)[0] is not layout
-    # Trailing bytes: read, but not kept as the layout to reuse.
+    # Trailing bytes (rclpy leaves 8 after a JointState without velocities or efforts): a
+    # layout of their own, kept for the buffers of their size, never for the exact ones.
     trailing, *_ = cdr.read_joint_state(second + b'\0' * 8)
     assert trailing.counts == (2, 2, 0) and cdr.read_joint_state(second)[0] is not trailing
+    padded = cdr.encode_joint_state(1, 7, 'f', ['a', 'b'], [9.0, 10.0], [], []) + b'\0' * 8
+    kept, _, _, values = cdr.read_joint_state(padded)
+    assert cdr.read_joint_state(padded)[0] is kept and values[kept.value_indices(1)[0]] == 10.0
+    assert cdr.decode_joint_state(padded) == (1, 7, 'f', ['a', 'b'], (9.0, 10.0), (), ())

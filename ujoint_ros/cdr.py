@@ -288,7 +288,7 @@ def read_joint_state(buf):
 
 
 def _read_layout(buf):
-    """Check a whole JointState and return its layout (kept for the next call if it can be)."""
+    """Check a whole JointState and return its layout, kept for the next call."""
     global _last_joint_state_layout
     _, _, frame_id_length = _stamped_start(buf, 'JointState')
     last = _last_joint_state_names
@@ -300,9 +300,11 @@ def _read_layout(buf):
     for field in ('position', 'velocity', 'effort'):
         values, offset = _float64_sequence_at(buf, offset, 'JointState', field)
         counts.append(len(values))
-    layout = JointStateLayout.of(len(buf), names_entry, tuple(counts))
-    if offset == len(buf):   # trailing bytes would make the size a poor key: keep none then
-        _last_joint_state_layout = layout
+    # Kept also for a buffer with trailing bytes (rclpy serializes a JointState without
+    # velocities or efforts with 8 of them): the size says the next buffer is long enough for
+    # the layout's struct, and the names and counts, checked there, fix every offset.
+    _last_joint_state_layout = layout = JointStateLayout.of(len(buf), names_entry,
+                                                            tuple(counts))
     return layout
 
 
