@@ -635,7 +635,8 @@ def markdown(report):
         '(psutil `cpu_times()`) in each 3 s window, then the median: both see the same moments '
         'of the machine, so the ratio holds on a busy one, where the figures of the dds section '
         'move two- or threefold. It runs each pair twice, each subject started first once, and '
-        'gives the geometric mean of the two ratios: the subject started second costs more.',
+        'gives the geometric mean of the two ratios: which subject starts first shifts the '
+        'ratio by a few percent.',
         '- replay: wall time of `python -m ujoint_ros.replay INPUT -o OUTPUT --force` on a '
         'generated bag, beside a `python -c` that iterates the same file with '
         '`mcap.reader.make_reader(...).iter_messages()` (no decoding).',

@@ -78,18 +78,13 @@ class JointPipeline:
     def __init__(self, joint, estimator_settings, input_joint=''):
         self.joint = joint
         self.input_joint = input_joint
-        self.estimator = InputEstimator(estimator_settings)
         self.drops = collections.Counter()
         self.repairs = collections.Counter()
         self.accepted = 0
-        self._last_stamp_ns = None
-        self._max_gap_ns = estimator_settings.max_gap * 1e9
         # What the last message layout seen by accept_read or process_read means: the
         # layout, and where its input joint's values are (or why it is dropped).
         self._read_layout = self._read_at = None
-        # The estimator works in float seconds since the first stamp: epoch seconds as floats
-        # would lose a quarter of a microsecond, 2e-4 of a 1 kHz sample interval.
-        self._origin_ns = None
+        self.set_estimator_settings(estimator_settings)
 
     def set_joint(self, joint):
         """Use a new joint geometry from the next input on (the estimator keeps its state)."""
@@ -100,6 +95,8 @@ class JointPipeline:
         self.estimator = InputEstimator(settings)
         self._max_gap_ns = settings.max_gap * 1e9
         self._last_stamp_ns = None
+        # The estimator works in float seconds since the first stamp: epoch seconds as floats
+        # would lose a quarter of a microsecond, 2e-4 of a 1 kHz sample interval.
         self._origin_ns = None
 
     def drop(self, reason):
