@@ -424,11 +424,11 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack):
                          input_moment, output_moment)
 
 
-#: Samples per block of :func:`_solve_blocks`: its 22 scratch rows and the block's outputs stay
+#: Samples per block of :func:`_solve_blocks`: its 23 scratch rows and the block's outputs stay
 #: in a core's L2 cache (2 MiB here), while numpy's per-call overhead (~0.3-0.5 us for each of
-#: ~130 calls) stays small beside the block's arithmetic.
+#: ~125 calls) stays small beside the block's arithmetic.
 _BLOCK = 8192
-_SCRATCH_ROWS = 22
+_SCRATCH_ROWS = 23
 
 
 def _in_blocks(phi1, omega1, epsilon1, torque1):
@@ -526,13 +526,19 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
 
     The outputs are ``out``'s arrays (checked by :func:`_check_out`), or new ones.
 
-    A million samples at once make each of the ~130 intermediate arrays 8 MB, so every numpy
+    A million samples at once make each of the ~125 intermediate arrays 8 MB, so every numpy
     operation streams through main memory; blocks of :data:`_BLOCK` samples keep them in cache.
     The formulas are :func:`_solve`'s, with changes of means that save numpy passes:
 
     - ``sin theta``, ``cos theta`` and the quaternion's half-angle sines and cosines come from
       the vectorized ``tan`` of ``theta/2`` and ``theta/4`` and their rational identities
       (numpy's float64 ``sin`` and ``cos`` are scalar libm loops, ~18 ns a sample each);
+    - the half angles of ``gamma`` come from ``sin gamma`` and ``cos gamma`` (``gamma / 2 =
+      pi/4 - psi/2``, ``psi = atan(T cos theta)``), with no third ``tan``;
+    - ``1/D = sin^2 gamma`` takes the place of divisions by ``D``, and ``g1 = gamma'/omega1``
+      serves the rest: ``g1' = u (1/D + 2 g1^2)`` and ``J = I1 g1^2 + I3 + (I2 - I3)/D``;
+    - the body rates go straight into their output, and the products Euler's equations take
+      come from ``omega1^2 g1`` and ``omega1^2 u / D``;
     - the kinetic energy is ``J omega1^2 / 2`` with the ``J`` of the power balance;
     - the yoke moments are factored (``-MA = (-s P, c P, -T1)``, ``P = m3 sg + x2 cg``), the
       axial one being ``-T1`` by the choice of ``x2``.
@@ -564,61 +570,62 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
     ca, sa, ta, beta, k_beta = g
     with_beta, with_k_beta = beta != 0.0, k_beta != 0.0
     sa2 = sa * sa
-    (i1, i2, i3, i32, i13, i21, i23, ca, ta, beta, k_beta, sa2, ca_m1, df_scale, two_ta2,
+    (i1, i2, i3, i32, i13, i21, i23, ca, ta, beta, k_beta, sa2, ca_m1, df_scale,
      half_pi) = (_constant(v) for v in (
          i1, i2, i3, i3 - i2, i1 - i3, i2 - i1, i2 - i3, ca, ta, beta, k_beta, sa2, ca - 1.0,
-         ca * sa2 * 2.0, 2.0 * ta * ta, 0.5 * math.pi))
+         ca * sa2 * 2.0, 0.5 * math.pi))
     mul, add, sub, div = np.multiply, np.add, np.subtract, np.divide
     full_rows = tuple(scratch)   # every block but a last, shorter one
     for start in range(0, count, _BLOCK):
         stop = min(start + _BLOCK, count)
         n = stop - start
-        (th, s, c, ssq, sc, x, y, z, u, dd, sg, cg, f, w1sq, g1, dg1, r1, r2, r3, a1, a2,
-         a3) = full_rows if n == _BLOCK else (row[:n] for row in scratch)
+        (th, sh, ch, s, c, ssq, sc, x, y, z, u, sg, cg, inv_d, f, w1sq, g1, g1sq, dg1, scg, a1,
+         a2, a3) = full_rows if n == _BLOCK else (row[:n] for row in scratch)
         pb = p[start:stop]
         wb = w1[start:stop] if w1_block else w1
         eb = e1[start:stop] if e1_block else e1
 
-        # sin theta and cos theta from t = tan(theta/2), within 1.5 ulp (see
-        # _sin_cos_from_half_tangent). numpy's float64 tan is vectorized and its sin and cos
-        # are not: this costs 3 ns a sample instead of 35.
+        # sin and cos of theta / 2 (sh, ch) from tan(theta/4), and of theta from tan(theta/2),
+        # within 1.5 ulp (see _sin_cos_from_half_tangent). numpy's float64 tan is vectorized
+        # and its sin and cos are not: this costs 3 ns a sample instead of 35. (sin theta =
+        # 2 sh ch would save a tan, but with three times the error, and none of sin theta's
+        # relative precision near its zeros.)
         theta = add(pb, beta, out=th) if with_beta else pb
+        mul(theta, _QUARTER, out=x)
+        np.tan(x, out=x)
+        _sin_cos_from_half_tangent(x, sh, ch, y)
         mul(theta, _HALF, out=x)
         np.tan(x, out=x)
         _sin_cos_from_half_tangent(x, s, c, y)
         mul(s, s, out=ssq)
         mul(s, c, out=sc)
-        # Theorem 1 on the continuous branch, as in _solve; x = sqrt(D).
+        # Theorem 1 on the continuous branch, as in _solve, and inv_d = 1 / D = sin^2 gamma.
         mul(c, ta, out=u)
-        mul(u, u, out=dd)
-        add(dd, _ONE, out=dd)
-        np.sqrt(dd, out=x)
-        np.arctan(u, out=y)
-        sub(half_pi, y, out=gamma[start:stop])
+        mul(u, u, out=x)
+        add(x, _ONE, out=x)
+        np.sqrt(x, out=x)
         div(_ONE, x, out=sg)
         mul(u, sg, out=cg)
+        mul(sg, sg, out=inv_d)
+        np.arctan(u, out=y)
+        sub(half_pi, y, out=gamma[start:stop])
 
-        # Quaternion. gamma / 2 = pi/4 - psi with tan psi = w = u / (1 + sqrt(D)) (|w| < 1),
-        # so cos(gamma/2), sin(gamma/2) = (1 +- w) / sqrt(2 (1 + w^2)); sin(theta/2) and
-        # cos(theta/2) from tan(theta/4) as sin theta and cos theta from tan(theta/2).
-        add(x, _ONE, out=x)
-        div(u, x, out=x)
-        mul(x, x, out=y)
-        add(y, _ONE, out=y)
-        div(_HALF, y, out=y)
-        np.sqrt(y, out=y)
-        sub(_ONE, x, out=z)
-        mul(z, y, out=z)                      # sin(gamma / 2)
-        add(x, _ONE, out=x)
-        mul(x, y, out=x)                      # cos(gamma / 2)
-        mul(theta, _QUARTER, out=th)
-        np.tan(th, out=th)
-        _sin_cos_from_half_tangent(th, a1, a2, y)   # sin(theta / 2), cos(theta / 2)
+        # Quaternion. gamma / 2 = pi/4 - psi/2 with psi = atan(u) in (-pi/2, pi/2), so
+        # cos(gamma/2), sin(gamma/2) = (C +- S) / sqrt(2) with C = cos(psi/2) =
+        # sqrt((1 + sin gamma) / 2) and S = sin(psi/2) = cos gamma / (2 C): x = C / sqrt(2),
+        # y = S / sqrt(2) = cos gamma / (4 x).
+        mul(sg, _QUARTER, out=x)
+        add(x, _QUARTER, out=x)
+        np.sqrt(x, out=x)
+        mul(cg, _QUARTER, out=y)
+        div(y, x, out=y)
+        sub(x, y, out=z)                      # sin(gamma / 2)
+        add(x, y, out=x)                      # cos(gamma / 2)
         q = quaternion[start:stop]
-        mul(a2, z, out=q[:, 0])
-        mul(a1, z, out=q[:, 1])
-        mul(a1, x, out=q[:, 2])
-        mul(a2, x, out=q[:, 3])
+        mul(ch, z, out=q[:, 0])
+        mul(sh, z, out=q[:, 1])
+        mul(sh, x, out=q[:, 2])
+        mul(ch, x, out=q[:, 3])
 
         # Output angle and its derivatives; x = den = 1 - sin^2 a sin^2 theta, then f'.
         mul(sc, ca_m1, out=x)
@@ -643,53 +650,54 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
         mul(x, w1sq, out=x)
         add(y, x, out=e2[start:stop])
 
-        # Body rate and acceleration of the cross; z = omega1 * rate1.
+        # Body rate and acceleration of the cross: g1 = T s / D and its derivative
+        # g1' = T c (D + 2 T^2 s^2) / D^2 = u (1/D + 2 g1^2); scg = sin gamma cos gamma = u / D.
+        # The rates go straight into the output: their products, which Euler's equations and
+        # the accelerations take, come from z = omega1 rate1 = omega1^2 g1 instead.
         mul(s, ta, out=g1)
-        div(g1, dd, out=g1)
-        mul(ssq, two_ta2, out=dg1)
-        add(dd, dg1, out=dg1)
-        mul(u, dg1, out=dg1)
-        mul(dd, dd, out=x)
-        div(dg1, x, out=dg1)
-        mul(g1, wb, out=r1)
-        mul(wb, sg, out=r2)
-        mul(wb, cg, out=r3)
+        mul(g1, inv_d, out=g1)
+        mul(g1, g1, out=g1sq)
+        add(g1sq, g1sq, out=dg1)
+        add(dg1, inv_d, out=dg1)
+        mul(dg1, u, out=dg1)
+        mul(u, inv_d, out=scg)
+        block_rate = rate[start:stop]
+        mul(g1, wb, out=block_rate[:, 0])
+        mul(wb, sg, out=block_rate[:, 1])
+        mul(wb, cg, out=block_rate[:, 2])
+        p23, p31, p12 = th, sh, ch            # rate2 rate3, rate3 rate1, rate1 rate2
+        mul(w1sq, g1, out=z)
+        mul(w1sq, scg, out=p23)
+        mul(z, cg, out=p31)
+        mul(z, sg, out=p12)
         mul(dg1, w1sq, out=a1)
         mul(g1, eb, out=x)
         add(a1, x, out=a1)
-        mul(wb, r1, out=z)
         mul(eb, sg, out=a2)
-        mul(z, cg, out=x)
-        add(a2, x, out=a2)
+        add(a2, p31, out=a2)
         mul(eb, cg, out=a3)
-        mul(z, sg, out=x)
-        sub(a3, x, out=a3)
-        block_rate, block_acceleration = rate[start:stop], acceleration[start:stop]
-        block_rate[:, 0], block_rate[:, 1], block_rate[:, 2] = r1, r2, r3
+        sub(a3, p12, out=a3)
+        block_acceleration = acceleration[start:stop]
         block_acceleration[:, 0], block_acceleration[:, 1], block_acceleration[:, 2] = (
             a1, a2, a3)
 
         # Euler's equations, each moment in place of its acceleration (a row of its own: numpy
-        # loops over a column of the (n, 3) output without SIMD); then x = J = g.I.g, the
-        # inertia about the input axis, and the kinetic energy J omega1^2 / 2 (= Omega.I.Omega
-        # / 2, as Omega = omega1 g).
-        for acc, inertia_k, difference, rate_a, rate_b in (
-                (a1, i1, i32, r2, r3), (a2, i2, i13, r3, r1), (a3, i3, i21, r1, r2)):
+        # loops over a column of the (n, 3) output without SIMD); then x = J = g.I.g =
+        # I1 g1^2 + I2 / D + I3 u^2 / D = I1 g1^2 + I3 + (I2 - I3) / D, the inertia about the
+        # input axis, and the kinetic energy J omega1^2 / 2 (= Omega.I.Omega / 2, as
+        # Omega = omega1 g).
+        for acc, inertia_k, difference, product in (
+                (a1, i1, i32, p23), (a2, i2, i13, p31), (a3, i3, i21, p12)):
             mul(acc, inertia_k, out=acc)
-            mul(rate_a, difference, out=x)
-            mul(x, rate_b, out=x)
+            mul(product, difference, out=x)
             add(acc, x, out=acc)
         m1, m2, m3 = a1, a2, a3
         block_moment = moment[start:stop]
         block_moment[:, 0], block_moment[:, 1], block_moment[:, 2] = m1, m2, m3
-        mul(g1, i1, out=x)
-        mul(x, g1, out=x)
-        mul(sg, i2, out=y)
-        mul(y, sg, out=y)
+        mul(g1sq, i1, out=x)
+        mul(inv_d, i23, out=y)
         add(x, y, out=x)
-        mul(cg, i3, out=y)
-        mul(y, cg, out=y)
-        add(x, y, out=x)
+        add(x, i3, out=x)
         mul(x, w1sq, out=y)
         mul(y, _HALF, out=energy[start:stop])
         if t1 is None:
@@ -697,8 +705,7 @@ def _solve_blocks(g, inertia, phi1, w1, e1, t1, out=None):
 
         # Power balance with z = J'/2 = g1 (I1 g1' + (I2 - I3) sin gamma cos gamma).
         tb = t1[start:stop] if t1_block else t1
-        mul(sg, i23, out=y)
-        mul(y, cg, out=y)
+        mul(scg, i23, out=y)
         mul(dg1, i1, out=z)
         add(z, y, out=z)
         mul(z, g1, out=z)
