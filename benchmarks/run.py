@@ -183,8 +183,9 @@ def bench_model(args):
         'torque, check=True': lambda: solve(phi1, omega1, epsilon1, torque1),
         'before (whole arrays), torque': lambda: whole_array(torque1),
         'baseline: numpy.sin': lambda: np.sin(phi1),
-        # The outputs alone: 24 float64 per sample written into fresh memory, as solve does.
-        'floor: write 24 fresh doubles': lambda: np.ones((count, 24)),
+        # The outputs alone: 25 float64 per sample (every field of a JointSolution) written
+        # into fresh memory, as solve does.
+        'floor: write 25 fresh doubles': lambda: np.ones((count, 25)),
     }
     progress(f'model: vectorized over {count:.0e} samples, {len(vector_cases)} cases x '
              f'{args.repeats} runs')
@@ -222,8 +223,8 @@ def bench_model(args):
     rows.append(row('model', f'solve, {model._BLOCK} samples in cache again and again, torque '
                     '(the arithmetic alone)', vector['torque, one block in cache'] / 1e6,
                     'M samples/s', 'numpy.sin', sin / 1e6, None, lower=False))
-    rows.append(row('model', 'floor: write 24 fresh float64 per sample (the outputs)',
-                    vector['floor: write 24 fresh doubles'] / 1e6, 'M samples/s', 'numpy.sin',
+    rows.append(row('model', 'floor: write 25 fresh float64 per sample (the outputs)',
+                    vector['floor: write 25 fresh doubles'] / 1e6, 'M samples/s', 'numpy.sin',
                     sin / 1e6, None, lower=False))
     rows.append(row('model', f'solve, {count:.0e} samples, torque: after / before',
                     vector['torque'] / before, 'x', 'before (M samples/s)', before / 1e6,
@@ -605,7 +606,7 @@ def markdown(report):
         '`timeit` (us per call); over 1e6 samples of every input (M samples/s). "before" is '
         'the whole-array evaluation the model used before it worked in blocks of '
         f'{model._BLOCK} samples; the results agree to rounding (largest difference of any '
-        f'field {difference:.1e} of its largest value). The floor is what writing the 24 '
+        f'field {difference:.1e} of its largest value). The floor is what writing the 25 '
         'output values of a sample into fresh memory costs alone; "into reused outputs" '
         'writes into the same arrays each time (`out=`), which takes no fresh memory.',
         "- hotpath: the node's subscription callback called in-process with serialized inputs "
