@@ -10,7 +10,7 @@ from dds import ros_env
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
-from ujoint_ros.demo import main as demo_main, Summary
+from ujoint_ros.demo import _wait_for_publishers, main as demo_main, Summary
 from ujoint_ros.drive import profile_state, ProfileSettings
 from ujoint_ros.model import CardanJoint
 from ujoint_ros.parameters import check_parameters, defaults
@@ -30,13 +30,12 @@ def test_demo_summary_agrees_with_the_model(tmp_path):
 
     joint, _ = check_parameters(defaults())
     alpha = joint.shaft_angle
-    # Every input is answered; a few may be answered before the listener's output subscription
-    # has matched the node's writer (discovery runs both ways), and volatile QoS does not
-    # deliver those later.
+    # Every input is answered, the first ones too: the drive starts only once the listener has
+    # found the node's outputs (volatile QoS would not deliver what came before).
     assert summary['unanswered'] == 0, summary
-    assert summary['inputs'] == summary['outputs'] + summary['inputs_before_first_output']
+    assert summary['inputs_before_first_output'] == 0, summary
+    assert summary['inputs'] == summary['outputs'], summary
     assert summary['outputs'] > 0.5 * rate * duration
-    assert summary['inputs_before_first_output'] < 0.2 * rate * duration
     # theta = 0 is the first sample; theta = pi/2 is passed within one 15 mrad sample step.
     assert math.cos(alpha) - 1e-12 <= summary['ratio_min'] <= math.cos(alpha) * (1 + 1e-4)
     assert (1 / math.cos(alpha)) * (1 - 1e-4) <= summary['ratio_max'] <= 1 / math.cos(alpha)
@@ -95,3 +94,46 @@ def test_summary_pairs_inputs_and_outputs_in_either_order():
     assert counts['unanswered'] == 1, 'the input at 3.5 us has no output'
     assert counts['ratio_min'] == pytest.approx(math.cos(0.5))
     assert counts['ratio_max'] == pytest.approx(1.0 / math.cos(0.5))
+
+
+class _Process:
+    """A child process as Popen shows it: ``poll()`` None while it runs, else its code."""
+
+    def __init__(self, returncode=None):
+        self.returncode = returncode
+
+    def poll(self):
+        return self.returncode
+
+
+class _Subscription:
+    def __init__(self, publishers):
+        self.publishers = publishers
+
+    def get_publisher_count(self):
+        return self.publishers
+
+
+class _Rclpy:
+    """Spinning the listener finds the publishers of ``found`` (a subscription) at last."""
+
+    def __init__(self, found=None):
+        self.found, self.spins = found, 0
+
+    def spin_once(self, node, timeout_sec):
+        self.spins += 1
+        if self.found is not None and self.spins == 3:
+            self.found.publishers = 1
+
+
+def test_drive_waits_for_every_output_and_a_dead_or_silent_node_is_named():
+    """The demo starts the drive once each output has a publisher; else it says why not."""
+    late = _Subscription(0)
+    rclpy = _Rclpy(found=late)
+    assert _wait_for_publishers(rclpy, None, [_Subscription(1), late], _Process(), 5.0) is None
+    assert rclpy.spins == 3, 'it spun until the last output was found'
+
+    problem = _wait_for_publishers(_Rclpy(), None, [_Subscription(0)], _Process(2), 5.0)
+    assert problem == 'ujoint_node exited with code 2 before it published'
+    problem = _wait_for_publishers(_Rclpy(), None, [_Subscription(0)], _Process(), 0.01)
+    assert problem == 'ujoint_node published no outputs within 0 s'

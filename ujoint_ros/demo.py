@@ -223,43 +223,36 @@ def run_live(args):
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                      reliability=ReliabilityPolicy.RELIABLE)
     listener.create_subscription(JointState, 'input_joint_states', summary.on_input, qos)
-    listener.create_subscription(JointState, 'output_joint_states', summary.on_output, qos)
-    listener.create_subscription(WrenchStamped, 'cross_wrench', summary.on_cross, qos)
-    listener.create_subscription(WrenchStamped, 'input_shaft_wrench', summary.on_input_wrench,
-                                 qos)
-    listener.create_subscription(WrenchStamped, 'output_shaft_wrench',
-                                 summary.on_output_wrench, qos)
+    outputs = [
+        listener.create_subscription(JointState, 'output_joint_states', summary.on_output, qos),
+        listener.create_subscription(WrenchStamped, 'cross_wrench', summary.on_cross, qos),
+        listener.create_subscription(WrenchStamped, 'input_shaft_wrench',
+                                     summary.on_input_wrench, qos),
+        listener.create_subscription(WrenchStamped, 'output_shaft_wrench',
+                                     summary.on_output_wrench, qos)]
     log = None if args.verbose else subprocess.DEVNULL
     node = subprocess.Popen(node_cmd, env=env, stdout=log, stderr=log)
-    drive = subprocess.Popen(drive_cmd, env=env, stdout=log, stderr=log)
-    tty = sys.stdout.isatty()
-    started = time.monotonic()
-    last_print = 0.0
+    processes = [node]
     code = 0
     try:
-        while rclpy.ok() and drive.poll() is None:
-            rclpy.spin_once(listener, timeout_sec=0.02)
-            now = time.monotonic()
-            if now - last_print >= (0.1 if tty else 1.0):
-                last_print = now
-                line = summary.readout(now - started)
-                print('\r' + line.ljust(110) if tty else line, end='' if tty else '\n',
-                      flush=True)
-            if node.poll() is not None:
-                print(f'\nujoint_node exited with code {node.returncode}', file=sys.stderr)
-                code = 1
-                break
-        # Let the last outputs arrive (a sample repaired after a loss may take a heartbeat).
-        deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline and summary.awaits_outputs():
-            rclpy.spin_once(listener, timeout_sec=0.02)
+        # The drive starts once this listener has found every output of the node: with
+        # volatile QoS, what the node publishes before its writers have matched the listener
+        # never reaches it, and a drive started beside the node lost the listener up to its
+        # first 3 s of outputs on a loaded machine.
+        problem = _wait_for_publishers(rclpy, listener, outputs, node, NODE_START_TIMEOUT)
+        if problem:
+            print(problem, file=sys.stderr)
+            code = 1
+        else:
+            processes.insert(0, subprocess.Popen(drive_cmd, env=env, stdout=log, stderr=log))
+            code = _read_out(rclpy, listener, summary, node, processes[0])
     except KeyboardInterrupt:
         pass
     finally:
-        for process in (drive, node):
+        for process in processes:
             if process.poll() is None:
                 process.send_signal(signal.SIGINT)
-        for process in (drive, node):
+        for process in processes:
             try:
                 process.wait(10)
             except subprocess.TimeoutExpired:
@@ -273,6 +266,44 @@ def run_live(args):
         print('no outputs arrived: is DDS working on this machine?', file=sys.stderr)
         code = 1
     return code
+
+
+#: Seconds the demo waits for the node's outputs to appear before it gives up.
+NODE_START_TIMEOUT = 30.0
+
+
+def _wait_for_publishers(rclpy, listener, subscriptions, node, timeout):
+    """Spin ``listener`` until each subscription has a publisher; return None or the problem."""
+    deadline = time.monotonic() + timeout
+    while not all(subscription.get_publisher_count() for subscription in subscriptions):
+        if node.poll() is not None:
+            return f'ujoint_node exited with code {node.returncode} before it published'
+        if time.monotonic() > deadline:
+            return f'ujoint_node published no outputs within {timeout:.0f} s'
+        rclpy.spin_once(listener, timeout_sec=0.05)
+    return None
+
+
+def _read_out(rclpy, listener, summary, node, drive):
+    """Print the readout until the drive ends, then let the last outputs arrive; return a code."""
+    tty = sys.stdout.isatty()
+    started = time.monotonic()
+    last_print = 0.0
+    while rclpy.ok() and drive.poll() is None:
+        rclpy.spin_once(listener, timeout_sec=0.02)
+        now = time.monotonic()
+        if now - last_print >= (0.1 if tty else 1.0):
+            last_print = now
+            line = summary.readout(now - started)
+            print('\r' + line.ljust(110) if tty else line, end='' if tty else '\n', flush=True)
+        if node.poll() is not None:
+            print(f'\nujoint_node exited with code {node.returncode}', file=sys.stderr)
+            return 1
+    # Let the last outputs arrive (a sample repaired after a loss may take a heartbeat).
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline and summary.awaits_outputs():
+        rclpy.spin_once(listener, timeout_sec=0.02)
+    return 0
 
 
 def main(argv=None):
