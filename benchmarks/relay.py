@@ -24,7 +24,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from ujoint_ros.input_thread import InputThread
+from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread, SPIN_BACKSTOP
 
 
 class Relay(Node):
@@ -69,12 +69,13 @@ def main(argv=None):
         executor = SingleThreadedExecutor()
         node = Relay(qos, own_thread=args.loop == 'own')
         executor.add_node(node)
-        if node.input is not None:
-            node.input.start()
         print(f'ready: relay on input_joint_states -> output_joint_states ({args.loop} loop)',
               flush=True)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        if node.input is not None:
+            spin_with_input_thread(executor, node.input)   # as the node spins
+        else:
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_BACKSTOP)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -5,17 +5,20 @@ The node's input thread (ujoint_ros.input_thread) in-process over real DDS.
 It must take every message itself (the executor beside it never runs the callback), keep
 messages in order, take the subscription's QoS events on the same thread, hand a callback's
 exception to its owner instead of dying silently, and stop promptly when asked even with no
-message arriving.
+message arriving; its spin() must wake at the thread's end and at shutdown without polling.
 """
 
 import threading
+import time
 
 from dds import Probe, RELIABLE_DEEP
 import pytest
 from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from ujoint_ros import input_thread
 from ujoint_ros.input_thread import InputThread
 
 DOMAIN = 32
@@ -132,3 +135,49 @@ def test_handles_kept_in_use_outlive_their_destruction_until_the_thread_stops():
         assert [m.position[0] for m in relayed] == [float(k) for k in range(20)]
         with pytest.raises(_rclpy.RCLError, match='publisher pointer is invalid'):
             handle.publish_raw(b'')   # destroyed once the thread let go of it
+
+
+def test_spin_wakes_when_the_thread_dies_and_raises_its_error(monkeypatch):
+    """spin() sleeps without polling: the thread's end wakes it, and its error is raised."""
+    monkeypatch.setattr(input_thread, 'SPIN_BACKSTOP', 60.0)   # only a wake-up ends it early
+    with Probe(DOMAIN) as probe:
+        def on_message(message):
+            raise ZeroDivisionError(f'bad {message.position[0]}')
+
+        taker = InputThread(probe.node, JointState, 'in', on_message, RELIABLE_DEEP)
+        publisher = probe.publisher(JointState, 'in')
+
+        def publish_when_matched():
+            deadline = time.monotonic() + 15.0
+            while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            time.sleep(1.0)   # past the wake-ups that matching brings: the thread's end alone
+            publisher.publish(numbered(3))
+
+        sender = threading.Thread(target=publish_when_matched)
+        started = time.monotonic()
+        sender.start()
+        with pytest.raises(ZeroDivisionError, match='bad 3.0'):
+            input_thread.spin(probe.executor, taker)
+        sender.join()
+        # Discovery, the message and the wake-up take about a second here; the backstop alone
+        # would have taken 60 s.
+        assert time.monotonic() - started < 30.0
+        assert not taker.is_alive()
+
+
+def test_spin_ends_at_shutdown_and_stops_the_thread(monkeypatch):
+    """A shutdown of the context (Ctrl-C does one) wakes spin(): it stops the thread, raises."""
+    monkeypatch.setattr(input_thread, 'SPIN_BACKSTOP', 60.0)
+    probe = Probe(DOMAIN)
+    try:
+        taker = InputThread(probe.node, JointState, 'in', lambda message: None, RELIABLE_DEEP)
+        shutdown = threading.Timer(0.5, probe.context.shutdown)
+        started = time.monotonic()
+        shutdown.start()
+        with pytest.raises(ExternalShutdownException):   # as rclpy.spin(); main() takes it
+            input_thread.spin(probe.executor, taker)
+        assert time.monotonic() - started < 30.0
+        assert not taker.is_alive() and taker.error is None
+    finally:
+        probe.close()

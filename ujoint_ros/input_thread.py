@@ -17,6 +17,10 @@ thread.
 The callback runs on this thread with :attr:`InputThread.lock` held; code on the executor
 thread that touches the state the callback uses (parameter changes, diagnostics) takes the same
 lock, so every message sees one consistent state.
+
+:func:`spin` serves such a node: the executor sleeps until it has work, as the thread wakes it
+when it ends, instead of waking every 0.1 s to look whether it still runs (each wake of a
+``SingleThreadedExecutor`` rebuilds its wait set: 0.9-1.0 % of a core for ten a second here).
 """
 
 from contextlib import ExitStack
@@ -31,6 +35,9 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 _WAIT_NS = 200_000_000
 #: Longest time (s) between two looks at the subscription's QoS events.
 EVENT_POLL_PERIOD = 0.1
+#: Longest time (s) :func:`spin` lets its executor sleep without a wake-up: a safety net only,
+#: as shutdown, timers, requests and the input thread's end all wake it.
+SPIN_BACKSTOP = 1.0
 
 
 class _NotForTheExecutor(CallbackGroup):
@@ -63,7 +70,8 @@ class InputThread:
     it runs, as it does its subscription's, so that they are not destroyed under it.
     :meth:`start` starts the thread; :meth:`stop` stops and joins it (call it before destroying
     the node). If the callback raises, the thread stops and keeps the exception in
-    :attr:`error`: the caller re-raises it, so a bug is never silent.
+    :attr:`error`: the caller re-raises it, so a bug is never silent. When the thread ends, it
+    triggers a guard condition of ``node``, which wakes an executor that serves the node.
     """
 
     def __init__(self, node, msg_type, topic, callback, qos, *, raw=False, event_callbacks=None,
@@ -75,6 +83,9 @@ class InputThread:
         self._raw = raw
         self._keep_in_use = tuple(keep_in_use)
         self._stop_condition = GuardCondition(None, None, context=node.context)
+        # Triggered when the thread ends, so that the node's executor wakes and sees it (in the
+        # node's default callback group: the executor waits for it).
+        self._ended_condition = node.create_guard_condition(_nothing)
         self._context = node.context
         self._stopping = False
         self.lock = threading.Lock()
@@ -135,6 +146,9 @@ class InputThread:
         except BaseException as error:   # kept for the main thread, which re-raises it
             if self._context.ok() and not self._stopping:
                 self.error = error   # else a wait that shutdown (Ctrl-C) interrupted
+        finally:
+            if self._context.ok():
+                self._ended_condition.trigger()
 
     def _poll_events(self, wait_set, events):
         """Handle the QoS events that are ready now, without waiting for any."""
@@ -152,3 +166,25 @@ class InputThread:
         if info and event.callback is not None:
             with self.lock:
                 event.callback(info)
+
+
+def _nothing():
+    """Do nothing: the guard condition that wakes the executor needs no callback of its own."""
+
+
+def spin(executor, input_thread):
+    """
+    Start ``input_thread``, spin ``executor`` until shutdown or the thread's end, stop it.
+
+    The executor waits for its node's work (timers, parameter requests) with no polling: a
+    shutdown (Ctrl-C) wakes it, and so does the thread's end. If the thread died of an
+    exception, it is raised here.
+    """
+    input_thread.start()
+    try:
+        while executor.context.ok() and input_thread.is_alive():
+            executor.spin_once(timeout_sec=SPIN_BACKSTOP)
+    finally:
+        input_thread.stop()
+    if input_thread.error is not None:
+        raise input_thread.error

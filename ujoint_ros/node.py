@@ -39,7 +39,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr
-from ujoint_ros.input_thread import InputThread
+from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
                                    JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
@@ -364,21 +364,13 @@ def spin(node):
     """
     Serve ``node`` until shutdown: its input thread takes the inputs, an executor the rest.
 
-    A ``SingleThreadedExecutor`` waits for parameter requests and the diagnostics timer (spun
-    with ``spin_once`` in a ``rclpy.ok()`` loop, which every executor of the PyPI wheel
-    honours); the input thread also takes the input's QoS events. If the input thread dies of
-    an exception, it is raised here.
+    A ``SingleThreadedExecutor`` waits for parameter requests and the diagnostics timer (see
+    :func:`ujoint_ros.input_thread.spin`); the input thread also takes the input's QoS events.
+    If the input thread dies of an exception, it is raised here.
     """
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    node.input.start()
-    try:
-        while rclpy.ok() and node.input.is_alive():
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        node.input.stop()
-    if node.input.error is not None:
-        raise node.input.error
+    spin_with_input_thread(executor, node.input)
 
 
 def _check_cpu(cpu):
