@@ -213,9 +213,11 @@ def _float64_sequence_at(buf, offset, type_name, field):
 
 def _joint_state_names(buf, frame_id_length):
     """
-    Decode frame_id and name of a JointState; returns ``(frame_id, name, next offset)``.
+    Decode frame_id and name of a JointState; return and remember them with their bytes.
 
-    Also remembers the bytes they came from, see :func:`decode_joint_state`.
+    Returns ``(bytes 12.. up to the end of the names, frame_id, name as a tuple, offset after
+    them)``, which it also keeps as :data:`_last_joint_state_names` for the next message (see
+    :func:`read_joint_state`).
     """
     global _last_joint_state_names
     frame_id, offset = _string_at(buf, 12, frame_id_length, 'JointState', 'header.frame_id')
@@ -231,8 +233,8 @@ def _joint_state_names(buf, frame_id_length):
         length, offset = _uint32_at(buf, offset, 'JointState', f'name[{index}] length')
         text, offset = _string_at(buf, offset, length, 'JointState', f'name[{index}]')
         name.append(text)
-    _last_joint_state_names = (buf[12:offset], frame_id, tuple(name), offset)
-    return frame_id, name, offset
+    _last_joint_state_names = entry = (buf[12:offset], frame_id, tuple(name), offset)
+    return entry
 
 
 #: ``(bytes 12.. of the last decoded JointState up to the end of its names, frame_id, name,
@@ -291,10 +293,9 @@ def _read_layout(buf):
     """Check a whole JointState and return its layout, kept for the next call."""
     global _last_joint_state_layout
     _, _, frame_id_length = _stamped_start(buf, 'JointState')
-    last = _last_joint_state_names
-    if last is None or not buf.startswith(last[0], 12):
-        _joint_state_names(buf, frame_id_length)
     names_entry = _last_joint_state_names
+    if names_entry is None or not buf.startswith(names_entry[0], 12):
+        names_entry = _joint_state_names(buf, frame_id_length)
     offset = names_entry[3]
     counts = []
     for field in ('position', 'velocity', 'effort'):
