@@ -78,6 +78,12 @@ TARGETS = {
     'node_rate': 5000.0,
     'replay_ratio': 0.5,
 }
+#: Above this p99 (ms) of how late the driver's own 1 kHz sends were, a DDS run is called busy:
+#: the machine stalled the driver too, and the subject's CPU and latency measure the machine as
+#: much as the subject. In the ten results of make bench committed here, the runs of a subject
+#: on a quiet machine gave 0.13-0.30 ms (the relay 8.6-9.7 % of a core), those on a busy one
+#: 0.57-78 ms (the relay 20-58 %).
+BUSY_SEND_LATE_MS = 0.5
 _started = time.monotonic()
 
 
@@ -350,6 +356,10 @@ def bench_dds(args):
         return statistics.median(values) if values else math.nan
 
     cpu = {name: window_median(name, 'subject_cpu_percent') for name in raw}
+    busy = {name: window_median(name, 'send_late_p99_us') / 1e3 > BUSY_SEND_LATE_MS
+            for name in raw}
+    for name, results in raw.items():
+        results['busy'] = busy[name]
 
     def event_thread(name):
         # Fast DDS names its event thread dds.ev.<n>: the thread the profile spares.
@@ -358,17 +368,17 @@ def bench_dds(args):
 
     rows = [
         row('dds', 'node CPU at 1 kHz', cpu['node'], '% of a core', 'relay', cpu['relay'],
-            TARGETS['node_cpu_percent'], lower=True),
+            TARGETS['node_cpu_percent'], lower=True, busy=busy['node']),
         row('dds', 'relay on the rclpy executor: CPU at 1 kHz', cpu['relay_executor'],
             '% of a core', 'relay', cpu['relay'], None, lower=True),
         row('dds', 'latency p50 at 1 kHz', window_median('node', 'p50_us') / 1e3, 'ms',
             'relay', window_median('relay', 'p50_us') / 1e3, None, lower=True),
         row('dds', 'latency p99 at 1 kHz', window_median('node', 'p99_us') / 1e3, 'ms',
             'relay', window_median('relay', 'p99_us') / 1e3, TARGETS['node_p99_ms'],
-            lower=True),
+            lower=True, busy=busy['node']),
         row('dds', 'highest rate without a lost output', sustained_rate(raw['node']),
             'inputs/s', 'relay', sustained_rate(raw['relay']), TARGETS['node_rate'],
-            lower=False),
+            lower=False, busy=busy['node']),
         row('dds', 'share of outputs later than 1.5 ms at 1 kHz',
             window_median('node', 'over_1500us') * 100, '%', 'relay',
             window_median('relay', 'over_1500us') * 100, None, lower=True),
@@ -383,13 +393,14 @@ def bench_dds(args):
             None, lower=True),
         row('dds', 'with pin_to_cpu:=1 (every thread on one core): node CPU at 1 kHz',
             cpu['node_pinned'], '% of a core', 'node unpinned', cpu['node'],
-            TARGETS['node_cpu_percent'], lower=True),
+            TARGETS['node_cpu_percent'], lower=True, busy=busy['node_pinned']),
         row('dds', 'with pin_to_cpu:=1: latency p99 at 1 kHz',
             window_median('node_pinned', 'p99_us') / 1e3, 'ms', 'node unpinned',
-            window_median('node', 'p99_us') / 1e3, TARGETS['node_p99_ms'], lower=True),
+            window_median('node', 'p99_us') / 1e3, TARGETS['node_p99_ms'], lower=True,
+            busy=busy['node_pinned']),
         row('dds', 'with the Fast DDS profile: node CPU at 1 kHz', cpu['node_profile'],
             '% of a core', 'relay with the profile', cpu['relay_profile'],
-            TARGETS['node_cpu_percent'], lower=True),
+            TARGETS['node_cpu_percent'], lower=True, busy=busy['node_profile']),
         row('dds', 'with the Fast DDS profile: node CPU at 1 kHz / without',
             cpu['node_profile'] / cpu['node'], 'x', 'relay, with / without',
             cpu['relay_profile'] / cpu['relay'], None, lower=True, ratio=False),
@@ -399,10 +410,11 @@ def bench_dds(args):
         row('dds', 'with the Fast DDS profile: latency p99 at 1 kHz',
             window_median('node_profile', 'p99_us') / 1e3, 'ms', 'relay with the profile',
             window_median('relay_profile', 'p99_us') / 1e3, TARGETS['node_p99_ms'],
-            lower=True),
+            lower=True, busy=busy['node_profile']),
         row('dds', 'with the Fast DDS profile: highest rate without a lost output',
             sustained_rate(raw['node_profile']), 'inputs/s', 'node without the profile',
-            sustained_rate(raw['node']), TARGETS['node_rate'], lower=False),
+            sustained_rate(raw['node']), TARGETS['node_rate'], lower=False,
+            busy=busy['node_profile']),
     ]
     return rows, raw
 
@@ -529,12 +541,14 @@ def bench_replay(args):
 
 
 def row(section, figure, value, unit, baseline_name, baseline, target, lower, ratio=True,
-        target_is_ratio=False, note=''):
+        target_is_ratio=False, note='', busy=False):
     """
     Return one table row as a dict.
 
     ``lower``: whether lower is better (for the verdict against ``target``); ``target_is_ratio``:
-    the target applies to ``value / baseline`` (the replay), else to ``value``.
+    the target applies to ``value / baseline`` (the replay), else to ``value``. ``busy``: the
+    value was measured while the machine was busy (see :data:`BUSY_SEND_LATE_MS`); a missed
+    target then says so.
     """
     result = {'section': section, 'figure': figure, 'value': value, 'unit': unit,
               'baseline_name': baseline_name, 'baseline': baseline, 'target': target,
@@ -548,7 +562,7 @@ def row(section, figure, value, unit, baseline_name, baseline, target, lower, ra
         result['verdict'] = ''
     else:
         result['verdict'] = 'met' if (measured <= target if lower else measured >= target) \
-            else 'MISSED'
+            else 'MISSED (busy machine)' if busy else 'MISSED'
     result['target_text'] = '' if target is None else (
         f'{"<=" if lower else ">="} {target:g}{" x baseline" if target_is_ratio else ""}')
     return result
@@ -575,6 +589,19 @@ def table(rows):
     return '\n'.join(lines)
 
 
+def machine_state(busy, subjects):
+    """Return the sentence of results.md that says which DDS runs the machine made busy."""
+    rule = (f"the driver's own 1 kHz sends more than {BUSY_SEND_LATE_MS:g} ms late at p99 "
+            '(the "machine noise" row)')
+    if not busy:
+        return f'The machine was quiet in every run of the dds section: none had {rule}.'
+    which = 'every run' if len(busy) == len(subjects) else 'the runs of ' + ', '.join(busy)
+    return (f'The machine was busy in {which} of the dds section: {rule}. Their CPU and '
+            'latency figures measure the machine as much as the subject, and a target missed '
+            'there says "MISSED (busy machine)"; the ratios to the baselines and the paired '
+            'section hold better.')
+
+
 def markdown(report):
     """Return results.md: machine, command, date, the table, what each figure is."""
     m = report['machine']
@@ -595,6 +622,8 @@ def markdown(report):
         '',
     ]
     if 'dds' in report['raw']:
+        busy = [name for name, results in report['raw']['dds'].items() if results.get('busy')]
+        lines += [machine_state(busy, list(report['raw']['dds'])), '']
         lines += ['Every rate step (the table above keeps the highest rate up to which no step '
                   'lost an output):', '', step_table(report['raw']['dds']), '']
     lines += [
