@@ -352,8 +352,7 @@ def bench_dds(args):
                               rates=args.rates if name in FULL_RATE_SUBJECTS else args.rates[:1])
 
     def window_median(name, key):
-        values = [w[key] for w in raw[name]['windows'] if w[key] is not None]
-        return statistics.median(values) if values else math.nan
+        return windows_median(raw[name], key)
 
     cpu = {name: window_median(name, 'subject_cpu_percent') for name in raw}
     busy = {name: window_median(name, 'send_late_p99_us') / 1e3 > BUSY_SEND_LATE_MS
@@ -589,17 +588,33 @@ def table(rows):
     return '\n'.join(lines)
 
 
-def machine_state(busy, subjects):
-    """Return the sentence of results.md that says which DDS runs the machine made busy."""
+def windows_median(results, key):
+    """Return the median of ``key`` over a driver result's 1 kHz windows (nan if none has it)."""
+    values = [w[key] for w in results['windows'] if w[key] is not None]
+    return statistics.median(values) if values else math.nan
+
+
+def machine_state(busy, subjects, relay_cpu_percent=None):
+    """
+    Return the sentence of results.md that says which DDS runs the machine made busy.
+
+    ``relay_cpu_percent``: the bare relay's CPU at 1 kHz in this run. A run with no stall can
+    still be on a slower host (the relay took 7.7-8.2 % of a core on the quietest host seen
+    here, 17 % on one where the driver sent on time): the relay says how expensive the stack
+    itself was.
+    """
     rule = (f"the driver's own 1 kHz sends more than {BUSY_SEND_LATE_MS:g} ms late at p99 "
             '(the "machine noise" row)')
+    host = ('' if relay_cpu_percent is None else
+            f' The bare relay, which computes nothing, took {relay_cpu_percent:.1f} % of a core '
+            f"at 1 kHz (7.7-8.2 % on the quietest host seen): the CPU figures are this host's.")
     if not busy:
-        return f'The machine was quiet in every run of the dds section: none had {rule}.'
+        return f'No run of the dds section stalled: none had {rule}.' + host
     which = 'every run' if len(busy) == len(subjects) else 'the runs of ' + ', '.join(busy)
     return (f'The machine was busy in {which} of the dds section: {rule}. Their CPU and '
             'latency figures measure the machine as much as the subject, and a target missed '
             'there says "MISSED (busy machine)"; the ratios to the baselines and the paired '
-            'section hold better.')
+            'section hold better.' + host)
 
 
 def markdown(report):
@@ -623,7 +638,9 @@ def markdown(report):
     ]
     if 'dds' in report['raw']:
         busy = [name for name, results in report['raw']['dds'].items() if results.get('busy')]
-        lines += [machine_state(busy, list(report['raw']['dds'])), '']
+        relay = report['raw']['dds'].get('relay')
+        relay_cpu = None if relay is None else windows_median(relay, 'subject_cpu_percent')
+        lines += [machine_state(busy, list(report['raw']['dds']), relay_cpu), '']
         lines += ['Every rate step (the table above keeps the highest rate up to which no step '
                   'lost an output):', '', step_table(report['raw']['dds']), '']
     lines += [

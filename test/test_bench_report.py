@@ -76,7 +76,7 @@ def test_on_time_drivers_leave_plain_verdicts(run, monkeypatch):
     assert verdicts['node CPU at 1 kHz'] == 'MISSED'
     assert verdicts['highest rate without a lost output'] == 'MISSED'   # 1 kHz < 5k target
     assert not any(results['busy'] for results in raw.values())
-    assert run.machine_state([], list(raw)).startswith('The machine was quiet')
+    assert run.machine_state([], list(raw)).startswith('No run of the dds section stalled')
     assert 'busy in every run' in run.machine_state(list(raw), list(raw))
 
 
@@ -90,3 +90,5 @@ def test_results_md_says_which_runs_were_busy(run, monkeypatch):
     text = run.markdown(report)
     assert ('The machine was busy in the runs of relay, node of the dds section: the '
             "driver's own 1 kHz sends more than 0.5 ms late at p99") in text
+    # The relay's CPU says what the stack cost on this host, stalls or not.
+    assert 'The bare relay, which computes nothing, took 25.0 % of a core at 1 kHz' in text
