@@ -452,6 +452,8 @@ PAIRS = {
     # name: (baseline a, its parameters, subject b, its parameters)
     'node beside the relay': ('relay', [], 'node', []),
     'node with pin_to_cpu:=1 beside the node': ('node', [], 'node', ['pin_to_cpu:=1']),
+    'node (event thread under SCHED_BATCH, the default) beside the node with '
+    'event_thread_batch:=false': ('node', ['event_thread_batch:=false'], 'node', []),
 }
 
 

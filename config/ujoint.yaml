@@ -21,6 +21,8 @@
     qos_depth: 1000
     # Threads (read-only): the one CPU core for every thread of the process; -1 = any.
     pin_to_cpu: -1
+    # Fast DDS's event thread under SCHED_BATCH: it stops preempting the input thread.
+    event_thread_batch: true
     # Diagnostics and 3-D view.
     stale_timeout: 1.0                  # s
     lock_warning_angle: 1.3089969389957472   # rad (75 deg)

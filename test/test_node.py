@@ -8,6 +8,7 @@ exit code 0 and no traceback.
 """
 
 import math
+import os
 from pathlib import Path
 import re
 import time
@@ -401,18 +402,26 @@ def event_thread_wake_ups(pid):
     return total
 
 
-@pytest.mark.parametrize('with_profile', [True, False])
-def test_the_optional_fast_dds_profile_spares_the_event_thread(start_node, colcon_install,
-                                                               with_profile):
-    """
-    The installed config/fastdds_profile.xml loads and does what the README says.
+def event_thread_policies(pid):
+    """Return the scheduling policy of each of Fast DDS's event threads of process ``pid``."""
+    return [os.sched_getscheduler(int(task.name)) for task in Path(f'/proc/{pid}/task').iterdir()
+            if (task / 'comm').read_text().startswith('dds.ev')]
 
-    With it, Fast DDS's event thread wakes every 5 ms, not for each sample the node sends
-    (about three times per sample without).
+
+@pytest.mark.parametrize('with_profile, batch', [(True, False), (False, False), (False, True)])
+def test_the_fast_dds_profile_and_the_batch_policy_spare_the_event_thread(
+        start_node, colcon_install, with_profile, batch):
+    """
+    The installed config/fastdds_profile.xml loads, event_thread_batch works, as the README says.
+
+    Fast DDS's event thread wakes about three times per sample the node sends by default; every
+    5 ms with the profile; about once per sample under SCHED_BATCH (event_thread_batch, the
+    default), where it no longer preempts the input thread.
     """
     domain = 34
     profile = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'fastdds_profile.xml'
-    node = start_node(domain, env={'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)}
+    node = start_node(domain, '-p', f'event_thread_batch:={str(batch).lower()}',
+                      env={'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)}
                       if with_profile else {})
     assert 'XMLPARSER' not in node.output(), node.output()
     with Probe(domain) as probe:
@@ -439,8 +448,12 @@ def test_the_optional_fast_dds_profile_spares_the_event_thread(start_node, colco
         send(first + 100, count)
         assert probe.spin_until(lambda: len(states) == answered + count, 15.0), len(states)
         per_sample = (event_thread_wake_ups(node.process.pid) - before) / count
+    policies = event_thread_policies(node.process.pid)
+    assert policies == [os.SCHED_BATCH if batch else os.SCHED_OTHER], policies
     if with_profile:
         assert per_sample < 0.8, per_sample
+    elif batch:
+        assert 0.5 < per_sample < 1.5, per_sample
     else:
         assert per_sample > 1.5, per_sample
 

@@ -395,6 +395,37 @@ def pin_process_to_cpu(cpu):
             pass
 
 
+#: Fast DDS names its event threads dds.ev.<n> (Fast DDS 2.14, the one of ROS 2 Jazzy).
+EVENT_THREAD_PREFIX = 'dds.ev'
+
+
+def batch_event_threads():
+    """
+    Put this process's Fast DDS event threads under SCHED_BATCH; return how many it changed.
+
+    Each sample a reliable writer sends schedules an event on the event thread at once. Woken
+    under SCHED_OTHER, it preempts the publishing input thread, runs a few microseconds and
+    sleeps, three to four times per message at 1 kHz. Under SCHED_BATCH it does not preempt on
+    wake-up: it runs when the input thread blocks or at the next tick, and one wake-up serves
+    about a message. Its share of the CPU under load is unchanged (same weight). A thread
+    someone gave another policy (a real-time one, say) is left alone. Linux only; threads that
+    end meanwhile are skipped.
+    """
+    changed = 0
+    for task in os.listdir('/proc/self/task'):
+        try:
+            with open(f'/proc/self/task/{task}/comm') as comm:
+                if not comm.read().startswith(EVENT_THREAD_PREFIX):
+                    continue
+            tid = int(task)
+            if os.sched_getscheduler(tid) == os.SCHED_OTHER:
+                os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
+                changed += 1
+        except (FileNotFoundError, ProcessLookupError):   # a thread that ended meanwhile
+            pass
+    return changed
+
+
 def main(args=None):
     """Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with."""
     try:
@@ -410,6 +441,9 @@ def main(args=None):
         if cpu >= 0:
             pin_process_to_cpu(cpu)
             node.get_logger().info(f'every thread of this process runs on CPU {cpu}')
+        if node.get_parameter('event_thread_batch').value:
+            count = batch_event_threads()
+            node.get_logger().debug(f'{count} Fast DDS event thread(s) under SCHED_BATCH')
         spin(node)
     except StartupError as error:
         rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')

@@ -81,6 +81,14 @@ SPECS = (
         'start-up, not by a UJointNode in a process of your own.', read_only=True,
         bounds=(-1, 1023)),
     ParameterSpec(
+        'event_thread_batch', True,
+        "Run Fast DDS's event thread (dds.ev) of the ujoint_node process under Linux's "
+        'SCHED_BATCH policy: each sample a reliable writer sends schedules an event on it, '
+        'and woken at once it preempts the input thread for every message; a batch thread '
+        'runs when a core is free instead, still with its fair share. Only a thread under '
+        'the default policy (SCHED_OTHER) is changed. Applied by the executable at '
+        'start-up, not by a UJointNode in a process of your own.', read_only=True),
+    ParameterSpec(
         'stale_timeout', 1.0,
         'Age of the last input (s) after which /diagnostics warns that the input is stale.',
         bounds=(0.001, 3600.0)),

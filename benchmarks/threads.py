@@ -1,0 +1,110 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+Where a subject's threads spend their time at 1 kHz, and how often they are woken or preempted.
+
+Starts one subject (the node, or the bare relay), drives it at 1 kHz with ``driver.py`` and,
+over ``--seconds`` in the middle of the run, reads each of its threads' ``/proc`` counters:
+CPU (``schedstat``'s run time, % of a core), time slices per second, voluntary context
+switches (the thread slept: it waits for a message, or for a lock) and involuntary ones (it was
+preempted, mostly by a thread it had just woken). The psutil figures of the dds section say how
+much; these say why. Then the driver's own figures for the run.
+
+    python benchmarks/threads.py node --domain 74 [--ros-args -p event_thread_batch:=false]
+    python benchmarks/threads.py relay --domain 74
+"""
+
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(REPO))
+
+from run import NODE_PARAMETERS, QOS_DEPTH  # noqa: E402
+from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
+
+
+def thread_counters(pid):
+    """Return {'comm/tid': (run time ns, time slices, voluntary, involuntary switches)}."""
+    counters = {}
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        task = f'/proc/{pid}/task/{tid}'
+        try:
+            with open(f'{task}/comm') as comm, open(f'{task}/schedstat') as schedstat, \
+                    open(f'{task}/status') as status:
+                name = comm.read().strip()
+                run_ns, _, slices = map(int, schedstat.read().split())
+                fields = dict(line.split(':', 1) for line in status.read().splitlines())
+        except OSError:   # a thread that ended meanwhile
+            continue
+        counters[f'{name}/{tid}'] = (run_ns, slices, int(fields['voluntary_ctxt_switches']),
+                                     int(fields['nonvoluntary_ctxt_switches']))
+    return counters
+
+
+def main():
+    """Run one subject at 1 kHz and print its threads' counters and the driver's figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('subject', choices=('node', 'relay'))
+    parser.add_argument('--domain', type=int, required=True, help='ROS_DOMAIN_ID (70-79)')
+    parser.add_argument('--seconds', type=float, default=8.0, help='s of counters')
+    arguments, ros_args = parser.parse_known_args()
+    env = child_environment(source_tree=REPO)
+    env['ROS_DOMAIN_ID'] = str(arguments.domain)
+    if arguments.subject == 'node':
+        command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
+        for parameter in NODE_PARAMETERS:
+            command += ['-p', parameter]
+        command += [a for a in ros_args if a != '--ros-args']
+    else:
+        command = [sys.executable, str(HERE / 'relay.py'), '--depth', str(QOS_DEPTH)]
+    with tempfile.TemporaryDirectory() as workdir:
+        subject = ChildProcess(command, env, Path(workdir) / 'subject.log', cwd=REPO,
+                               name=f'the {arguments.subject}')
+        try:
+            subject.wait_for_output('ready:', 30.0)
+            pid = subject.process.pid
+            result_path = Path(workdir) / 'driver.json'
+            driver = subprocess.Popen(
+                [sys.executable, str(HERE / 'driver.py'), '--subject', arguments.subject,
+                 '--domain', str(arguments.domain), '--pid', str(pid),
+                 '--depth', str(QOS_DEPTH), '--cpu-duration', str(arguments.seconds + 6),
+                 '--windows', '2', '--rates', '1000', '--step-duration', '1',
+                 '--flood-count', '1000', '--json', str(result_path)],
+                env=env, cwd=REPO, stdout=subprocess.DEVNULL)
+            time.sleep(5.0)   # discovery, the driver's warm-up
+            before, start = thread_counters(pid), time.monotonic()
+            time.sleep(arguments.seconds)
+            after, seconds = thread_counters(pid), time.monotonic() - start
+            if driver.wait(120.0) != 0:
+                raise SystemExit(f'driver.py failed (exit {driver.returncode})')
+        finally:
+            subject.interrupt(10.0)
+            subject.close()
+        results = json.loads(result_path.read_text())
+    print(f'{"thread":24s} {"CPU %":>6s} {"slices/s":>9s} {"slept/s":>8s} {"preempted/s":>12s} '
+          f'{"us/slice":>9s}')
+    for name, (run_ns, slices, voluntary, involuntary) in after.items():
+        if name not in before:
+            continue
+        d_run, d_slices, d_voluntary, d_involuntary = (
+            b - a for a, b in zip(before[name], (run_ns, slices, voluntary, involuntary)))
+        if d_run / seconds / 1e7 >= 0.05:
+            print(f'{name:24s} {d_run / seconds / 1e7:6.2f} {d_slices / seconds:9.0f} '
+                  f'{d_voluntary / seconds:8.0f} {d_involuntary / seconds:12.0f} '
+                  f'{d_run / 1e3 / max(1, d_slices):9.1f}')
+    windows = results['windows']
+    print('driver, per window: subject CPU %',
+          [round(w['subject_cpu_percent'], 1) for w in windows],
+          'latency p99 ms', [round(w['p99_us'] / 1e3, 3) for w in windows],
+          'own send lateness p99 ms', [round(w['send_late_p99_us'] / 1e3, 3) for w in windows])
+
+
+if __name__ == '__main__':
+    main()
