@@ -2,7 +2,9 @@
 <!--
   SPDX-License-Identifier: Apache-2.0
 
-  Optional Fast DDS profile for ujoint_node: about a fifth less CPU at 1 kHz (benchmarks/).
+  Optional Fast DDS profile for ujoint_node: about a fifth less CPU at 1 kHz (benchmarks/) with
+  event_thread_batch:=false; with event_thread_batch (the default) nothing more for the node
+  (1.01 x in make bench, 2026-12-17), as both spare the event thread the same wake-ups.
   Use it for the node's process only:
 
     FASTRTPS_DEFAULT_PROFILES_FILE=$(ros2 pkg prefix ujoint_ros)/share/ujoint_ros/config/fastdds_profile.xml \
