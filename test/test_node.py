@@ -11,6 +11,7 @@ import math
 import os
 from pathlib import Path
 import re
+import sys
 import time
 
 from dds import assert_start_refused, NodeProcess, Probe, ros_env, run_to_exit
@@ -32,10 +33,11 @@ def start_node(colcon_install, colcon_install_env, tmp_path, request):
     """Start the installed node with extra ``--ros-args``; stop it with SIGINT at the end."""
     started = []
 
-    def start(domain_id, *ros_args, ready='ready:', env=None):
+    def start(domain_id, *ros_args, ready='ready:', env=None, prefix=()):
         executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
         config = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'ujoint.yaml'
-        command = [str(executable), '--ros-args', '--params-file', str(config), *ros_args]
+        command = [*prefix, str(executable), '--ros-args', '--params-file', str(config),
+                   *ros_args]
         node = NodeProcess(command, {**ros_env(domain_id, colcon_install_env), **(env or {})},
                            ready=ready, log_path=tmp_path / f'node{len(started)}.log')
         started.append(node)
@@ -456,6 +458,16 @@ def test_the_fast_dds_profile_and_the_batch_policy_spare_the_event_thread(
         assert 0.5 < per_sample < 1.5, per_sample
     else:
         assert per_sample > 1.5, per_sample
+
+
+def test_event_thread_batch_leaves_a_policy_someone_chose(start_node):
+    """Started under SCHED_IDLE (as ``chrt --idle 0`` starts it), the event thread keeps it."""
+    under_idle = [sys.executable, '-c', 'import os, sys; '
+                  'os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0)); '
+                  'os.execv(sys.argv[1], sys.argv[1:])']
+    node = start_node(20, prefix=under_idle)
+    node.wait_for_output('event_thread_batch: no dds.ev* thread under SCHED_OTHER', 10.0)
+    assert event_thread_policies(node.process.pid) == [os.SCHED_IDLE]
 
 
 def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node):

@@ -443,7 +443,12 @@ def main(args=None):
             node.get_logger().info(f'every thread of this process runs on CPU {cpu}')
         if node.get_parameter('event_thread_batch').value:
             count = batch_event_threads()
-            node.get_logger().debug(f'{count} Fast DDS event thread(s) under SCHED_BATCH')
+            if count:
+                node.get_logger().debug(f'{count} Fast DDS event thread(s) under SCHED_BATCH')
+            else:   # another rmw, or a policy someone set: say why nothing changed
+                node.get_logger().info(
+                    f'event_thread_batch: no {EVENT_THREAD_PREFIX}* thread under SCHED_OTHER '
+                    'in this process; scheduling left as it is')
         spin(node)
     except StartupError as error:
         rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')
