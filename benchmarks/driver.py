@@ -245,7 +245,7 @@ def run(args):
     # the default 5 ms for the sending thread to let go.
     sys.setswitchinterval(0.0002)
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=args.domain)
+    rclpy.init(args=[], context=context, domain_id=args.domain)
     from rclpy.experimental import EventsExecutor
     executor = EventsExecutor(context=context)
     driver = Driver(context, qos, receive_qos, stamps)

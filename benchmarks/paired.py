@@ -89,7 +89,7 @@ def run_pass(args, order):
                                          env, cwd=REPO, name=f'subject {key} ({kind})')
         for subject in subjects.values():
             subject.wait_for_output('ready:', 30.0)
-        rclpy.init()
+        rclpy.init(args=[])   # not sys.argv: its NAME:=VALUE would be taken as remaps
         node = rclpy.create_node('ujoint_bench_paired')
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
                          reliability=ReliabilityPolicy.RELIABLE)
