@@ -268,6 +268,14 @@ def bench_hotpath(args):
 # The live node over DDS
 
 
+def node_command(parameters=()):
+    """Return the command line of the node as the suite runs it, with extra ``NAME:=VALUE``."""
+    command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
+    for parameter in NODE_PARAMETERS + tuple(parameters):
+        command += ['-p', parameter]
+    return command
+
+
 def drive(name, args, workdir, rates):
     """Start subject ``name``, drive it, stop it; return the driver's results."""
     env = environment()
@@ -278,10 +286,8 @@ def drive(name, args, workdir, rates):
         subject_env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(DDS_PROFILE)
     best_effort = args.qos == 'best_effort'
     if name.startswith('node'):
-        command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
-        for parameter in NODE_PARAMETERS + (f'qos_reliability:={args.qos}',) + (
-                ('pin_to_cpu:=1',) if name == 'node_pinned' else ()):
-            command += ['-p', parameter]
+        command = node_command((f'qos_reliability:={args.qos}',) + (
+            ('pin_to_cpu:=1',) if name == 'node_pinned' else ()))
     else:
         loop = 'executor' if name == 'relay_executor' else 'own'
         command = [sys.executable, str(HERE / 'relay.py'), '--loop', loop,

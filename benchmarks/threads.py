@@ -9,7 +9,7 @@ switches (the thread slept: it waits for a message, or for a lock) and involunta
 preempted, mostly by a thread it had just woken). The psutil figures of the dds section say how
 much; these say why. Then the driver's own figures for the run.
 
-    python benchmarks/threads.py node --domain 74 [--ros-args -p event_thread_batch:=false]
+    python benchmarks/threads.py node --domain 74 [--param event_thread_batch:=false]
     python benchmarks/threads.py relay --domain 74
 """
 
@@ -26,7 +26,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO))
 
-from run import NODE_PARAMETERS, QOS_DEPTH  # noqa: E402
+from run import node_command, QOS_DEPTH  # noqa: E402
 from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
 
 
@@ -54,14 +54,13 @@ def main():
     parser.add_argument('subject', choices=('node', 'relay'))
     parser.add_argument('--domain', type=int, required=True, help='ROS_DOMAIN_ID (70-79)')
     parser.add_argument('--seconds', type=float, default=8.0, help='s of counters')
-    arguments, ros_args = parser.parse_known_args()
+    parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                        help='a node parameter (repeatable)')
+    arguments = parser.parse_args()
     env = child_environment(source_tree=REPO)
     env['ROS_DOMAIN_ID'] = str(arguments.domain)
     if arguments.subject == 'node':
-        command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
-        for parameter in NODE_PARAMETERS:
-            command += ['-p', parameter]
-        command += [a for a in ros_args if a != '--ros-args']
+        command = node_command(arguments.param)
     else:
         command = [sys.executable, str(HERE / 'relay.py'), '--depth', str(QOS_DEPTH)]
     with tempfile.TemporaryDirectory() as workdir:

@@ -393,21 +393,25 @@ def test_incompatible_qos_is_reported_and_the_input_still_served(start_node):
         assert probe.spin_until(lambda: len(states) == 20, 10.0), len(states)
 
 
+def event_thread_tasks(pid):
+    """Return the /proc task folders of Fast DDS's event threads (dds.ev.*) of process ``pid``."""
+    return [task for task in Path(f'/proc/{pid}/task').iterdir()
+            if (task / 'comm').read_text().startswith('dds.ev')]
+
+
 def event_thread_wake_ups(pid):
-    """Return how often Fast DDS's event threads (dds.ev.*) of process ``pid`` have slept."""
+    """Return how often Fast DDS's event threads of process ``pid`` have slept."""
     total = 0
-    for task in Path(f'/proc/{pid}/task').iterdir():
-        if (task / 'comm').read_text().startswith('dds.ev'):
-            for line in (task / 'status').read_text().splitlines():
-                if line.startswith('voluntary_ctxt_switches:'):
-                    total += int(line.split()[1])
+    for task in event_thread_tasks(pid):
+        for line in (task / 'status').read_text().splitlines():
+            if line.startswith('voluntary_ctxt_switches:'):
+                total += int(line.split()[1])
     return total
 
 
 def event_thread_policies(pid):
     """Return the scheduling policy of each of Fast DDS's event threads of process ``pid``."""
-    return [os.sched_getscheduler(int(task.name)) for task in Path(f'/proc/{pid}/task').iterdir()
-            if (task / 'comm').read_text().startswith('dds.ev')]
+    return [os.sched_getscheduler(int(task.name)) for task in event_thread_tasks(pid)]
 
 
 @pytest.mark.parametrize('with_profile, batch', [(True, False), (False, False), (False, True)])
