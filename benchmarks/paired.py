@@ -20,8 +20,8 @@ as the differences measured. So the pair runs twice, ``a`` first and then ``b`` 
 windows), in which the order's factor cancels.
 
 Run as ``python benchmarks/paired.py --domain 78 --a node --b node --b-param pin_to_cpu:=1``
-(``node`` is ``python -m ujoint_ros.node``, ``relay`` is ``benchmarks/relay.py``); prints one
-JSON object.
+(``node`` is ``python -m ujoint_ros.node``, ``relay`` is ``benchmarks/relay.py``,
+``relay_events`` the same relay on rclpy's ``EventsExecutor``); prints one JSON object.
 """
 
 import argparse
@@ -46,6 +46,8 @@ from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E4
 COMMANDS = {
     'node': [sys.executable, '-m', 'ujoint_ros.node'],
     'relay': [sys.executable, str(HERE / 'relay.py'), '--depth', str(QOS_DEPTH)],
+    'relay_events': [sys.executable, str(HERE / 'relay.py'), '--depth', str(QOS_DEPTH),
+                     '--loop', 'events'],
 }
 
 

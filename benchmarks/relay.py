@@ -11,9 +11,13 @@ bytes through the publisher's handle). What the node costs beyond this relay is 
 work (decode, pipeline, model, five encodes and publishes) costs. ``--loop executor`` hands the
 subscription to the ``SingleThreadedExecutor`` instead and publishes with
 ``Publisher.publish``, as a plain rclpy node does: the cost the node's input loop avoids.
+``--loop events`` hands it to rclpy's ``EventsExecutor``, rclpy's cheapest executor (its wait
+and dispatch in C++, woken by the subscription's new-message callback), and publishes the bytes
+through the publisher's handle: whether the node's own input loop is as cheap as the best that
+rclpy offers.
 
-Run as ``python benchmarks/relay.py [--depth N] [--best-effort] [--loop own|executor]``; prints
-``ready:`` once its topics exist and stops on SIGINT.
+Run as ``python benchmarks/relay.py [--depth N] [--best-effort] [--loop own|executor|events]``;
+prints ``ready:`` once its topics exist and stops on SIGINT.
 """
 
 import argparse
@@ -21,6 +25,7 @@ import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -30,18 +35,19 @@ from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread,
 class Relay(Node):
     """Publish every ``input_joint_states`` message, unchanged, on ``output_joint_states``."""
 
-    def __init__(self, qos, own_thread):
+    def __init__(self, qos, loop):
         super().__init__('ujoint_bench_relay')
         self.relayed = 0
         self._publisher = self.create_publisher(JointState, 'output_joint_states', qos)
         self.input = None
-        if own_thread:
+        if loop == 'own':
             # As the node: bytes out through the publisher's handle, held by the input thread.
             self._publish = self._publisher.handle.publish_raw
             self.input = InputThread(self, JointState, 'input_joint_states', self._on_input, qos,
                                      raw=True, keep_in_use=[self._publisher.handle])
         else:
-            self._publish = self._publisher.publish
+            self._publish = (self._publisher.handle.publish_raw if loop == 'events'
+                             else self._publisher.publish)
             self.create_subscription(JointState, 'input_joint_states', self._on_input, qos,
                                      raw=True)
 
@@ -55,9 +61,10 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
     parser.add_argument('--depth', type=int, default=1000, help='QoS history depth (messages)')
     parser.add_argument('--best-effort', action='store_true', help='best-effort QoS')
-    parser.add_argument('--loop', choices=('own', 'executor'), default='own',
+    parser.add_argument('--loop', choices=('own', 'executor', 'events'), default='own',
                         help="own: the node's input thread (default); executor: the "
-                             'subscription on the SingleThreadedExecutor')
+                             'subscription on the SingleThreadedExecutor; events: on the '
+                             'EventsExecutor')
     args, ros_args = parser.parse_known_args(argv)
     qos = QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=args.depth,
@@ -66,8 +73,9 @@ def main(argv=None):
     rclpy.init(args=ros_args)
     node = None
     try:
-        executor = SingleThreadedExecutor()
-        node = Relay(qos, own_thread=args.loop == 'own')
+        # The EventsExecutor of this rclpy dispatches only from spin_once, not from spin.
+        executor = EventsExecutor() if args.loop == 'events' else SingleThreadedExecutor()
+        node = Relay(qos, args.loop)
         executor.add_node(node)
         print(f'ready: relay on input_joint_states -> output_joint_states ({args.loop} loop)',
               flush=True)

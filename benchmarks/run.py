@@ -60,7 +60,8 @@ from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E4
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
 DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'relay_profile': 74,
-           'node_profile': 75, 'hotpath': 76, 'node_pinned': 77, 'paired': 78}
+           'node_profile': 75, 'hotpath': 76, 'node_pinned': 77, 'paired': 78,
+           'relay_events': 79}
 #: Subjects driven at every rate step; the others at the first rate (1 kHz) only.
 FULL_RATE_SUBJECTS = ('relay', 'node', 'node_profile')
 #: The package's optional Fast DDS profile, which the ``*_profile`` subjects load.
@@ -289,7 +290,7 @@ def drive(name, args, workdir, rates):
         command = node_command((f'qos_reliability:={args.qos}',) + (
             ('pin_to_cpu:=1',) if name == 'node_pinned' else ()))
     else:
-        loop = 'executor' if name == 'relay_executor' else 'own'
+        loop = {'relay_executor': 'executor', 'relay_events': 'events'}.get(name, 'own')
         command = [sys.executable, str(HERE / 'relay.py'), '--loop', loop,
                    '--depth', str(QOS_DEPTH)] + (
             ['--best-effort'] if best_effort else [])
@@ -352,8 +353,8 @@ def bench_dds(args):
     """Drive every subject of :data:`DOMAINS` but the hotpath; return rows and raw results."""
     raw = {}
     with tempfile.TemporaryDirectory(prefix='ujoint-bench-') as directory:
-        for name in ('relay', 'node', 'relay_executor', 'relay_profile', 'node_profile',
-                     'node_pinned'):
+        for name in ('relay', 'node', 'relay_executor', 'relay_events', 'relay_profile',
+                     'node_profile', 'node_pinned'):
             raw[name] = drive(name, args, Path(directory),
                               rates=args.rates if name in FULL_RATE_SUBJECTS else args.rates[:1])
 
@@ -375,6 +376,8 @@ def bench_dds(args):
         row('dds', 'node CPU at 1 kHz', cpu['node'], '% of a core', 'relay', cpu['relay'],
             TARGETS['node_cpu_percent'], lower=True, busy=busy['node']),
         row('dds', 'relay on the rclpy executor: CPU at 1 kHz', cpu['relay_executor'],
+            '% of a core', 'relay', cpu['relay'], None, lower=True),
+        row('dds', "relay on rclpy's EventsExecutor: CPU at 1 kHz", cpu['relay_events'],
             '% of a core', 'relay', cpu['relay'], None, lower=True),
         row('dds', 'latency p50 at 1 kHz', window_median('node', 'p50_us') / 1e3, 'ms',
             'relay', window_median('relay', 'p50_us') / 1e3, None, lower=True),
@@ -457,6 +460,7 @@ print(count)
 PAIRS = {
     # name: (baseline a, its parameters, subject b, its parameters)
     'node beside the relay': ('relay', [], 'node', []),
+    "relay on rclpy's EventsExecutor beside the relay": ('relay', [], 'relay_events', []),
     'node with pin_to_cpu:=1 beside the node': ('node', [], 'node', ['pin_to_cpu:=1']),
     'node (event thread under SCHED_BATCH, the default) beside the node with '
     'event_thread_batch:=false': ('node', ['event_thread_batch:=false'], 'node', []),
@@ -672,11 +676,13 @@ def markdown(report):
         '- dds: the node (`python -m ujoint_ros.node`) and the bare relay (`benchmarks/relay.py`,'
         ' same input thread beside a SingleThreadedExecutor, same QoS: reliable, depth '
         f'{QOS_DEPTH}) '
-        'each in its own process, and a second relay whose subscription is on the executor '
-        '(`--loop executor`, a plain rclpy node), '
-        'driven by `benchmarks/driver.py` in a third. CPU: psutil `cpu_times()` of the subject '
-        "over the 1 kHz run (split into windows; median). Latency: from each input's publish "
-        "to the receipt of its `output_joint_states`, both on the driver's monotonic clock, "
+        'each in its own process, a second relay whose subscription is on the executor '
+        "(`--loop executor`, a plain rclpy node) and a third on rclpy's EventsExecutor "
+        "(`--loop events`, rclpy's cheapest loop; 1 kHz only), "
+        'driven by `benchmarks/driver.py` in a process of its own. CPU: psutil `cpu_times()` '
+        'of the subject over the 1 kHz run (split into windows; median). Latency: from each '
+        "input's publish to the receipt of its `output_joint_states`, both on the driver's "
+        'monotonic clock, '
         'matched by stamp. Rate: steps of a few seconds each, counting inputs whose output never '
         'came. Machine noise: how late the driver itself sent its 1 kHz inputs against their '
         'deadlines (a stall of the whole machine shows there first); when it is as large as '

@@ -55,7 +55,8 @@ def _dds_section(run, monkeypatch, late_ms):
     return {r['figure']: r['verdict'] for r in rows}, raw
 
 
-SUBJECTS = ('relay', 'node', 'relay_executor', 'relay_profile', 'node_profile', 'node_pinned')
+SUBJECTS = ('relay', 'node', 'relay_executor', 'relay_events', 'relay_profile', 'node_profile',
+            'node_pinned')
 
 
 def test_a_late_driver_marks_the_subjects_run_busy(run, monkeypatch):
