@@ -39,23 +39,22 @@ sys.path.insert(0, str(REPO))
 
 from hotpath import inputs  # noqa: E402
 import psutil  # noqa: E402
-# The node's parameters and the QoS depth of the DDS benchmark, so both run the same subjects.
-from run import NODE_PARAMETERS, QOS_DEPTH  # noqa: E402
+# The subjects' command lines and the QoS depth of the DDS benchmark, so both run the same ones.
+from run import node_command, QOS_DEPTH, relay_command  # noqa: E402
 from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
 
-COMMANDS = {
-    'node': [sys.executable, '-m', 'ujoint_ros.node'],
-    'relay': [sys.executable, str(HERE / 'relay.py'), '--depth', str(QOS_DEPTH)],
-    'relay_events': [sys.executable, str(HERE / 'relay.py'), '--depth', str(QOS_DEPTH),
-                     '--loop', 'events'],
-}
+#: The relays by subject name; ``node`` is run.node_command's.
+RELAY_COMMANDS = {'relay': relay_command(), 'relay_events': relay_command('events')}
+SUBJECTS = ('node', *RELAY_COMMANDS)
 
 
 def subject_command(kind, namespace, parameters):
     """Return the command line of subject ``kind`` in ``namespace`` with ``parameters``."""
-    command = COMMANDS[kind] + ['--ros-args', '-r', f'__ns:=/{namespace}',
-                                '-r', 'input_joint_states:=/input_joint_states']
-    for parameter in (NODE_PARAMETERS if kind == 'node' else ()) + tuple(parameters):
+    remaps = ['-r', f'__ns:=/{namespace}', '-r', 'input_joint_states:=/input_joint_states']
+    if kind == 'node':
+        return node_command(parameters) + remaps
+    command = RELAY_COMMANDS[kind] + ['--ros-args'] + remaps
+    for parameter in parameters:
         command += ['-p', parameter]
     return command
 
@@ -162,8 +161,8 @@ def main(argv=None):
     """Parse the arguments, run, print JSON."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
     parser.add_argument('--domain', type=int, required=True, help='ROS_DOMAIN_ID (70-79)')
-    parser.add_argument('--a', choices=sorted(COMMANDS), required=True, help='the baseline')
-    parser.add_argument('--b', choices=sorted(COMMANDS), required=True, help='the subject')
+    parser.add_argument('--a', choices=SUBJECTS, required=True, help='the baseline')
+    parser.add_argument('--b', choices=SUBJECTS, required=True, help='the subject')
     parser.add_argument('--a-param', action='append', default=[], metavar='NAME:=VALUE',
                         help='a parameter of a (repeatable)')
     parser.add_argument('--b-param', action='append', default=[], metavar='NAME:=VALUE',

@@ -277,6 +277,12 @@ def node_command(parameters=()):
     return command
 
 
+def relay_command(loop='own', best_effort=False):
+    """Return the command line of ``benchmarks/relay.py`` on input ``loop``, at the suite's QoS."""
+    return [sys.executable, str(HERE / 'relay.py'), '--loop', loop, '--depth', str(QOS_DEPTH)] + (
+        ['--best-effort'] if best_effort else [])
+
+
 def drive(name, args, workdir, rates):
     """Start subject ``name``, drive it, stop it; return the driver's results."""
     env = environment()
@@ -291,9 +297,7 @@ def drive(name, args, workdir, rates):
             ('pin_to_cpu:=1',) if name == 'node_pinned' else ()))
     else:
         loop = {'relay_executor': 'executor', 'relay_events': 'events'}.get(name, 'own')
-        command = [sys.executable, str(HERE / 'relay.py'), '--loop', loop,
-                   '--depth', str(QOS_DEPTH)] + (
-            ['--best-effort'] if best_effort else [])
+        command = relay_command(loop, best_effort)
     progress(f'dds: starting the {name} (ROS_DOMAIN_ID={domain})')
     subject = ChildProcess(command, subject_env, workdir / f'{name}.log', cwd=REPO,
                            name=f'the {name}')

@@ -26,7 +26,7 @@ HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 sys.path.insert(0, str(REPO))
 
-from run import node_command, QOS_DEPTH  # noqa: E402
+from run import node_command, QOS_DEPTH, relay_command  # noqa: E402
 from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
 
 
@@ -62,7 +62,7 @@ def main():
     if arguments.subject == 'node':
         command = node_command(arguments.param)
     else:
-        command = [sys.executable, str(HERE / 'relay.py'), '--depth', str(QOS_DEPTH)]
+        command = relay_command()
     with tempfile.TemporaryDirectory() as workdir:
         subject = ChildProcess(command, env, Path(workdir) / 'subject.log', cwd=REPO,
                                name=f'the {arguments.subject}')
