@@ -418,7 +418,7 @@ def event_thread_policies(pid):
 def test_the_fast_dds_profile_and_the_batch_policy_spare_the_event_thread(
         start_node, colcon_install, with_profile, batch):
     """
-    The installed config/fastdds_profile.xml loads, event_thread_batch works, as doc/tuning.md says.
+    The installed config/fastdds_profile.xml loads, event_thread_batch works (doc/tuning.md).
 
     Fast DDS's event thread wakes about three times per sample the node sends by default; every
     5 ms with the profile; about once per sample under SCHED_BATCH (event_thread_batch, the
