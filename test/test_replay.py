@@ -21,8 +21,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.typesys import get_typestore, Stores
 from ujoint_ros import cdr, replay
 from ujoint_ros.bag import BagWriter
-from ujoint_ros.demo import config_path
-from ujoint_ros.parameters import check_parameters, load_params_file
+from ujoint_ros.parameters import check_parameters, config_path, load_params_file
 from ujoint_ros.pipeline import DROP_MALFORMED, JointPipeline
 import yaml
 

@@ -14,26 +14,13 @@ import json
 import math
 import os
 from pathlib import Path
-import signal
-import subprocess
 import sys
 import time
 
 import numpy as np
 
-from ujoint_ros.parameters import check_parameters, load_params_file
-
-
-def config_path():
-    """Return the installed ``share/ujoint_ros/config/ujoint.yaml``, else the source tree's."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        installed = Path(get_package_share_directory('ujoint_ros')) / 'config' / 'ujoint.yaml'
-        if installed.is_file():
-            return installed
-    except (ImportError, LookupError, OSError, ValueError):   # no ament index, or not installed
-        pass
-    return Path(__file__).resolve().parent.parent / 'config' / 'ujoint.yaml'
+from ujoint_ros.child_process import ChildProcess
+from ujoint_ros.parameters import check_parameters, config_path, load_params_file
 
 
 def print_revolution(joint, speed=1.0, torque=1.0, steps=12, stream=None):
@@ -230,8 +217,7 @@ def run_live(args):
                                      summary.on_input_wrench, qos),
         listener.create_subscription(WrenchStamped, 'output_shaft_wrench',
                                      summary.on_output_wrench, qos)]
-    log = None if args.verbose else subprocess.DEVNULL
-    node = subprocess.Popen(node_cmd, env=env, stdout=log, stderr=log)
+    node = ChildProcess(node_cmd, env, name='ujoint_node')
     processes = [node]
     code = 0
     try:
@@ -239,24 +225,22 @@ def run_live(args):
         # volatile QoS, what the node publishes before its writers have matched the listener
         # never reaches it, and a drive started beside the node lost the listener up to its
         # first 3 s of outputs on a loaded machine.
-        problem = _wait_for_publishers(rclpy, listener, outputs, node, NODE_START_TIMEOUT)
+        problem = _wait_for_publishers(
+            rclpy, listener, outputs, node.process, NODE_START_TIMEOUT)
         if problem:
             print(problem, file=sys.stderr)
             code = 1
         else:
-            processes.insert(0, subprocess.Popen(drive_cmd, env=env, stdout=log, stderr=log))
-            code = _read_out(rclpy, listener, summary, node, processes[0])
+            processes.insert(0, ChildProcess(drive_cmd, env, name='ujoint_drive'))
+            code = _read_out(rclpy, listener, summary, node.process, processes[0].process)
     except KeyboardInterrupt:
         pass
     finally:
         for process in processes:
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        for process in processes:
-            try:
-                process.wait(10)
-            except subprocess.TimeoutExpired:
-                process.kill()
+            process.interrupt(timeout=10.0)
+            process.close()
+            if args.verbose or code:
+                _print_log(process)
         listener.destroy_node()
         rclpy.try_shutdown()
     summary.report()
@@ -266,6 +250,11 @@ def run_live(args):
         print('no outputs arrived: is DDS working on this machine?', file=sys.stderr)
         code = 1
     return code
+
+
+def _print_log(process):
+    """Print what a child process printed, headed by its name."""
+    print(f'--- {process.name} ---\n{process.output().rstrip()}', file=sys.stderr)
 
 
 #: Seconds the demo waits for the node's outputs to appear before it gives up.
@@ -324,7 +313,8 @@ def main(argv=None):
     parser.add_argument('--summary-json', metavar='FILE',
                         help='also write the summary as JSON to FILE')
     parser.add_argument('--verbose', action='store_true',
-                        help="show the node's and the drive's own log output")
+                        help="print the node's and the drive's own log output when they end "
+                        '(printed anyway when the demo fails)')
     args = parser.parse_args(argv)
     if args.offline:
         joint, _ = check_parameters(load_params_file(config_path()))

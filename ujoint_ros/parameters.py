@@ -9,6 +9,7 @@ same ``ros__parameters`` YAML through :func:`load_params_file` and checks it wit
 
 import array
 import math
+from pathlib import Path
 from typing import NamedTuple, Optional
 
 from ujoint_ros.estimator import EstimatorSettings
@@ -201,6 +202,18 @@ def _type_name(default):
     if isinstance(default, list):
         return 'double array'
     return {float: 'double', int: 'integer', bool: 'bool', str: 'string'}[type(default)]
+
+
+def config_path():
+    """Return the installed ``share/ujoint_ros/config/ujoint.yaml``, else the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = Path(get_package_share_directory('ujoint_ros')) / 'config' / 'ujoint.yaml'
+        if installed.is_file():
+            return installed
+    except (ImportError, LookupError, OSError, ValueError):   # no ament index, or not installed
+        pass
+    return Path(__file__).resolve().parent.parent / 'config' / 'ujoint.yaml'
 
 
 def load_params_file(path, node_name=NODE_NAME, namespace=''):

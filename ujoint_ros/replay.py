@@ -36,9 +36,8 @@ from typing import NamedTuple, Optional
 import numpy as np
 from ujoint_ros import cdr
 from ujoint_ros.bag import BagError, BagReader, BagWriter, message_definition
-from ujoint_ros.demo import config_path
 from ujoint_ros.model import empty_solution, JointSolution
-from ujoint_ros.parameters import (check_parameters, load_params_file, NODE_NAME,
+from ujoint_ros.parameters import (check_parameters, config_path, load_params_file, NODE_NAME,
                                    SPEC_BY_NAME)
 from ujoint_ros.pipeline import DROP_MALFORMED, DROP_REASONS, JointPipeline, REPAIR_REASONS
 import yaml
