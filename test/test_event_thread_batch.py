@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
 """
-ujoint_ros.node.batch_event_threads on threads of this process named as Fast DDS names them.
+ujoint_ros.os_tuning.batch_event_threads on threads of this process named as Fast DDS names them.
 
 No DDS here: the threads are plain Python threads that give themselves a kernel name (the
 ``comm`` of ``/proc/self/task/<tid>``) with prctl. The live case, the node's own event thread,
@@ -12,7 +12,7 @@ import os
 import threading
 
 import pytest
-from ujoint_ros.node import batch_event_threads
+from ujoint_ros.os_tuning import batch_event_threads
 
 PR_SET_NAME = 15
 

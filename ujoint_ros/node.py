@@ -22,7 +22,6 @@ events; the executor on the main thread serves parameters and diagnostics.
 """
 
 import math
-import os
 import sys
 import time
 
@@ -38,8 +37,9 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from ujoint_ros import cdr
+from ujoint_ros import cdr, topics
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
+from ujoint_ros.os_tuning import check_cpu, tune_process
 from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
                                    JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
@@ -113,13 +113,14 @@ class UJointNode(Node):
         self._encode_cross_wrench = cdr.WrenchStampedEncoder(cross).encode
         self._encode_base_wrench = cdr.WrenchStampedEncoder(base).encode
 
-        self._pub_state = self.create_publisher(JointState, 'output_joint_states', qos)
+        self._pub_state = self.create_publisher(JointState, topics.OUTPUT_JOINT_STATES, qos)
         self._pub_orientation = self.create_publisher(
-            QuaternionStamped, 'cross_orientation', qos)
-        self._pub_cross_wrench = self.create_publisher(WrenchStamped, 'cross_wrench', qos)
-        self._pub_input_wrench = self.create_publisher(WrenchStamped, 'input_shaft_wrench', qos)
+            QuaternionStamped, topics.CROSS_ORIENTATION, qos)
+        self._pub_cross_wrench = self.create_publisher(WrenchStamped, topics.CROSS_WRENCH, qos)
+        self._pub_input_wrench = self.create_publisher(
+            WrenchStamped, topics.INPUT_SHAFT_WRENCH, qos)
         self._pub_output_wrench = self.create_publisher(
-            WrenchStamped, 'output_shaft_wrench', qos)
+            WrenchStamped, topics.OUTPUT_SHAFT_WRENCH, qos)
         # The hot path publishes its bytes through the publishers' handles: rclpy's
         # Publisher.publish wraps each call in Python and a handle context (half of its 1.2 us
         # here); the input thread holds the handles in use for as long as it runs instead.
@@ -147,12 +148,12 @@ class UJointNode(Node):
         # DDS reports a lost sample deadlocks the node (lock-order inversion fixed upstream in
         # ros2/rmw_fastrtps#890), which a flood of inputs triggers within seconds.
         events = SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible_qos)
-        self.input = InputThread(self, JointState, 'input_joint_states', self._on_input, qos,
+        self.input = InputThread(self, JointState, topics.INPUT_JOINT_STATES, self._on_input, qos,
                                  raw=True, event_callbacks=events,
                                  keep_in_use=[publisher.handle for publisher in hot])
         self._subscription = self.input.subscription
-        self._pub_markers = self.create_publisher(MarkerArray, 'markers', 10)
-        self._pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._pub_markers = self.create_publisher(MarkerArray, topics.MARKERS, 10)
+        self._pub_diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
 
         self.received = 0
         self._received_at_last_report = 0
@@ -374,56 +375,10 @@ def spin(node):
 
 
 def _check_cpu(cpu):
-    allowed = sorted(os.sched_getaffinity(0))
-    if cpu not in allowed:
-        raise StartupError(f'pin_to_cpu {cpu}: this process may run on CPUs {allowed} only')
-
-
-def pin_process_to_cpu(cpu):
-    """
-    Run every thread of this process, and every thread it starts later, on CPU ``cpu``.
-
-    Linux only (``/proc/self/task``); raises StartupError naming the CPUs the process may use
-    when ``cpu`` is not one of them. A thread inherits the affinity of the thread that starts
-    it, so the input thread, started after this, runs there too.
-    """
-    _check_cpu(cpu)
-    for task in os.listdir('/proc/self/task'):
-        try:
-            os.sched_setaffinity(int(task), {cpu})
-        except ProcessLookupError:   # a thread that ended meanwhile
-            pass
-
-
-#: Fast DDS names its event threads dds.ev.<n> (Fast DDS 2.14, the one of ROS 2 Jazzy).
-EVENT_THREAD_PREFIX = 'dds.ev'
-
-
-def batch_event_threads():
-    """
-    Put this process's Fast DDS event threads under SCHED_BATCH; return how many it changed.
-
-    Each sample a reliable writer sends schedules an event on the event thread at once. Woken
-    under SCHED_OTHER, it preempts the publishing input thread, runs a few microseconds and
-    sleeps, three to four times per message at 1 kHz. Under SCHED_BATCH it does not preempt on
-    wake-up: it runs when the input thread blocks or at the next tick, and one wake-up serves
-    about a message. Its share of the CPU under load is unchanged (same weight). A thread
-    someone gave another policy (a real-time one, say) is left alone. Linux only; threads that
-    end meanwhile are skipped.
-    """
-    changed = 0
-    for task in os.listdir('/proc/self/task'):
-        try:
-            with open(f'/proc/self/task/{task}/comm') as comm:
-                if not comm.read().startswith(EVENT_THREAD_PREFIX):
-                    continue
-            tid = int(task)
-            if os.sched_getscheduler(tid) == os.SCHED_OTHER:
-                os.sched_setscheduler(tid, os.SCHED_BATCH, os.sched_param(0))
-                changed += 1
-        except (FileNotFoundError, ProcessLookupError):   # a thread that ended meanwhile
-            pass
-    return changed
+    try:
+        check_cpu(cpu)
+    except ValueError as error:
+        raise StartupError(str(error)) from None
 
 
 def main(args=None):
@@ -437,18 +392,11 @@ def main(args=None):
     code = 0
     try:
         node = UJointNode()
-        cpu = node.get_parameter('pin_to_cpu').value
-        if cpu >= 0:
-            pin_process_to_cpu(cpu)
-            node.get_logger().info(f'every thread of this process runs on CPU {cpu}')
-        if node.get_parameter('event_thread_batch').value:
-            count = batch_event_threads()
-            if count:
-                node.get_logger().debug(f'{count} Fast DDS event thread(s) under SCHED_BATCH')
-            else:   # another rmw, or a policy someone set: say why nothing changed
-                node.get_logger().info(
-                    f'event_thread_batch: no {EVENT_THREAD_PREFIX}* thread under SCHED_OTHER '
-                    'in this process; scheduling left as it is')
+        try:
+            tune_process(node.get_logger(), node.get_parameter('pin_to_cpu').value,
+                         node.get_parameter('event_thread_batch').value)
+        except ValueError as error:   # a CPU taken away since the node checked it
+            raise StartupError(str(error)) from None
         spin(node)
     except StartupError as error:
         rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')

@@ -40,6 +40,7 @@ import numpy as np
 from ujoint_ros import cdr
 from ujoint_ros.bag import BagError, BagReader
 from ujoint_ros.parameters import load_params_file
+from ujoint_ros.topics import OUTPUT_NAMES
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 QUATERNION_STAMPED = 'geometry_msgs/msg/QuaternionStamped'
@@ -188,9 +189,7 @@ def load(bag, namespace=None, input_topic=None, input_joint=None):
         raise PlotError(str(error)) from None
     namespace = _find_namespace(bag, topics, namespace)
     input_topic = _find_input_topic(bag, topics, namespace, input_topic)
-    names = {relative: namespace + '/' + relative for relative in (
-        'output_joint_states', 'cross_orientation', 'cross_wrench', 'input_shaft_wrench',
-        'output_shaft_wrench')}
+    names = {relative: namespace + '/' + relative for relative in OUTPUT_NAMES}
     wanted = [topic for topic in names.values() if topic in topics]
     if input_topic is not None:
         wanted.append(input_topic)

@@ -52,15 +52,10 @@ import numpy as np
 from ujoint_ros.bag import BagWriter
 from ujoint_ros.child_process import child_environment, ChildProcess, keep_discovery_local
 from ujoint_ros.parameters import defaults
+from ujoint_ros.topics import OUTPUTS
 
 #: Output topics of the node, relative to its namespace, with their message types.
-OUTPUT_TOPICS = (
-    ('output_joint_states', 'sensor_msgs/msg/JointState'),
-    ('cross_orientation', 'geometry_msgs/msg/QuaternionStamped'),
-    ('cross_wrench', 'geometry_msgs/msg/WrenchStamped'),
-    ('input_shaft_wrench', 'geometry_msgs/msg/WrenchStamped'),
-    ('output_shaft_wrench', 'geometry_msgs/msg/WrenchStamped'),
-)
+OUTPUT_TOPICS = OUTPUTS
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 STRING = 'std_msgs/msg/String'
 

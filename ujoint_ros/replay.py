@@ -40,6 +40,8 @@ from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, config_path, load_params_file, NODE_NAME,
                                    SPEC_BY_NAME)
 from ujoint_ros.pipeline import DROP_MALFORMED, DROP_REASONS, JointPipeline, REPAIR_REASONS
+from ujoint_ros.topics import (CROSS_ORIENTATION, CROSS_WRENCH, INPUT_SHAFT_WRENCH,
+                               OUTPUT_JOINT_STATES, OUTPUT_SHAFT_WRENCH)
 import yaml
 
 PROG = 'ujoint_replay'
@@ -56,8 +58,6 @@ PROGRESS_STEP = 8192
 EXIT_INTERRUPTED = 130
 INTERRUPTED = 'interrupted; the outputs of the inputs read so far were written'
 
-_OUTPUT_NAMES = ('output_joint_states', 'cross_orientation', 'cross_wrench',
-                 'input_shaft_wrench', 'output_shaft_wrench')
 _NAMESPACE_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
 
@@ -77,8 +77,11 @@ class OutputTopics(NamedTuple):
 
 def output_topics(namespace=''):
     """Return the :class:`OutputTopics` the node publishes under ``namespace`` ('' = root)."""
-    prefix = namespace.rstrip('/')
-    return OutputTopics(*(f'{prefix}/{name}' for name in _OUTPUT_NAMES))
+    prefix = namespace.rstrip('/') + '/'
+    return OutputTopics(
+        state=prefix + OUTPUT_JOINT_STATES, orientation=prefix + CROSS_ORIENTATION,
+        cross_wrench=prefix + CROSS_WRENCH, input_wrench=prefix + INPUT_SHAFT_WRENCH,
+        output_wrench=prefix + OUTPUT_SHAFT_WRENCH)
 
 
 def normalize_namespace(namespace):
