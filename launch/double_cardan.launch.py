@@ -5,7 +5,7 @@ Start a double Cardan shaft: two ``ujoint_node``s in series, and optionally ``uj
 Two joints with equal shaft angles, bent in one plane, with the intermediate shaft's two yokes
 in line, transmit constant velocity: in this package's conventions the first joint runs at
 yoke phase beta = 0 and the second at beta = pi/2 rad, the second joint's input being the first
-one's output (design/model.md, "Double Cardan").
+one's output (doc/model.md, "Double Cardan").
 
 Graph (every node is named ``ujoint`` or ``ujoint_drive``)::
 

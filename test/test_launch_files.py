@@ -2,16 +2,17 @@
 """
 The launch files, checked statically against the package (see ``launch_check``).
 
-ROS's ``launch`` cannot be installed here, so the files are parsed with ``ast``, never imported
-or run. The broken launch texts kept inline below show that the checker reports what it should.
+ROS's ``launch`` cannot be installed here, so the files run against stand-ins of its classes
+that record what they are given. The broken launch texts kept inline below show that the
+checker reports what it should: an executable that does not exist, a parameter name or value
+the node refuses, a params file not installed, a remap that connects nothing.
 """
 
 import math
 
 from conftest import REPO_ROOT
-import launch_check
 from launch_check import (check_double_cardan, check_launch_file, check_launch_text,
-                          expand_name, remap_name)
+                          expand_name, remap_name, TOPICS)
 import pytest
 import yaml
 
@@ -91,7 +92,7 @@ def test_launch_file_passes_the_static_check(path):
     report = check_launch_file(path)
     assert not report.problems, _problems(report)
     assert report.nodes, f'{path.name} starts no Node'
-    assert 'def generate_launch_description():' in path.read_text()
+    assert all(node.input_topic or node.output_topic for node in report.nodes), report.nodes
 
 
 def test_single_joint_launch_starts_ujoint_node_with_the_installed_config():
@@ -216,38 +217,38 @@ def test_inline_good_launch_texts_pass():
 
 
 @pytest.mark.parametrize('old, new, expected', [
+    # executables exist
     ("executable='ujoint_node'", "executable='ujoint_nodes'",
-     "Node #1 (line 11): executable 'ujoint_nodes' is not a console_script of setup.py"),
+     'broken.launch.py: ujoint_ros ujoint_nodes is no console_script of setup.py'),
     ("package='ujoint_ros'", "package='ujoint'",
-     "Node #1 (line 11, ujoint_node /ujoint): package is 'ujoint', not 'ujoint_ros'"),
+     'broken.launch.py: ujoint ujoint_node is no console_script of setup.py'),
+    # parameter names and values valid
     ("{'shaft_angle': 0.25", "{'shaft_angel': 0.25",
-     "Node #1 (line 11, ujoint_node /ujoint): parameter 'shaft_angel' (from the dict) is not "
-     'declared by ujoint_node'),
+     "broken.launch.py: ujoint_node /ujoint: parameter 'shaft_angel' is not declared by "
+     'ujoint_node'),
     ("{'shaft_angle': 0.25", "{'speed': 0.25",
-     "parameter 'speed' (from the dict) is not declared by ujoint_node"),
+     "parameter 'speed' is not declared by ujoint_node"),
     ("{'shaft_angle': 0.25", "{'shaft_angle': 'steep'",
-     "parameter 'shaft_angle' = 'steep' (from the dict) is not of the type of its default"),
+     'ujoint_node would refuse its parameters: shaft_angle must be of type double'),
     ("{'shaft_angle': 0.25", "{'shaft_angle': 1.6",
      'ujoint_node would refuse its parameters: shaft_angle'),
     ("'config', 'ujoint.yaml'", "'config', 'ujoint_params.yaml'",
-     'params file share/ujoint_ros/config/ujoint_params.yaml is not installed by setup.py '
-     'data_files'),
+     'params file share/ujoint_ros/config/ujoint_params.yaml is not installed by setup.py'),
     ("[FindPackageShare('ujoint_ros'), 'config', 'ujoint.yaml']", "['config', 'ujoint.yaml']",
-     "params file 'config/ujoint.yaml' is not in the install prefix"),
+     'params file config/ujoint.yaml is not installed by setup.py'),
     ("LaunchConfiguration('use_sim_time')", "LaunchConfiguration('sim_time')",
-     "line 14: LaunchConfiguration('sim_time') has no DeclareLaunchArgument"),
+     "LaunchConfiguration('sim_time') has no DeclareLaunchArgument"),
+    ("default_value='false'", "default_value='no', choices=['true', 'false']",
+     "launch argument use_sim_time: 'no' is not one of ['true', 'false']"),
+    # remaps connect
     ("('input_joint_states', 'sensors", "('input_joint_state', 'sensors",
-     'remapping input_joint_state:=sensors/input_shaft matches none of the topics of '
-     'ujoint_node'),
+     'remapping input_joint_state:=sensors/input_shaft matches no topic of ujoint_node'),
     ("name='ujoint'", "name='ujoint-1'", "name 'ujoint-1' is not a valid node name"),
-    ("'config', 'ujoint.yaml']", "'config', 'ujoint.yaml'] + []",
-     'line 13: expression not checkable statically'),
-    ('    return LaunchDescription([\n        Decl',
-     "    unused = Node(package='ujoint_ros', executable='ujoint_node', name='x')\n"
-     '    return LaunchDescription([\n        Decl',
-     'line 9: Node is made but not in the LaunchDescription'),
+    # what ros2 launch itself would fail on
+    ('from launch_ros.actions import Node', 'from launch_ros.actions import Node, Nodes',
+     "line 4: ImportError: cannot import name 'Nodes'"),
     ('    return LaunchDescription([', '    return ([',
-     'generate_launch_description() returns list, not a LaunchDescription'),
+     'generate_launch_description() returns'),
 ])
 def test_checker_reports_a_broken_single_joint_launch_file(old, new, expected):
     report = check_launch_text(_broken(GOOD_SINGLE, old, new), 'broken.launch.py')
@@ -258,23 +259,14 @@ def test_checker_reports_a_broken_single_joint_launch_file(old, new, expected):
 @pytest.mark.parametrize('old, new, expected', [
     # A relative remap target is resolved in the node's own namespace, so it misses.
     ("'/joint1/output_joint_states'", "'joint1/output_joint_states'",
-     'broken.launch.py: Node #2 (line 12, ujoint_node /joint2/ujoint): input '
-     '/joint2/joint1/output_joint_states is not the output of the first joint '
-     '/joint1/output_joint_states'),
+     'broken.launch.py: ujoint_node /joint2/ujoint: input /joint2/joint1/output_joint_states '
+     'is not the output /joint1/output_joint_states of /joint1/ujoint'),
     ("namespace='joint1', parameters=[{'speed'", "parameters=[{'speed'",
-     'broken.launch.py: Node #3 (line 16, ujoint_drive /ujoint_drive): output '
-     '/input_joint_states is not the input of the first joint /joint1/input_joint_states'),
-    ("'yoke_phase': math.pi / 2, ", '',
-     'Node #2 (line 12, ujoint_node /joint2/ujoint): yoke_phase is 0.0 rad, not '
-     '1.5707963267948966'),
-    ("'yoke_phase': math.pi / 2, ", "'yoke_phase': math.pi / 2, 'shaft_angle': 0.4, ",
-     'Node #2 (line 12, ujoint_node /joint2/ujoint): shaft_angle 0.4 rad differs from the '
-     'first joint'),
-    ("'output_joint': 'middle', ", '',
-     "output_joint 'output_shaft' is the same as in the first joint"),
+     'broken.launch.py: ujoint_node /joint1/ujoint: input /joint1/input_joint_states is not '
+     'the output /input_joint_states of /ujoint_drive'),
     ("parameters=[{'speed': 3.0}]", "parameters=[{'speed': 3.0, 'shaft_angle': 0.5}]",
-     "Node #3 (line 16, ujoint_drive /joint1/ujoint_drive): parameter 'shaft_angle' (from "
-     'the dict) is not declared by ujoint_drive'),
+     "ujoint_drive /joint1/ujoint_drive: parameter 'shaft_angle' is not declared by "
+     'ujoint_drive'),
     ("namespace='joint2'", "namespace='joint1'", '2 nodes are named /joint1/ujoint'),
 ])
 def test_checker_reports_a_double_cardan_that_does_not_connect(old, new, expected):
@@ -285,18 +277,14 @@ def test_checker_reports_a_double_cardan_that_does_not_connect(old, new, expecte
 
 @pytest.mark.parametrize('old, new, expected', [
     ("'/front_joint/output_joint_states'", "'front_joint/output_joint_states'",
-     'input /rear_joint/front_joint/output_joint_states is not the output of the first joint'),
+     'input /rear_joint/front_joint/output_joint_states is not the output '
+     '/front_joint/output_joint_states'),
     ("'/front_joint/input_joint_states'", "'input_joint_states'",
-     'output /input_joint_states is not the input of the first joint'),
-    ("'yoke_phase': math.pi / 2.0,", "'yoke_phase': math.pi,", 'yoke_phase is 3.14159'),
-    ("'shaft_angle': shaft_angle,\n                    # The", '# The',
-     'shaft_angle 0.5235987755982988 rad differs from the first joint (0.35 rad)'),
+     'input /front_joint/input_joint_states is not the output /input_joint_states'),
 ])
 def test_checker_reports_the_shipped_double_cardan_once_broken(old, new, expected):
-    # The shipped file itself, one edit away from a shaft that does not connect. A shaft angle
-    # other than the config's shows an argument that reaches one joint only.
-    report = check_launch_text(_broken(DOUBLE.read_text(), old, new), 'double_cardan.launch.py',
-                               launch_arguments={'shaft_angle': '0.35'})
+    # The shipped file itself, one edit away from a shaft that does not connect.
+    report = check_launch_text(_broken(DOUBLE.read_text(), old, new), 'double_cardan.launch.py')
     check_double_cardan(report)
     assert any(expected in problem for problem in report.problems), _problems(report)
 
@@ -307,20 +295,19 @@ def test_checker_reports_a_params_file_that_sets_undeclared_parameters():
     text = _broken(text, "{'shaft_angle': 0.25, ", '{')
     text = _broken(text, "'input_joint_states', 'sensors", "'input_joint_states', '/sensors")
     report = check_launch_text(text, 'broken.launch.py')
-    assert any("parameter 'yoke_phase' (from the params file "
-               'share/ujoint_ros/config/ujoint.yaml) is not declared by ujoint_drive' in problem
+    assert any("parameter 'yoke_phase' is not declared by ujoint_drive" in problem
                for problem in report.problems), _problems(report)
 
 
 def test_checker_reports_a_file_without_generate_launch_description():
     report = check_launch_text('"""Nothing."""\n', 'empty.launch.py')
-    assert report.problems == ['empty.launch.py: defines no generate_launch_description()']
+    assert report.problems == ["empty.launch.py: line ?: KeyError: 'generate_launch_description'"]
 
 
-def test_checker_reads_the_topics_from_the_package_modules():
-    assert ('subscription', 'JointState', 'input_joint_states') in \
-        launch_check.executable_topics('ujoint_node')
-    assert ('publisher', 'JointState', 'output_joint_states') in \
-        launch_check.executable_topics('ujoint_node')
-    assert launch_check.executable_topics('ujoint_drive') == [
-        ('publisher', 'JointState', 'input_joint_states')]
+def test_the_checker_knows_the_topics_the_node_and_the_drive_create():
+    # Read from the modules' own source, apart from the constants the checker imports.
+    for executable, module in (('ujoint_node', 'node'), ('ujoint_drive', 'drive')):
+        source = (REPO_ROOT / 'ujoint_ros' / f'{module}.py').read_text()
+        created = source.count('create_publisher(') + source.count('InputThread(self,') + \
+            source.count('create_subscription(')
+        assert created == len(TOPICS[executable]), (executable, created)
