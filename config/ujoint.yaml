@@ -19,9 +19,10 @@
     # QoS of the input and of every output (read-only).
     qos_reliability: reliable           # reliable | best_effort
     qos_depth: 1000
-    # Threads (read-only): the one CPU core for every thread of the process; -1 = any.
+    # Threads (read-only): pin_to_cpu, the one CPU core for every thread of the process
+    # (-1 = any); event_thread_batch, Fast DDS's event thread under SCHED_BATCH, where it stops
+    # preempting the input thread (doc/tuning.md).
     pin_to_cpu: -1
-    # Fast DDS's event thread under SCHED_BATCH: it stops preempting the input thread.
     event_thread_batch: true
     # Diagnostics and 3-D view.
     stale_timeout: 1.0                  # s

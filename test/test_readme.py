@@ -10,10 +10,32 @@ from ujoint_ros.parameters import SPECS
 README = (Path(__file__).resolve().parent.parent / 'README.md').read_text()
 
 
+def _default_text(value):
+    """Write a default as the YAML of config/ujoint.yaml would."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    return repr(value) if value == '' or not isinstance(value, str) else value
+
+
+def parameter_table():
+    """Return the README's parameter table as SPECS gives it: name, default, read-only, meaning."""
+    return ['| name | default | read-only | meaning |', '| --- | --- | --- | --- |'] + [
+        f'| `{spec.name}` | {_default_text(spec.default)} | {"yes" if spec.read_only else ""} '
+        f'| {spec.description} |' for spec in SPECS]
+
+
 @pytest.mark.parametrize('name', [spec.name for spec in SPECS])
 def test_readme_documents_every_declared_parameter(name):
     """Each declared parameter has a row in the README's parameter table."""
     assert f'| `{name}` |' in README, f'README has no row for parameter {name}'
+
+
+def test_readme_parameter_table_is_the_declared_specs():
+    """The table gives each parameter's default, read-only flag and description from SPECS."""
+    table = parameter_table()
+    start = README.index(table[0])
+    assert README[start:].split('\n\n')[0].split('\n') == table, \
+        'the README\'s parameter table differs from SPECS; as SPECS has it:\n' + '\n'.join(table)
 
 
 @pytest.mark.parametrize('executable', sorted(console_scripts()))
