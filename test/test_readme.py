@@ -35,7 +35,7 @@ def test_readme_parameter_table_is_the_declared_specs():
     table = parameter_table()
     start = README.index(table[0])
     assert README[start:].split('\n\n')[0].split('\n') == table, \
-        'the README\'s parameter table differs from SPECS; as SPECS has it:\n' + '\n'.join(table)
+        'the parameter table of README.md differs from SPECS, which gives:\n' + '\n'.join(table)
 
 
 @pytest.mark.parametrize('executable', sorted(console_scripts()))
