@@ -14,8 +14,8 @@ inputs with velocity and effort, reliable, depth 1000), and this driver subscrib
 ``cpu_times()`` of each process per window; the first window is left out (start-up).
 
 Two alike subjects do not cost alike: of two nodes, the one started (and matched, and served)
-first took 2-4 % more here, and in other setups the second took up to 6 % more, a bias as large
-as the differences measured. So the pair runs twice, ``a`` first and then ``b`` first, and
+first, or in other setups the second, took more, a bias as large as the differences measured
+(figures in benchmarks/NOTES.md). So the pair runs twice, ``a`` first and then ``b`` first, and
 ``b_over_a`` is the geometric mean of the two passes' ratios (each the median over its
 windows), in which the order's factor cancels.
 

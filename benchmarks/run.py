@@ -81,9 +81,8 @@ TARGETS = {
 }
 #: Above this p99 (ms) of how late the driver's own 1 kHz sends were, a DDS run is called busy:
 #: the machine stalled the driver too, and the subject's CPU and latency measure the machine as
-#: much as the subject. In the ten results of make bench committed here, the runs of a subject
-#: on a quiet machine gave 0.13-0.30 ms (the relay 8.6-9.7 % of a core), those on a busy one
-#: 0.57-78 ms (the relay 20-58 %).
+#: much as the subject. The threshold lies between what quiet and busy runs gave (figures in
+#: benchmarks/NOTES.md).
 BUSY_SEND_LATE_MS = 0.5
 _started = time.monotonic()
 
@@ -615,9 +614,8 @@ def machine_state(busy, subjects, relay_cpu_percent=None):
     Return the sentence of results.md that says which DDS runs the machine made busy.
 
     ``relay_cpu_percent``: the bare relay's CPU at 1 kHz in this run. A run with no stall can
-    still be on a slower host (the relay took 7.7-8.2 % of a core on the quietest host seen
-    here, 17 % on one where the driver sent on time): the relay says how expensive the stack
-    itself was.
+    still be on a slower host (benchmarks/NOTES.md has the relay's figures on two hosts): the
+    relay says how expensive the stack itself was.
     """
     rule = (f"the driver's own 1 kHz sends more than {BUSY_SEND_LATE_MS:g} ms late at p99 "
             '(the "machine noise" row)')

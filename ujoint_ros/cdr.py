@@ -53,7 +53,8 @@ _float64_unpackers = {count: struct.Struct(f'<{count}d').unpack_from
                       for count in range(1, _CACHED_COUNT_LIMIT + 1)}
 
 
-#: A NamedTuple's tuple made without its generated ``__new__``, which costs a third more.
+#: A NamedTuple's tuple made without its generated ``__new__``, which is slower (measured:
+#: benchmarks/NOTES.md).
 _new_tuple = tuple.__new__
 
 

@@ -4,13 +4,13 @@ One subscription taken on a thread of its own, outside the rclpy executor.
 
 Why: at 1 kHz the rclpy ``SingleThreadedExecutor`` rebuilds its whole wait set (every
 subscription, timer, parameter service and guard condition of the node) and wraps each callback
-in a task before it runs it; that alone cost more than half a core here for a relay that computes
-nothing. This thread keeps one wait set that holds only the input subscription, its QoS events
-and a stop guard condition, and takes one message per wait: a wait returns at once while
-messages are queued, so a burst costs no sleep, and at 1 kHz, where each wake-up finds one
-message, no take comes back empty. The subscription's QoS events are looked at on the
+in a task before it runs it; that alone was most of the CPU of a relay that computes nothing
+(measured: benchmarks/NOTES.md). This thread keeps one wait set that holds only the input
+subscription, its QoS events and a stop guard condition, and takes one message per wait: a wait
+returns at once while messages are queued, so a burst costs no sleep, and at 1 kHz, where
+each wake-up finds one message, no take comes back empty. The subscription's QoS events are looked at on the
 same thread, with a wait of their own that does not block, at most every
-:data:`EVENT_POLL_PERIOD` seconds: in the message wait they cost a tenth of a relay's CPU. The
+:data:`EVENT_POLL_PERIOD` seconds: in the message wait they cost CPU at every message. The
 executor still serves everything else of the node (parameter services, timers) on the main
 thread.
 
@@ -20,7 +20,7 @@ lock, so every message sees one consistent state.
 
 :func:`spin` serves such a node: the executor sleeps until it has work, as the thread wakes it
 when it ends, instead of waking every 0.1 s to look whether it still runs (each wake of a
-``SingleThreadedExecutor`` rebuilds its wait set: 0.9-1.0 % of a core for ten a second here).
+``SingleThreadedExecutor`` rebuilds its wait set, a cost measured in benchmarks/NOTES.md).
 """
 
 from contextlib import ExitStack

@@ -15,10 +15,11 @@ model), CDR out. Topics (all relative, so namespaces and remaps work):
   subscription matches it (lazy publishing, looked at every 0.1 s).
 
 The hot path takes raw bytes and publishes bytes that :mod:`ujoint_ros.cdr` encodes: building
-rclpy message objects would cost several times the whole per-message budget at 1 kHz. Inputs are
+rclpy message objects would cost more than the whole per-message budget at 1 kHz. Inputs are
 taken on a thread of their own (:mod:`ujoint_ros.input_thread`), not by the executor, whose
 per-message cost at 1 kHz is larger than the node's own work, and with them the input's QoS
-events; the executor on the main thread serves parameters and diagnostics.
+events; the executor on the main thread serves parameters and diagnostics. Each of these
+choices was measured; the figures are in benchmarks/NOTES.md.
 """
 
 import math
@@ -122,16 +123,16 @@ class UJointNode(Node):
         self._pub_output_wrench = self.create_publisher(
             WrenchStamped, topics.OUTPUT_SHAFT_WRENCH, qos)
         # The hot path publishes its bytes through the publishers' handles: rclpy's
-        # Publisher.publish wraps each call in Python and a handle context (half of its 1.2 us
-        # here); the input thread holds the handles in use for as long as it runs instead.
+        # Publisher.publish wraps each call in Python and a handle context (measured:
+        # benchmarks/NOTES.md); the input thread holds the handles in use for as long as it runs.
         hot = (self._pub_state, self._pub_orientation, self._pub_cross_wrench,
                self._pub_input_wrench, self._pub_output_wrench)
         (self._publish_state, self._publish_orientation, self._publish_cross_wrench,
          self._publish_input_wrench, self._publish_output_wrench) = (
             publisher.handle.publish_raw for publisher in hot)
         # Lazy publishing: an output that no subscription matches is neither encoded nor
-        # published (a volatile sample with no reader goes nowhere), which saves about a third of
-        # a point of a core per output at 1 kHz. Which outputs have a subscription is looked at
+        # published (a volatile sample with no reader goes nowhere), which saves CPU for each
+        # output nobody reads (benchmarks/NOTES.md). Which outputs have a subscription is looked at
         # on the input thread, at the first input and then at most every
         # SUBSCRIPTION_POLL_PERIOD s, so a new subscriber gets outputs within 0.1 s.
         self._hot_publishers = hot
@@ -139,8 +140,8 @@ class UJointNode(Node):
         self._subscribed = (False,) * len(hot)
         self._next_subscription_poll = -math.inf
         # What the callback computes follows from the same matches: the whole solution, the
-        # output state alone (output_joint_states the only output subscribed: a third of the
-        # model's cost) or, with nothing subscribed, only the input rules and their counts.
+        # output state alone (output_joint_states the only output subscribed: the model's
+        # cheaper path) or, with nothing subscribed, only the input rules and their counts.
         self._work = _WORK_NONE
 
         self.incompatible_qos_events = 0

@@ -43,7 +43,7 @@ def batch_event_threads():
 
     Each sample a reliable writer sends schedules an event on the event thread at once. Woken
     under SCHED_OTHER, it preempts the publishing input thread, runs a few microseconds and
-    sleeps, three to four times per message at 1 kHz. Under SCHED_BATCH it does not preempt on
+    sleeps, several times per message. Under SCHED_BATCH it does not preempt on
     wake-up: it runs when the input thread blocks or at the next tick, and one wake-up serves
     about a message. Its share of the CPU under load is unchanged (same weight). A thread
     someone gave another policy (a real-time one, say) is left alone. Threads that end

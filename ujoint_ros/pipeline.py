@@ -43,7 +43,8 @@ REPAIR_GAP = 'gap'
 REPAIR_REASONS = (REPAIR_NON_FINITE_VELOCITY, REPAIR_NON_FINITE_EFFORT, REPAIR_ZERO_STAMP,
                   REPAIR_STAMP_BACKWARDS, REPAIR_GAP)
 
-#: A NamedTuple's tuple made without its generated ``__new__``, which costs a third more.
+#: A NamedTuple's tuple made without its generated ``__new__``, which is slower (measured:
+#: benchmarks/NOTES.md).
 _new_tuple = tuple.__new__
 
 _RESET_REPAIRS = {'backwards': REPAIR_STAMP_BACKWARDS, 'gap': REPAIR_GAP}
@@ -109,8 +110,8 @@ class JointPipeline:
         Apply the input rules to one message and solve; return a :class:`PipelineOutput` or None.
 
         The arguments are those of :meth:`accept`. With ``state_only`` the solution is the
-        model's :class:`ujoint_ros.model.OutputState` (output angle, speed and torque alone, a
-        third of the cost), for a caller that publishes nothing else.
+        model's :class:`ujoint_ros.model.OutputState` (output angle, speed and torque alone, the
+        cheaper path), for a caller that publishes nothing else.
         """
         return self._solve(
             self._accept(sec, nanosec, name, position, velocity, effort, receive_time_ns),

@@ -393,7 +393,7 @@ class _Replayer:
         # leaves the model to the replay, which solves a block of accepted inputs at once.
         self.pipeline = JointPipeline(joint, settings, values['input_joint'])
         # The model's outputs, kept from block to block (out=): taking 10 MB fresh for each
-        # block of 50,000 inputs costs a third of the model's time, if little of the replay's.
+        # block of 50,000 inputs costs the model time (benchmarks/NOTES.md).
         self._solution_arrays = None
         qos, depth = values['qos_reliability'], values['qos_depth']
         topics = summary.topics
