@@ -8,8 +8,8 @@ in a task before it runs it; that alone was most of the CPU of a relay that comp
 (measured: benchmarks/NOTES.md). This thread keeps one wait set that holds only the input
 subscription, its QoS events and a stop guard condition, and takes one message per wait: a wait
 returns at once while messages are queued, so a burst costs no sleep, and at 1 kHz, where
-each wake-up finds one message, no take comes back empty. The subscription's QoS events are looked at on the
-same thread, with a wait of their own that does not block, at most every
+each wake-up finds one message, no take comes back empty. The subscription's QoS events are
+looked at on the same thread, with a wait of their own that does not block, at most every
 :data:`EVENT_POLL_PERIOD` seconds: in the message wait they cost CPU at every message. The
 executor still serves everything else of the node (parameter services, timers) on the main
 thread.
