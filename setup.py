@@ -31,6 +31,7 @@ setup(
             'ujoint_replay = ujoint_ros.replay:main',
             'ujoint_plot = ujoint_ros.plot:main',
             'ujoint_demo = ujoint_ros.demo:main',
+            'ujoint_identify = ujoint_ros.identify_cli:main',
         ],
     },
 )

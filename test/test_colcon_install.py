@@ -27,7 +27,7 @@ import yaml
 
 CONSOLE_SCRIPTS = console_scripts()
 # Command-line tools: they must answer --help with exit code 0 (argparse).
-HELP_TOOLS = ['ujoint_replay', 'ujoint_plot', 'ujoint_demo']
+HELP_TOOLS = ['ujoint_replay', 'ujoint_plot', 'ujoint_demo', 'ujoint_identify']
 # rclpy nodes, each with a DDS domain of its own from this file's range (50-59).
 NODE_DOMAINS = {'ujoint_node': 53, 'ujoint_drive': 54}
 # Generous bounds for a loaded 2-core machine; they only stop a hung test, nothing is timed.
