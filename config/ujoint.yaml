@@ -29,3 +29,10 @@
     publish_markers: false
     marker_rate: 30.0                   # Hz
     marker_torque_scale: 0.05           # m per N*m
+    # Identification of a and beta from a second encoder (see doc/identify.md).
+    identify_output_joint: ""           # output shaft's joint in the input; "" = off (read-only)
+    identify_window: 4.0                # s of samples fitted (read-only)
+    identify_rate: 2.0                  # Hz; fits on the executor (read-only)
+    identify_converged_sigma: 0.0017453292519943296   # rad (0.1 deg), 1-sigma of a and beta
+    identify_drift_tolerance: 0.008726646259971648    # rad (0.5 deg); diagnostics warn beyond
+    use_identified_geometry: false      # true: the model uses the converged estimates

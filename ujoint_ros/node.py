@@ -36,10 +36,12 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
+from ujoint_ros.live_identify import closest_yoke_phase, diagnostics_pairs, LiveIdentifier
 from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
                                    JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
@@ -106,6 +108,7 @@ class UJointNode(Node):
 
         values = self._values
         self.pipeline = JointPipeline(joint, settings, values['input_joint'])
+        self._start_identification(values, joint)
         qos = qos_profile(values['qos_reliability'], values['qos_depth'])
         base, cross = values['base_frame'], values['cross_frame']
         self._encode_state = cdr.JointStateEncoder('', values['output_joint']).encode
@@ -199,6 +202,8 @@ class UJointNode(Node):
             self.get_logger().warn(f'dropped a malformed JointState: {error}',
                                    throttle_duration_sec=5.0)
             return
+        if self.identifier is not None:   # appends one sample; the fit runs on the executor
+            self.identifier.record_read(layout, sec, nanosec, values)
         work = self._work
         if work is _WORK_NONE:
             if self.pipeline.accept_read(layout, sec, nanosec, values,
@@ -279,6 +284,8 @@ class UJointNode(Node):
             if parameter.name in self._values:
                 self._values[parameter.name] = parameter.value
                 names.add(parameter.name)
+        if not self._writing_identified and names & {'shaft_angle', 'yoke_phase'}:
+            self._configured_geometry = (self._values['shaft_angle'], self._values['yoke_phase'])
         joint, settings = check_parameters(self._values)
         with self.input.lock:   # the input thread sees the old joint or the new, never a mix
             self._apply_checked(names, joint)
@@ -324,6 +331,15 @@ class UJointNode(Node):
         if real_drops:
             level = max(level, DiagnosticStatus.WARN)
             problems.append(f'{real_drops} inputs dropped')
+        identified = []
+        if self.identifier is not None:
+            identified, drifted = diagnostics_pairs(
+                self.identifier.estimate, *self._configured_geometry,
+                values['identify_drift_tolerance'])
+            identified.append(('identify.missing_joint', str(self.identifier.missing)))
+            if drifted:
+                level = max(level, DiagnosticStatus.WARN)
+                problems.append(drifted)
 
         pairs = [
             ('input_rate_hz', f'{rate:.1f}'),
@@ -343,13 +359,55 @@ class UJointNode(Node):
             ('shaft_angle_rad', f'{alpha:.9g}'),
             ('speed_ratio_min', f'{cos_a:.9g}'),
             ('speed_ratio_max', f'{1.0 / cos_a:.9g}'),
-        ]
+        ] + identified
         return DiagnosticStatus(
             level=bytes([level]) if isinstance(level, int) else level,
             name=self.get_fully_qualified_name(),
             message='; '.join(problems) if problems else 'OK',
             hardware_id=values['input_joint'] or 'ujoint',
             values=[KeyValue(key=k, value=v) for k, v in pairs])
+
+    # -- identification ------------------------------------------------------------------------
+
+    def _start_identification(self, values, joint):
+        """With ``identify_output_joint`` set, record both shafts and fit them on a timer."""
+        # The geometry set by the user (at start-up or with ros2 param set), which the drift
+        # warning compares with; the node's own writes of the estimates do not change it.
+        self._configured_geometry = (joint.shaft_angle, joint.yoke_phase)
+        self._writing_identified = False
+        self.identifier = None
+        if not values['identify_output_joint']:
+            return
+        self.identifier = LiveIdentifier(values['input_joint'], values['identify_output_joint'],
+                                         values['identify_window'],
+                                         values['identify_converged_sigma'])
+        self._identify_timer = self.create_timer(1.0 / values['identify_rate'],
+                                                 self.identify_once)
+
+    def identify_once(self):
+        """Fit the window (executor thread); with use_identified_geometry, adopt the estimate."""
+        identifier = self.identifier
+        identifier.converged_sigma = self._values['identify_converged_sigma']
+        estimate = identifier.update()
+        if not (estimate.converged and self._values['use_identified_geometry']):
+            return estimate
+        result = estimate.result
+        # beta is known modulo pi: keep the representative nearest the one in use.
+        beta = closest_yoke_phase(result.yoke_phase, self._values['yoke_phase'])
+        if (abs(result.shaft_angle - self._values['shaft_angle']) <= result.shaft_angle_sigma
+                and abs(beta - self._values['yoke_phase']) <= result.yoke_phase_sigma):
+            return estimate   # no change the estimate can tell from its own noise
+        self._writing_identified = True
+        try:
+            outcome = self.set_parameters([Parameter('shaft_angle', value=result.shaft_angle),
+                                           Parameter('yoke_phase', value=beta)])
+        finally:
+            self._writing_identified = False
+        for answer in outcome:
+            if not answer.successful:
+                self.get_logger().warn(f'identified geometry not applied: {answer.reason}',
+                                       throttle_duration_sec=10.0)
+        return estimate
 
     def publish_diagnostics(self):
         """Publish one DiagnosticArray on /diagnostics."""

@@ -105,6 +105,34 @@ SPECS = (
     ParameterSpec(
         'marker_torque_scale', 0.05,
         'Length of the torque arrows per unit torque (m per N*m).', bounds=(0.0, 1000.0)),
+    ParameterSpec(
+        'identify_output_joint', '',
+        'Name of the output shaft joint, measured by an encoder of its own, within the '
+        'incoming JointState (next to input_joint): the node then identifies the bend angle '
+        'and the yoke phase from the two positions over a sliding window and reports them in '
+        "/diagnostics. '' = off.", read_only=True),
+    ParameterSpec(
+        'identify_window', 4.0,
+        'Span (s) of the sliding window of samples that identification fits; it must hold '
+        'more than one input turn.', read_only=True, bounds=(0.05, 3600.0)),
+    ParameterSpec(
+        'identify_rate', 2.0,
+        'Rate (Hz) of the identification fits, on the executor, never on the input thread.',
+        read_only=True, bounds=(0.01, 100.0)),
+    ParameterSpec(
+        'identify_converged_sigma', math.radians(0.1),
+        'Largest 1-sigma (rad) of the identified a and beta with which an estimate counts as '
+        'converged.', bounds=(1.0e-9, 1.0)),
+    ParameterSpec(
+        'identify_drift_tolerance', math.radians(0.5),
+        'Difference (rad) in a or in beta (modulo pi) between a converged estimate and the '
+        'configured shaft_angle and yoke_phase beyond which /diagnostics warns: the driveline '
+        'has moved.', bounds=(0.0, math.pi)),
+    ParameterSpec(
+        'use_identified_geometry', False,
+        'Once identification has converged, let the model use the estimates: the node sets '
+        'its own shaft_angle and yoke_phase parameters to them (ros2 param get shows them); '
+        'the drift warning still compares with the geometry configured before.'),
 ) + (
     ParameterSpec(
         'estimator_bandwidth', EstimatorSettings._field_defaults['bandwidth_hz'],
@@ -152,6 +180,13 @@ def check_parameters(values):
         if spec is None:
             raise ValueError(f'unknown parameter {name!r}')
         _check_one(spec, value)
+    output_joint = values.get('identify_output_joint', '')
+    if output_joint and not values.get('input_joint'):
+        raise ValueError('identify_output_joint needs input_joint: the message carries both '
+                         'shafts, so the input must be named')
+    if output_joint and output_joint == values.get('input_joint'):
+        raise ValueError(f'identify_output_joint and input_joint are both {output_joint!r}; '
+                         'they must name the two shafts')
     try:
         joint = CardanJoint(values['shaft_angle'], values['yoke_phase'], values['cross_inertia'])
     except ValueError as error:

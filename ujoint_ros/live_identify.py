@@ -1,0 +1,166 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+Live identification of the bend angle and yoke phase over a sliding window.
+
+Pure Python and numpy, no ROS: the node (and the offline tools) feed it samples and ask it to
+fit now and then; the fit is :func:`ujoint_ros.identify.identify` on the window's positions.
+
+Threads: :meth:`LiveIdentifier.record_read` runs on the node's input thread, once per message,
+and only appends ``(stamp, phi1, phi2)`` to a list under a lock of its own (a few hundred ns);
+:meth:`LiveIdentifier.update` runs elsewhere at a low rate (the node's executor), takes the
+list, keeps the last ``window`` seconds and fits them. The input thread never waits for a fit.
+
+Converged: the last fit succeeded and both 1-sigma uncertainties, of a and of beta, are at
+most ``converged_sigma`` (rad). Drift: a converged estimate that differs from the reference
+geometry (the configured parameters) by more than ``drift_tolerance`` in a or in beta (beta
+modulo pi, as it is identified).
+"""
+
+import math
+import threading
+import time
+from typing import NamedTuple, Optional
+
+import numpy as np
+
+from ujoint_ros.identify import Identification, identify, IdentifyError
+
+_NS_PER_S = 1_000_000_000
+
+
+class LiveEstimate(NamedTuple):
+    """What the last fit found, for diagnostics: ``result`` None when it was refused."""
+
+    result: Optional[Identification]
+    converged: bool
+    #: why there is no result (the refusal's line), or ''
+    reason: str
+    #: samples and span (s) of the window fitted
+    samples: int
+    span: float
+
+
+def closest_yoke_phase(estimate, reference):
+    """Return ``estimate + k pi`` (rad) nearest to ``reference``: beta is known modulo pi."""
+    return estimate + math.pi * round((reference - estimate) / math.pi)
+
+
+class LiveIdentifier:
+    """
+    A sliding window of both shafts' positions and the last fit of a and beta over it.
+
+    ``input_joint`` and ``output_joint`` name the two joints in the messages; ``window`` (s) the
+    span fitted; ``converged_sigma`` (rad) the largest 1-sigma of a and beta that counts as
+    converged.
+    """
+
+    def __init__(self, input_joint, output_joint, window, converged_sigma):
+        self.input_joint = input_joint
+        self.output_joint = output_joint
+        self.window_ns = int(window * _NS_PER_S)
+        self.converged_sigma = converged_sigma
+        self._lock = threading.Lock()
+        self._pending = []
+        self._read_layout = None
+        self._read_at = None
+        self._stamps = np.empty(0, dtype=np.int64)
+        self._phi1 = np.empty(0)
+        self._phi2 = np.empty(0)
+        #: messages without both joints, counted
+        self.missing = 0
+        self.fits = 0
+        self.estimate = LiveEstimate(None, False, 'no samples yet', 0, 0.0)
+
+    def record(self, stamp_ns, phi1, phi2):
+        """Add one sample: stamp (int ns), input and output positions (rad)."""
+        with self._lock:
+            self._pending.append((stamp_ns, phi1, phi2))
+
+    def record_read(self, layout, sec, nanosec, values):
+        """Add the sample of a message as :func:`ujoint_ros.cdr.read_joint_state` returns it."""
+        if layout is not self._read_layout:
+            self._read_layout = layout
+            names = layout.name
+            count = layout.counts[0]
+            try:
+                at = (4 + names.index(self.input_joint), 4 + names.index(self.output_joint))
+            except ValueError:
+                at = None
+            if at is not None and (len(names) != count or max(at) - 4 >= count):
+                at = None
+            self._read_at = at
+        at = self._read_at
+        if at is None:
+            self.missing += 1
+            return
+        stamp = sec * _NS_PER_S + nanosec or time.monotonic_ns()
+        with self._lock:
+            self._pending.append((stamp, values[at[0]], values[at[1]]))
+
+    def update(self):
+        """Take the new samples, keep the window and fit it; return the :class:`LiveEstimate`."""
+        with self._lock:
+            pending, self._pending = self._pending, []
+        if pending:
+            new = np.array(pending)
+            self._stamps = np.concatenate([self._stamps, new[:, 0].astype(np.int64)])
+            self._phi1 = np.concatenate([self._phi1, new[:, 1]])
+            self._phi2 = np.concatenate([self._phi2, new[:, 2]])
+            # Newest stamp decides the window; a stamp that went back starts the window again.
+            newest = self._stamps[-1]
+            keep = (self._stamps > newest - self.window_ns) & (self._stamps <= newest)
+            self._stamps, self._phi1, self._phi2 = (
+                self._stamps[keep], self._phi1[keep], self._phi2[keep])
+        samples = self._stamps.size
+        span = (self._stamps[-1] - self._stamps[0]) / _NS_PER_S if samples else 0.0
+        if samples == 0:
+            return self.estimate
+        try:
+            result = identify(self._phi1, self._phi2)
+        except IdentifyError as error:
+            self.estimate = LiveEstimate(None, False, str(error), samples, span)
+            return self.estimate
+        self.fits += 1
+        converged = (result.shaft_angle_sigma <= self.converged_sigma
+                     and result.yoke_phase_sigma <= self.converged_sigma)
+        self.estimate = LiveEstimate(result, converged, '', samples, span)
+        return self.estimate
+
+
+def drift(result, shaft_angle, yoke_phase):
+    """Return ``(a - shaft_angle, beta - yoke_phase)`` (rad), beta's modulo pi, nearest."""
+    return (result.shaft_angle - shaft_angle,
+            closest_yoke_phase(result.yoke_phase, yoke_phase) - yoke_phase)
+
+
+def diagnostics_pairs(estimate, shaft_angle, yoke_phase, drift_tolerance):
+    """
+    Return ``(pairs, problem)``: diagnostics key/values of ``estimate`` and a warning or None.
+
+    ``shaft_angle`` and ``yoke_phase`` (rad) are the reference geometry (the configured
+    parameters), ``drift_tolerance`` (rad) the largest difference not warned about.
+    """
+    result = estimate.result
+    pairs = [('identify.converged', 'true' if estimate.converged else 'false'),
+             ('identify.window_samples', str(estimate.samples)),
+             ('identify.window_s', f'{estimate.span:.3f}')]
+    if result is None:
+        pairs.append(('identify.status', estimate.reason))
+        return pairs, None
+    beta = closest_yoke_phase(result.yoke_phase, yoke_phase)
+    pairs += [
+        ('identify.status', 'converged' if estimate.converged else 'not converged'),
+        ('identify.shaft_angle_rad', f'{result.shaft_angle:.9g}'),
+        ('identify.shaft_angle_sigma_rad', f'{result.shaft_angle_sigma:.3g}'),
+        ('identify.yoke_phase_rad', f'{beta:.9g}'),
+        ('identify.yoke_phase_sigma_rad', f'{result.yoke_phase_sigma:.3g}'),
+        ('identify.output_sign', str(result.output_sign)),
+        ('identify.residual_rms_rad', f'{result.residual_rms:.3g}'),
+    ]
+    if not estimate.converged:
+        return pairs, None
+    da, db = drift(result, shaft_angle, yoke_phase)
+    if abs(da) > drift_tolerance or abs(db) > drift_tolerance:
+        return pairs, (f'identified geometry drifted from the parameters: a '
+                       f'{math.degrees(da):+.2f} deg, beta {math.degrees(db):+.2f} deg')
+    return pairs, None
