@@ -95,3 +95,36 @@ def test_a_slowly_moving_bend_is_followed_with_a_lag_of_half_the_window():
     smoothing = 5.0 * (1.0 - math.sin(0.2 * math.pi) / (0.2 * math.pi))
     assert np.max(np.abs(np.degrees(to_middle))) < smoothing + 0.05
     assert np.max(np.abs(np.degrees(to_end))) > 3.0 * smoothing
+
+
+def test_replay_writes_the_identification_the_node_reports(tmp_path, capsys):
+    """ujoint_replay with identify_output_joint: /diagnostics with identify.* in its output."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    from test_identify_cli import write_one_topic
+    from ujoint_ros import replay
+
+    a, beta = math.radians(25.0), 0.6
+    t, phi1, _ = drive_input(duration=6.0)
+    x, y = encoders(phi1, true_output(phi1, a, beta), offset=0.5)
+    bag = write_one_topic(tmp_path / 'run.mcap', t, x, y)
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    input_joint: motor\n'
+                      '    identify_output_joint: wheel\n    identify_window: 2.0\n'
+                      '    shaft_angle: 0.3\n')
+    out = tmp_path / 'out.mcap'
+    code = replay.main([str(bag), '--params-file', str(params), '-o', str(out)])
+    printed = capsys.readouterr()
+    assert code == 0, printed.err
+    assert 'identification (converged, last 2.0 s): a = 25.0' in printed.out
+    with AnyReader([out], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        connections = [c for c in reader.connections if c.topic == '/diagnostics']
+        statuses = [reader.deserialize(data, c.msgtype).status[0]
+                    for c, _, data in reader.messages(connections=connections)]
+    # One fit per 0.5 s of stamps (identify_rate 2 Hz) after the first.
+    assert len(statuses) == 11
+    last = {kv.key: kv.value for kv in statuses[-1].values}
+    assert statuses[-1].name == '/ujoint'
+    assert last['identify.converged'] == 'true'
+    assert abs(math.degrees(float(last['identify.shaft_angle_rad']) - a)) < 0.05
+    assert 'drifted' in statuses[-1].message

@@ -164,3 +164,65 @@ def diagnostics_pairs(estimate, shaft_angle, yoke_phase, drift_tolerance):
         return pairs, (f'identified geometry drifted from the parameters: a '
                        f'{math.degrees(da):+.2f} deg, beta {math.degrees(db):+.2f} deg')
     return pairs, None
+
+
+class ReplayIdentification:
+    """
+    What the live node reports of its identification, computed offline for ``ujoint_replay``.
+
+    ``values`` the node's parameters; ``status_name`` the node's full name (the diagnostics
+    status name). Inputs are recorded as the node's input thread does, and the window is fitted
+    every ``1 / identify_rate`` s of stamp time (the node fits on wall time). Each fit gives a
+    ``/diagnostics`` DiagnosticArray's CDR bytes with the node's ``identify.*`` values. The
+    replay does not switch its model to the estimates (``use_identified_geometry``): it
+    reports them.
+    """
+
+    def __init__(self, values, status_name):
+        self.identifier = LiveIdentifier(values['input_joint'], values['identify_output_joint'],
+                                         values['identify_window'],
+                                         values['identify_converged_sigma'])
+        self.period_ns = int(_NS_PER_S / values['identify_rate'])
+        self.geometry = (values['shaft_angle'], values['yoke_phase'])
+        self.tolerance = values['identify_drift_tolerance']
+        self.status_name = status_name
+        self.hardware_id = values['input_joint'] or 'ujoint'
+        self._next_fit_ns = None
+
+    def record_read(self, layout, sec, nanosec, values, log_time):
+        """Record one input; return ``(log_time, cdr_bytes)`` when a fit is due, else None."""
+        self.identifier.record_read(layout, sec, nanosec, values)
+        stamp = sec * _NS_PER_S + nanosec or log_time
+        if self._next_fit_ns is None:
+            self._next_fit_ns = stamp + self.period_ns
+        if stamp < self._next_fit_ns:
+            return None
+        self._next_fit_ns = stamp + self.period_ns
+        return log_time, self.diagnostics(stamp)
+
+    def diagnostics(self, stamp_ns):
+        """Fit now; return the CDR bytes of a DiagnosticArray stamped ``stamp_ns``."""
+        from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+        from rclpy.serialization import serialize_message
+
+        pairs, problem = diagnostics_pairs(self.identifier.update(), *self.geometry,
+                                           self.tolerance)
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if problem else DiagnosticStatus.OK,
+            name=self.status_name, message=problem or 'OK', hardware_id=self.hardware_id,
+            values=[KeyValue(key=k, value=v) for k, v in pairs])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp.sec, array.header.stamp.nanosec = divmod(stamp_ns, _NS_PER_S)
+        return serialize_message(array)
+
+    def last_report(self):
+        """Return the last estimate as one line for the replay's summary."""
+        estimate = self.identifier.estimate
+        result = estimate.result
+        if result is None:
+            return f'identification: {estimate.reason}'
+        beta = closest_yoke_phase(result.yoke_phase, self.geometry[1])
+        return (f'identification ({"converged" if estimate.converged else "not converged"}, '
+                f'last {estimate.span:.1f} s): a = {math.degrees(result.shaft_angle):.4f} '
+                f'+- {math.degrees(result.shaft_angle_sigma):.4f} deg, beta = '
+                f'{math.degrees(beta):.4f} +- {math.degrees(result.yoke_phase_sigma):.4f} deg')

@@ -37,6 +37,7 @@ import numpy as np
 from ujoint_ros import cdr
 from ujoint_ros.bag import BagError, BagReader, BagWriter, message_definition
 from ujoint_ros.demo import config_path
+from ujoint_ros.live_identify import ReplayIdentification
 from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, load_params_file, NODE_NAME,
                                    SPEC_BY_NAME)
@@ -155,6 +156,8 @@ class ReplaySummary:
                                     'input_shaft_moment', 'output_shaft_moment'), 0.0)
         self.elapsed = 0.0
         self.error = None
+        #: a ReplayIdentification when identify_output_joint is set
+        self.identification = None
 
     @property
     def outputs_written(self):
@@ -214,6 +217,8 @@ class ReplaySummary:
             f'{peaks["input_shaft_moment"]:.6g} N*m, |M output shaft| '
             f'{peaks["output_shaft_moment"]:.6g} N*m')
         lines.append(f'  elapsed   {self.elapsed:.3f} s, {self.rate:,.0f} msg/s')
+        if self.identification is not None:
+            lines.append('  ' + self.identification.last_report())
         if self.error:
             lines.append(f'  stopped early: {self.error}')
         return '\n'.join(lines)
@@ -413,6 +418,14 @@ class _Replayer:
         self.copy_channels = {topic: writer.add_topic(topic, msgtype, **keywords)
                               for topic, msgtype, keywords in copy_topics}
         self.copy = bool(copy_topics)
+        # identify_output_joint: what the node reports of it, on /diagnostics (live_identify).
+        self.identification = summary.identification = None
+        if values['identify_output_joint']:
+            status_name = topics.state.rsplit('/', 1)[0] + '/' + NODE_NAME
+            self.identification = summary.identification = ReplayIdentification(
+                values, status_name)
+            self.channel_diagnostics = writer.add_topic(
+                '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', 10)
 
     def run(self, messages, progress=None):
         """
@@ -445,6 +458,8 @@ class _Replayer:
                     except malformed:
                         pipeline.drop(DROP_MALFORMED)
                     else:
+                        if self.identification is not None:
+                            self._identify(layout, sec, nanosec, values, message.log_time)
                         out = process(layout, sec, nanosec, values, message.log_time)
                         if out is not None:
                             append_row(out)
@@ -475,6 +490,11 @@ class _Replayer:
         if progress is not None:
             progress.update(read - progress.n)
         return error
+
+    def _identify(self, layout, sec, nanosec, values, log_time):
+        due = self.identification.record_read(layout, sec, nanosec, values, log_time)
+        if due is not None:
+            self.writer.write(self.channel_diagnostics, due[1], due[0])
 
     def _flush(self, rows, positions, log_times, copied):
         """Solve, encode and write one block, in log-time order; update the counts."""
