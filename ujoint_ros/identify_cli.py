@@ -183,7 +183,7 @@ def plot_fit(path, phi1, phi2, result):
     axes.set_ylabel('output - input, phi2 - phi1 (deg)')
     axes.set_xlim(0.0, 360.0)
     axes.grid(True, alpha=0.3)
-    axes.legend(loc='upper right')
+    axes.legend(loc='upper center')
     figure.savefig(path, dpi=110)
     pyplot.close(figure)
 
