@@ -3,9 +3,10 @@
 ``ujoint_ros.identify`` recovers the bend angle and the yoke phase from two encoders.
 
 The input shaft moves by the package's own drive profiles (``ujoint_ros.drive``), measured by
-its encoder model; the true output angle comes from the pin-geometry reference of
-``test_model_reference`` (the output pin solved from the constraints, no model code) or from
-the model. Noise, quantization, reversal, gaps, a wrong output sign and a = 0 are covered,
+its encoder model; the true output angle comes from the pin-geometry references of
+``test_model_reference`` (no model code): the cross solved numerically from the pin
+constraints (``brute_force_cross_frames``) and, for long runs, its cross-product form
+``pin_frames`` that those tests check against it. Noise, quantization, reversal, gaps, a wrong output sign and a = 0 are covered,
 and every refusal by its message.
 """
 
@@ -13,7 +14,8 @@ import math
 
 import numpy as np
 import pytest
-from test_model_reference import output_angle_sweep
+from test_model_reference import (assembly_frame, brute_force_cross_frames, output_angle_sweep,
+                                  output_axis, signed_angle_about)
 from ujoint_ros.drive import measured_position, profile_state, ProfileSettings
 from ujoint_ros.identify import encoder_resolution, identify, IdentifyError, output_angle
 from ujoint_ros.model import CardanJoint
@@ -62,6 +64,23 @@ def test_law_is_the_models_output_angle_and_the_pin_geometry():
         law = output_angle(phi1, a, beta)
         assert np.max(np.abs(law - CardanJoint(a, beta).solve(phi1, 1.0).output_angle)) < 1e-12
         assert np.max(np.abs(law - true_output(phi1, a, beta))) < 1e-11
+
+
+def test_pin_constraints_solved_numerically_give_back_their_geometry():
+    """Output angles of crosses solved from the pin constraints alone are fitted exactly."""
+    a, beta = math.radians(35.0), 0.8
+    lead_in = np.linspace(0.0, beta, 12)
+    phi1 = np.linspace(0.0, 4.0 * math.pi, 241)
+    frames = brute_force_cross_frames(np.concatenate([lead_in, beta + phi1[1:]]), a)
+    pb = frames[lead_in.size - 1:, :, 2]
+    b0 = assembly_frame(a)[:, 2]
+    sweep = np.unwrap(signed_angle_about(output_axis(a), b0, pb))
+    phi2 = sweep - sweep[0]
+    assert np.max(np.abs(output_angle(phi1, a, beta) - phi2)) < 1e-10
+    result = identify(phi1, phi2 - 0.4)
+    assert abs(result.shaft_angle - a) < 1e-9
+    assert abs(beta_error(result.yoke_phase, beta)) < 1e-9
+    assert abs(result.output_offset + 0.4) < 1e-9
 
 
 @pytest.mark.parametrize('a_deg, beta', [(5.0, 0.3), (25.0, -1.1), (60.0, 2.0)])
