@@ -64,7 +64,7 @@ def test_record_read_takes_the_two_joints_of_a_message_and_counts_the_rest():
     for data in (both, one, both):
         identifier.record_read(*cdr.read_joint_state(data))
     assert identifier.missing == 1
-    assert identifier._pending == [(1_000_000_005, 0.25, 0.5)] * 2
+    assert list(identifier._pending) == [(1_000_000_005, 0.25, 0.5)] * 2
 
 
 def test_a_slowly_moving_bend_is_followed_with_a_lag_of_half_the_window():

@@ -6,9 +6,10 @@ Pure Python and numpy, no ROS: the node (and the offline tools) feed it samples 
 fit now and then; the fit is :func:`ujoint_ros.identify.identify` on the window's positions.
 
 Threads: :meth:`LiveIdentifier.record_read` runs on the node's input thread, once per message,
-and only appends ``(stamp, phi1, phi2)`` to a list under a lock of its own (a few hundred ns);
-:meth:`LiveIdentifier.update` runs elsewhere at a low rate (the node's executor), takes the
-list, keeps the last ``window`` seconds and fits them. The input thread never waits for a fit.
+and only appends ``(stamp, phi1, phi2)`` to a deque (``append`` and ``popleft`` are atomic, so
+no lock: about 3.5 times a trivial Python call); :meth:`LiveIdentifier.update` runs elsewhere
+at a low rate (the node's executor), takes what is there, keeps the last ``window`` seconds
+and fits them. The input thread never waits for a fit.
 
 Converged: the last fit succeeded and both 1-sigma uncertainties, of a and of beta, are at
 most ``converged_sigma`` (rad). Drift: a converged estimate that differs from the reference
@@ -16,8 +17,8 @@ geometry (the configured parameters) by more than ``drift_tolerance`` in a or in
 modulo pi, as it is identified).
 """
 
+import collections
 import math
-import threading
 import time
 from typing import NamedTuple, Optional
 
@@ -59,8 +60,8 @@ class LiveIdentifier:
         self.output_joint = output_joint
         self.window_ns = int(window * _NS_PER_S)
         self.converged_sigma = converged_sigma
-        self._lock = threading.Lock()
-        self._pending = []
+        # Filled by the input thread, emptied by update(): one producer, one consumer.
+        self._pending = collections.deque()
         self._read_layout = None
         self._read_at = None
         self._stamps = np.empty(0, dtype=np.int64)
@@ -73,8 +74,7 @@ class LiveIdentifier:
 
     def record(self, stamp_ns, phi1, phi2):
         """Add one sample: stamp (int ns), input and output positions (rad)."""
-        with self._lock:
-            self._pending.append((stamp_ns, phi1, phi2))
+        self._pending.append((stamp_ns, phi1, phi2))
 
     def record_read(self, layout, sec, nanosec, values):
         """Add the sample of a message as :func:`ujoint_ros.cdr.read_joint_state` returns it."""
@@ -93,14 +93,13 @@ class LiveIdentifier:
         if at is None:
             self.missing += 1
             return
-        stamp = sec * _NS_PER_S + nanosec or time.monotonic_ns()
-        with self._lock:
-            self._pending.append((stamp, values[at[0]], values[at[1]]))
+        self._pending.append((sec * _NS_PER_S + nanosec or time.monotonic_ns(),
+                              values[at[0]], values[at[1]]))
 
     def update(self):
         """Take the new samples, keep the window and fit it; return the :class:`LiveEstimate`."""
-        with self._lock:
-            pending, self._pending = self._pending, []
+        take = self._pending.popleft
+        pending = [take() for _ in range(len(self._pending))]
         if pending:
             new = np.array(pending)
             self._stamps = np.concatenate([self._stamps, new[:, 0].astype(np.int64)])
