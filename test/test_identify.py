@@ -6,8 +6,8 @@ The input shaft moves by the package's own drive profiles (``ujoint_ros.drive``)
 its encoder model; the true output angle comes from the pin-geometry references of
 ``test_model_reference`` (no model code): the cross solved numerically from the pin
 constraints (``brute_force_cross_frames``) and, for long runs, its cross-product form
-``pin_frames`` that those tests check against it. Noise, quantization, reversal, gaps, a wrong output sign and a = 0 are covered,
-and every refusal by its message.
+``pin_frames`` that those tests check against it. Noise, quantization, reversal, gaps, a
+wrong output sign and a = 0 are covered, and every refusal by its message.
 """
 
 import math
