@@ -30,3 +30,11 @@
     publish_markers: false
     marker_rate: 30.0                   # Hz
     marker_torque_scale: 0.05           # m per N*m
+    # Identification of a and beta from a second encoder, doc/identify.md (read-only).
+    identify_output_joint: ""           # output shaft's joint in the input; "" = off
+    identify_window: 4.0                # s of samples fitted
+    identify_rate: 2.0                  # Hz; fits on the executor
+    # Identification: when it counts as converged, when it warns, whether the model uses it.
+    identify_converged_sigma: 0.0017453292519943296   # rad (0.1 deg), 1-sigma of a and beta
+    identify_drift_tolerance: 0.008726646259971648    # rad (0.5 deg); diagnostics warn beyond
+    use_identified_geometry: false      # true: the model uses the converged estimates
