@@ -12,6 +12,7 @@
     output_joint: output_shaft
     base_frame: ujoint_base
     cross_frame: ujoint_cross
+    urdf_prefix: ""                     # prefix of the joint names in cross_joint_states
     # Input speed and acceleration.
     estimator_bandwidth: 20.0           # Hz
     max_stamp_gap: 0.25                 # s; a longer gap restarts the estimator

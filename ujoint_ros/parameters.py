@@ -13,6 +13,7 @@ from typing import NamedTuple, Optional
 
 from ujoint_ros.estimator import EstimatorSettings
 from ujoint_ros.model import CardanJoint, LOCK_ANGLE
+from ujoint_ros.urdf_joints import check_prefix
 import yaml
 
 #: Node name of the live node (``ros2 run ujoint_ros ujoint_node`` starts ``/ujoint``).
@@ -64,6 +65,12 @@ SPECS = (
         'Frame attached to the cross (x1 input-yoke pin, x3 output-yoke pin): frame of '
         'cross_wrench; cross_orientation is the transform base_frame -> cross_frame.',
         read_only=True),
+    ParameterSpec(
+        'urdf_prefix', '',
+        "Prefix of the joint names in cross_joint_states: the 'prefix' of the "
+        'urdf/cardan_joint.urdf.xacro macro that describes this joint (its joints '
+        "PREFIXcross_joint and PREFIXoutput_pin_joint). Letters, digits, '_', '.', '-', '/', "
+        "starting with a letter or '_'; may be empty.", read_only=True),
     ParameterSpec(
         'qos_reliability', 'reliable',
         'Reliability of the input subscription and of every output publisher.',
@@ -152,6 +159,8 @@ def check_parameters(values):
         if spec is None:
             raise ValueError(f'unknown parameter {name!r}')
         _check_one(spec, value)
+    if 'urdf_prefix' in values:
+        check_prefix(values['urdf_prefix'])
     try:
         joint = CardanJoint(values['shaft_angle'], values['yoke_phase'], values['cross_inertia'])
     except ValueError as error:
