@@ -24,13 +24,14 @@ from ujoint_ros.bag import BagWriter
 from ujoint_ros.demo import config_path
 from ujoint_ros.parameters import check_parameters, load_params_file
 from ujoint_ros.pipeline import DROP_MALFORMED, JointPipeline
+from ujoint_ros.urdf_joints import CrossJointState, joint_names
 import yaml
 
 T0 = 1_717_000_000_000_000_000   # ns, a log time in 2024
 PERIOD = 1_000_000               # ns, 1 kHz
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 OUTPUTS = ('/output_joint_states', '/cross_orientation', '/cross_wrench',
-           '/input_shaft_wrench', '/output_shaft_wrench')
+           '/input_shaft_wrench', '/output_shaft_wrench', '/cross_joint_states')
 #: Tolerances of the vectorized model against the node's float path (rad, rad/s, unit
 #: quaternion; torques relative to the peak torque of the run).
 ANGLE_TOLERANCE = 1e-12
@@ -139,6 +140,7 @@ def reference(input_path, topic, values):
     pipeline = JointPipeline(joint, settings, values['input_joint'])
     expected = {name: [] for name in OUTPUTS}
     base, cross = values['base_frame'], values['cross_frame']
+    cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
     with AnyReader([Path(input_path)]) as reader:
         connections = [c for c in reader.connections if c.topic == topic]
         for connection, log_time, raw in reader.messages(connections=connections):
@@ -166,6 +168,9 @@ def reference(input_path, topic, values):
                     head + (base, ((0.0,) * 3, s.input_shaft_moment)))
                 expected['/output_shaft_wrench'].append(
                     head + (base, ((0.0,) * 3, s.output_shaft_moment)))
+            position, velocity = cross_joints.of(out.phi1, s)
+            expected['/cross_joint_states'].append(head + ('', (
+                list(joint_names(values['urdf_prefix'])), list(position), list(velocity), [])))
     return expected, pipeline
 
 
@@ -262,7 +267,7 @@ def _torques(payload):
 
 
 def _assert_payload(topic, actual, wanted, peak_torque):
-    if topic.endswith('output_joint_states'):
+    if topic.endswith('joint_states'):   # output_joint_states, cross_joint_states
         assert actual[0] == wanted[0]
         np.testing.assert_allclose(actual[1], wanted[1], rtol=0, atol=ANGLE_TOLERANCE)
         np.testing.assert_allclose(actual[2], wanted[2], rtol=0, atol=ANGLE_TOLERANCE)
@@ -297,7 +302,7 @@ def test_replay_with_velocity_matches_the_node_path(tmp_path, capsys):
     assert pipeline.accepted == 1500   # a measured speed needs no warm-up
     assert_outputs_match(out, expected)
     assert summary_number(stdout, r'answered +(\d+) inputs') == 1500
-    assert summary_number(stdout, r'wrote (\d+) outputs') == 5 * 1500
+    assert summary_number(stdout, r'wrote (\d+) outputs') == 6 * 1500
     assert summary_counts(stdout, 'dropped') == {}
 
 
@@ -645,7 +650,7 @@ def test_progress_bar_goes_to_stderr_when_asked(tmp_path, capsys, monkeypatch):
     captured = capsys.readouterr()
     assert captured.out == ''
     assert 'ujoint_replay' in captured.err and '3.00k/3.00k' in captured.err
-    assert summary.read == 3000 and summary.outputs_written == 5 * 3000
+    assert summary.read == 3000 and summary.outputs_written == 6 * 3000
     assert summary.error is None
     expected, _ = reference(bag, '/joint_states', default_values())
     assert_outputs_match(tmp_path / 'run_ujoint.mcap', expected)

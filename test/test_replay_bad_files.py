@@ -256,7 +256,7 @@ def test_params_the_node_does_not_declare_are_ignored_with_a_warning(tmp_path, c
     code, _, stderr = run_replay(capsys, bag, '--params-file', params, '--quiet')
     assert code == 0
     assert 'shaft_angel' in stderr and 'use_sim_time' in stderr and str(params) in stderr
-    assert len(assert_valid_output(tmp_path / 'run_ujoint.mcap')) == 5 * 10
+    assert len(assert_valid_output(tmp_path / 'run_ujoint.mcap')) == 6 * 10
 
 
 def test_copy_input_keeps_a_type_without_a_definition_here(tmp_path, capsys):
@@ -284,7 +284,7 @@ def test_copy_input_keeps_a_type_without_a_definition_here(tmp_path, capsys):
     (tmp_path / 'custom_ujoint.mcap').unlink()
     code, _, stderr = run_replay(capsys, path, '--quiet')   # without copying, it is fine
     assert code == 0, stderr
-    assert len(assert_valid_output(tmp_path / 'custom_ujoint.mcap')) == 3   # no effort
+    assert len(assert_valid_output(tmp_path / 'custom_ujoint.mcap')) == 4   # no effort
 
 
 def test_an_interrupt_finishes_the_output_with_what_was_read(tmp_path, capsys, monkeypatch):

@@ -253,3 +253,27 @@ def test_cross_joint_states_are_recognised_by_their_names():
     assert not is_cross_joint_states(('front_cross_joint', 'rear_output_pin_joint'))
     assert not is_cross_joint_states(('input_shaft_joint',))
     assert not is_cross_joint_states((*joint_names(''), 'input_shaft_joint'))
+
+
+def test_the_cross_joint_states_encoder_writes_what_rclpy_reads():
+    """One message and many: rclpy's deserializer reads back names, positions, velocities."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    from ujoint_ros.cdr import JointStatesEncoder
+    encoder = JointStatesEncoder('frame', joint_names('rear_'))
+    message = deserialize_message(encoder.encode(-5, 7, (1.5, -2.25), (3.0, 4.0)), JointState)
+    assert (message.header.stamp.sec, message.header.stamp.nanosec) == (-5, 7)
+    assert message.header.frame_id == 'frame'
+    assert list(message.name) == ['rear_cross_joint', 'rear_output_pin_joint']
+    assert (list(message.position), list(message.velocity), list(message.effort)) == (
+        [1.5, -2.25], [3.0, 4.0], [])
+    rng = np.random.default_rng(3)
+    positions, velocities = rng.normal(size=(5, 2)), rng.normal(size=(5, 2))
+    many = encoder.encode_many(np.arange(5), np.arange(5) * 10, positions, velocities)
+    for k, data in enumerate(many):
+        assert data == encoder.encode(k, 10 * k, positions[k], velocities[k])
+        decoded = deserialize_message(data, JointState)
+        assert list(decoded.position) == positions[k].tolist()
+        assert list(decoded.velocity) == velocities[k].tolist()
+    with pytest.raises(ValueError, match='shape'):
+        encoder.encode_many(np.arange(5), np.arange(5), positions[:, :1], velocities)

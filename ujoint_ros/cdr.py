@@ -716,3 +716,62 @@ def encode_joint_state(sec, nanosec, frame_id, names, position, velocity, effort
     layout.float64_sequence(velocity)
     layout.float64_sequence(effort)
     return layout.tobytes()
+
+
+class JointStatesEncoder:
+    """
+    Encode ``sensor_msgs/msg/JointState`` messages of fixed joints: positions and velocities.
+
+    For the node's ``cross_joint_states``: the frame id and the joint names are laid out once;
+    each message has one position and one velocity per joint and an empty effort array.
+    """
+
+    def __init__(self, frame_id, joint_names):
+        """Lay out messages with this ``frame_id`` and the joints ``joint_names`` (in order)."""
+        self.frame_id = frame_id
+        self.joint_names = tuple(joint_names)
+        count = len(self.joint_names)
+        layout = _stamped_layout(frame_id)
+        layout.uint32(count)
+        for index, name in enumerate(self.joint_names):
+            layout.string(_encode_text(name, f'joint_names[{index}]'))
+        for sequence in ('position', 'velocity'):
+            layout.uint32(count)
+            for index in range(count):
+                layout.field(f'{sequence}{index}', 'd')
+        layout.uint32(0)
+        self._layout = layout.finish()
+        self._pack = self._layout.packer.pack
+        # The packer's arguments: constants where they are, the fields (sec, nanosec, the
+        # positions, the velocities) at these places.
+        self._arguments = [part if isinstance(part, bytes) else None for part in layout.parts]
+        self._slots = [k for k, part in enumerate(layout.parts) if not isinstance(part, bytes)]
+
+    def encode(self, sec, nanosec, positions, velocities):
+        """
+        Return the CDR bytes of one message.
+
+        ``sec`` (s, int32), ``nanosec`` (ns, uint32); ``positions`` (rad) and ``velocities``
+        (rad/s) one float per joint.
+        """
+        arguments = self._arguments[:]
+        for slot, value in zip(self._slots, (sec, nanosec, *positions, *velocities)):
+            arguments[slot] = value
+        try:
+            return self._pack(*arguments)
+        except struct.error as exc:
+            raise _encode_failed(exc, 'JointState') from None
+
+    def encode_many(self, sec, nanosec, positions, velocities):
+        """Return one message per row: ``positions``, ``velocities`` of shape (N, joints)."""
+        count = len(sec)
+        sec, nanosec = _check_stamp_columns(sec, nanosec, count)
+        columns = {'sec': sec, 'nanosec': nanosec}
+        for sequence, values in (('position', positions), ('velocity', velocities)):
+            values = np.asarray(values, dtype=np.float64)
+            if values.shape != (count, len(self.joint_names)):
+                raise ValueError(f'{sequence}s have shape {values.shape}, expected '
+                                 f'({count}, {len(self.joint_names)})')
+            for index in range(len(self.joint_names)):
+                columns[f'{sequence}{index}'] = values[:, index]
+        return _bulk_encode(self._layout, columns)

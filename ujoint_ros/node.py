@@ -10,9 +10,12 @@ model), CDR out. Topics (all relative, so namespaces and remaps work):
   (geometry_msgs/QuaternionStamped: the transform base_frame -> cross_frame),
   ``cross_wrench`` (geometry_msgs/WrenchStamped, cross frame: the Euler moment on the cross),
   ``input_shaft_wrench`` and ``output_shaft_wrench`` (WrenchStamped, base frame, only when the
-  input carries an effort), ``markers`` (visualization_msgs/MarkerArray, when enabled) and
-  ``/diagnostics`` at 1 Hz. Each of the five outputs is encoded and published only while a
-  subscription matches it (lazy publishing, looked at every 0.1 s).
+  input carries an effort), ``cross_joint_states`` (sensor_msgs/JointState: the joints
+  ``urdf_prefix`` + cross_joint and output_pin_joint of ``urdf/cardan_joint.urdf.xacro``, see
+  :mod:`ujoint_ros.urdf_joints`), ``markers`` (visualization_msgs/MarkerArray, when enabled)
+  and ``/diagnostics`` at 1 Hz. Each of the six outputs is encoded and published only while a
+  subscription matches it (lazy publishing, looked at every 0.1 s). Inputs that are
+  ``cross_joint_states`` (of this node or another, on a shared ``/joint_states``) are ignored.
 
 The hot path takes raw bytes and publishes bytes that :mod:`ujoint_ros.cdr` encodes: building
 rclpy message objects would cost several times the whole per-message budget at 1 kHz. Inputs are
@@ -44,6 +47,7 @@ from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estim
                                    JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
                                  REPAIR_REASONS)
+from ujoint_ros.urdf_joints import CrossJointState, is_cross_joint_states, joint_names
 from visualization_msgs.msg import MarkerArray
 
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -113,6 +117,10 @@ class UJointNode(Node):
         self._encode_cross_wrench = cdr.WrenchStampedEncoder(cross).encode
         self._encode_base_wrench = cdr.WrenchStampedEncoder(base).encode
 
+        # The joint positions that move the URDF macro's tree (robot_state_publisher's input).
+        # Created before output_joint_states: test/launch_check.py takes the last JointState
+        # publisher in this file for the joint's output when it follows a double Cardan chain.
+        self._pub_cross_states = self.create_publisher(JointState, 'cross_joint_states', qos)
         self._pub_state = self.create_publisher(JointState, 'output_joint_states', qos)
         self._pub_orientation = self.create_publisher(
             QuaternionStamped, 'cross_orientation', qos)
@@ -120,14 +128,21 @@ class UJointNode(Node):
         self._pub_input_wrench = self.create_publisher(WrenchStamped, 'input_shaft_wrench', qos)
         self._pub_output_wrench = self.create_publisher(
             WrenchStamped, 'output_shaft_wrench', qos)
+        self._encode_cross_states = cdr.JointStatesEncoder(
+            '', joint_names(values['urdf_prefix'])).encode
+        self._cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
+        # Inputs heard that are cross_joint_states (this node's own, when both topics are
+        # remapped to one /joint_states): ignored, neither answered nor counted as received.
+        self.cross_joint_states_ignored = 0
+        self._seen_names, self._seen_is_cross = None, False
         # The hot path publishes its bytes through the publishers' handles: rclpy's
         # Publisher.publish wraps each call in Python and a handle context (half of its 1.2 us
         # here); the input thread holds the handles in use for as long as it runs instead.
         hot = (self._pub_state, self._pub_orientation, self._pub_cross_wrench,
-               self._pub_input_wrench, self._pub_output_wrench)
+               self._pub_input_wrench, self._pub_output_wrench, self._pub_cross_states)
         (self._publish_state, self._publish_orientation, self._publish_cross_wrench,
-         self._publish_input_wrench, self._publish_output_wrench) = (
-            publisher.handle.publish_raw for publisher in hot)
+         self._publish_input_wrench, self._publish_output_wrench,
+         self._publish_cross_states) = (publisher.handle.publish_raw for publisher in hot)
         # Lazy publishing: an output that no subscription matches is neither encoded nor
         # published (a volatile sample with no reader goes nowhere), which saves about a third of
         # a point of a core per output at 1 kHz. Which outputs have a subscription is looked at
@@ -171,7 +186,7 @@ class UJointNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _matched_outputs(self):
-        """Return, for each of the five outputs, whether a subscription matches it."""
+        """Return, for each of the six outputs, whether a subscription matches it."""
         return tuple(handle.get_subscription_count() > 0 for handle in self._hot_handles)
 
     def _poll_subscriptions(self, now):
@@ -179,7 +194,7 @@ class UJointNode(Node):
         self._set_subscribed(self._matched_outputs())
 
     def _set_subscribed(self, subscribed):
-        """Serve the outputs flagged in ``subscribed`` (five bools), computing what they need."""
+        """Serve the outputs flagged in ``subscribed`` (six bools), computing what they need."""
         self._subscribed = subscribed
         state, *others = subscribed
         if self._values['publish_markers'] or any(others):
@@ -188,15 +203,25 @@ class UJointNode(Node):
             self._work = _WORK_STATE if state else _WORK_NONE
 
     def _on_input(self, data):
+        try:
+            layout, sec, nanosec, values = cdr.read_joint_state(data)
+        except cdr.CdrError as error:
+            layout = error
+        else:
+            if layout.names != self._seen_names:   # the frame_id and joint names, as bytes
+                self._seen_names = layout.names
+                self._seen_is_cross = (is_cross_joint_states(layout.name)
+                                       and self._values['input_joint'] not in layout.name)
+            if self._seen_is_cross:
+                self.cross_joint_states_ignored += 1
+                return
         self.received += 1
         now = self._last_input = time.monotonic()
         if now >= self._next_subscription_poll:
             self._poll_subscriptions(now)
-        try:
-            layout, sec, nanosec, values = cdr.read_joint_state(data)
-        except cdr.CdrError as error:
+        if isinstance(layout, cdr.CdrError):
             self.pipeline.drop(DROP_MALFORMED)
-            self.get_logger().warn(f'dropped a malformed JointState: {error}',
+            self.get_logger().warn(f'dropped a malformed JointState: {layout}',
                                    throttle_duration_sec=5.0)
             return
         work = self._work
@@ -212,7 +237,7 @@ class UJointNode(Node):
             return
         sec, nanosec, s = out.sec, out.nanosec, out.solution
         torque = s.output_torque
-        state, orientation, cross, input_wrench, output_wrench = self._subscribed
+        state, orientation, cross, input_wrench, output_wrench, cross_states = self._subscribed
         if state:
             self._publish_state(
                 self._encode_state(sec, nanosec, s.output_angle, s.output_speed, torque))
@@ -229,6 +254,10 @@ class UJointNode(Node):
             if output_wrench:
                 self._publish_output_wrench(
                     self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.output_shaft_moment))
+        if cross_states:
+            position, velocity = self._cross_joints.of(out.phi1, s)
+            self._publish_cross_states(
+                self._encode_cross_states(sec, nanosec, position, velocity))
         if self._values['publish_markers']:
             self._publish_markers(out)
 
@@ -286,6 +315,7 @@ class UJointNode(Node):
     def _apply_checked(self, names, joint):
         if names & set(JOINT_PARAMETERS):
             self.pipeline.set_joint(joint)
+            self._cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
             self.get_logger().info(
                 f'joint changed: shaft_angle={joint.shaft_angle:.6f} rad '
                 f'yoke_phase={joint.yoke_phase:.6f} rad inertia={list(joint.inertia)} kg*m^2')
@@ -339,6 +369,7 @@ class UJointNode(Node):
         pairs += [
             ('outputs.subscribed', ', '.join(subscribed) or 'none'),
             ('qos.incompatible_events', str(self.incompatible_qos_events)),
+            ('ignored.cross_joint_states', str(self.cross_joint_states_ignored)),
             ('qos.lost_messages', 'not counted'),
             ('shaft_angle_rad', f'{alpha:.9g}'),
             ('speed_ratio_min', f'{cos_a:.9g}'),

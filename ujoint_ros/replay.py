@@ -5,8 +5,8 @@
 Reads the input shaft's sensor_msgs/JointState from a bag that ``ros2 bag record`` wrote (a bare
 ``.mcap`` or a rosbag2 directory) and writes, into a new ``.mcap``, what the live
 ``ujoint_node`` would have published for it: ``output_joint_states``, ``cross_orientation``,
-``cross_wrench`` and, for inputs with an effort, ``input_shaft_wrench`` and
-``output_shaft_wrench`` (not markers nor diagnostics), under the node's namespace, with its
+``cross_wrench``, ``cross_joint_states`` and, for inputs with an effort, ``input_shaft_wrench``
+and ``output_shaft_wrench`` (not markers nor diagnostics), under the node's namespace, with its
 frames and QoS. Every output carries the input's header stamp (its log time for a zero stamp, as
 the node uses its receive time) and the input's log time.
 
@@ -41,6 +41,7 @@ from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, load_params_file, NODE_NAME,
                                    SPEC_BY_NAME)
 from ujoint_ros.pipeline import DROP_MALFORMED, DROP_REASONS, JointPipeline, REPAIR_REASONS
+from ujoint_ros.urdf_joints import CrossJointState, joint_names
 import yaml
 
 PROG = 'ujoint_replay'
@@ -58,7 +59,7 @@ EXIT_INTERRUPTED = 130
 INTERRUPTED = 'interrupted; the outputs of the inputs read so far were written'
 
 _OUTPUT_NAMES = ('output_joint_states', 'cross_orientation', 'cross_wrench',
-                 'input_shaft_wrench', 'output_shaft_wrench')
+                 'input_shaft_wrench', 'output_shaft_wrench', 'cross_joint_states')
 _NAMESPACE_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
 
@@ -74,6 +75,7 @@ class OutputTopics(NamedTuple):
     cross_wrench: str
     input_wrench: str
     output_wrench: str
+    cross_states: str
 
 
 def output_topics(namespace=''):
@@ -401,14 +403,19 @@ class _Replayer:
         self.channel_cross = writer.add_topic(topics.cross_wrench, WRENCH_STAMPED, qos, depth)
         self.channel_input = writer.add_topic(topics.input_wrench, WRENCH_STAMPED, qos, depth)
         self.channel_output = writer.add_topic(topics.output_wrench, WRENCH_STAMPED, qos, depth)
+        self.channel_cross_states = writer.add_topic(topics.cross_states, JOINT_STATE, qos, depth)
         self.channel_topics = {
             self.channel_state: topics.state, self.channel_orientation: topics.orientation,
             self.channel_cross: topics.cross_wrench, self.channel_input: topics.input_wrench,
-            self.channel_output: topics.output_wrench}
+            self.channel_output: topics.output_wrench,
+            self.channel_cross_states: topics.cross_states}
         self.encode_state = cdr.JointStateEncoder('', values['output_joint']).encode_many
         self.encode_orientation = cdr.QuaternionStampedEncoder(values['base_frame']).encode_many
         self.encode_cross = cdr.WrenchStampedEncoder(values['cross_frame']).encode_many
         self.encode_base = cdr.WrenchStampedEncoder(values['base_frame']).encode_many
+        self.encode_cross_states = cdr.JointStatesEncoder(
+            '', joint_names(values['urdf_prefix'])).encode_many
+        self.cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
         # Copied topics keep their names; their channels come from the same writer.
         self.copy_channels = {topic: writer.add_topic(topic, msgtype, **keywords)
                               for topic, msgtype, keywords in copy_topics}
@@ -498,7 +505,7 @@ class _Replayer:
             channels.extend(piece_channels)
             logs.extend(piece_logs)
             publishes.extend(piece_publishes)
-        # Keys are 8 * (the input's place in the block) + (0 for the input itself, 1..5 for
+        # Keys are 8 * (the input's place in the block) + (0 for the input itself, 1..6 for
         # its outputs in the node's publishing order): sorted, every message follows the input
         # it answers, and the log times come out in the reader's (log-time) order.
         order = np.argsort(np.concatenate([piece[1] for piece in pieces]), kind='stable')
@@ -516,6 +523,7 @@ class _Replayer:
         """Return the output pieces of one block of accepted inputs (see :meth:`_flush`)."""
         count = len(rows)
         sec, nanosec, phi1, omega1, epsilon1, torque1, _ = zip(*rows)
+        phi1 = np.array(phi1, dtype=np.float64)
         sec = np.array(sec, dtype=np.int64)
         nanosec = np.array(nanosec, dtype=np.int64)
         has_torque = np.fromiter((t is not None for t in torque1), dtype=bool, count=count)
@@ -524,7 +532,7 @@ class _Replayer:
         omega1 = np.array(omega1, dtype=np.float64)
         if self._solution_arrays is None or len(self._solution_arrays.output_angle) < count:
             self._solution_arrays = empty_solution(max(count, BLOCK_SIZE))
-        solution = self.joint.solve(np.array(phi1, dtype=np.float64), omega1,
+        solution = self.joint.solve(phi1, omega1,
                                     np.array(epsilon1, dtype=np.float64), torque, check=False,
                                     out=JointSolution(*(v[:count] for v in self._solution_arrays)))
         self.summary.add_solutions(omega1, torque, has_torque, solution)
@@ -572,6 +580,10 @@ class _Replayer:
             pieces.append(piece(self.encode_base(sec[w], nanosec[w], z, z, z,
                                                  *solution.output_shaft_moment[w].T),
                                 5, self.channel_output, w))
+        position, velocity = self.cross_joints.of(phi1, solution)
+        pieces.append(piece(self.encode_cross_states(sec, nanosec, np.stack(position, axis=-1),
+                                                     np.stack(velocity, axis=-1)),
+                            6, self.channel_cross_states))
         return pieces
 
     def _copied_piece(self, copied):

@@ -1,0 +1,167 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+``cross_joint_states`` over real DDS, from the colcon-installed node, on one ``/joint_states``.
+
+A robot's one ``/joint_states`` feeds the node (``input_joint_states:=/joint_states``) and
+takes its ``cross_joint_states`` back (``cross_joint_states:=/joint_states``), as it would feed
+robot_state_publisher: the node must ignore its own messages (not answer them, not count them as
+drops, not warn). The URDF's forward kinematics (``yourdfpy`` on the ``xacro``-expanded
+example) with the joint positions heard on ``/joint_states`` must put the cross and the output
+shaft where the node's other outputs say. Domains 9-13.
+"""
+
+import math
+
+from dds import assert_start_refused, Probe, ros_env, run_to_exit
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import QuaternionStamped
+import numpy as np
+from scipy.spatial.transform import Rotation
+from sensor_msgs.msg import JointState
+from test_node import diagnostics_values, joint_state, stamp_ns, start_node  # noqa: F401
+from test_urdf import (angle_about_z, double_cardan_xacro, EXAMPLE, expand, load, rotation, rx,
+                       TOLERANCE, wrapped)
+from ujoint_ros.urdf_joints import joint_names
+
+SHARED = ('-r', 'input_joint_states:=/joint_states', '-r', 'cross_joint_states:=/joint_states')
+
+
+def publish_run(probe, publisher, names, count, start_ns, omega=6.0, period=0.002):
+    """Publish ``count`` inputs of the joint ``names[0]`` (others at 0) at a varying speed."""
+    stamps, angles = [], []
+    for k in range(count):
+        t = k * period
+        phi = omega * t + 0.8 * math.sin(3.0 * t)
+        speed = omega + 2.4 * math.cos(3.0 * t)
+        stamps.append(start_ns + k * int(period * 1e9))
+        angles.append(phi)
+        publisher.publish(joint_state(stamps[-1], names, [phi] + [0.0] * (len(names) - 1),
+                                      [speed] + [0.0] * (len(names) - 1)))
+        probe.spin_for(period)
+    return stamps, angles
+
+
+def by_stamp_and_names(messages):
+    """Return ``{stamp: {joint name: position}}`` of JointState ``messages``."""
+    table = {}
+    for message in messages:
+        table.setdefault(stamp_ns(message), {}).update(zip(message.name, message.position))
+    return table
+
+
+def test_on_one_joint_states_the_urdf_follows_the_node_and_its_own_messages_are_ignored(
+        start_node, tmp_path):  # noqa: F811
+    domain = 9
+    alpha, beta = 0.7, 0.4
+    node = start_node(domain, *SHARED, '-p', f'shaft_angle:={alpha}', '-p', f'yoke_phase:={beta}',
+                      '-p', 'input_joint:=input_shaft_joint')
+    robot = load(expand(EXAMPLE, shaft_angle=repr(alpha), yoke_phase=repr(beta)))
+    count = 250
+    with Probe(domain) as probe:
+        joint_states = probe.collect(JointState, '/joint_states')
+        orientations = probe.collect(QuaternionStamped, 'cross_orientation')
+        outputs = probe.collect(JointState, 'output_joint_states')
+        diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
+        publisher = probe.publisher(JointState, '/joint_states')
+        probe.wait_for_subscribers(publisher, count=2)   # the node and the probe
+        probe.wait_for_publishers('/joint_states', count=2)
+        probe.wait_for_publishers('/output_joint_states')
+        probe.wait_for_publishers('/cross_orientation')
+        probe.spin_for(0.5)
+        stamps, angles = publish_run(probe, publisher, ['input_shaft_joint', 'wheel_joint'],
+                                     count, 10**9)
+
+        def own():
+            return [m for m in joint_states if tuple(m.name) == joint_names('')]
+
+        assert probe.spin_until(lambda: len(own()) == count and len(orientations) == count
+                                and len(outputs) == count, 20.0), (
+            f'waited for {count} cross_joint_states, cross_orientation and '
+            f'output_joint_states; got {len(own())}, {len(orientations)}, {len(outputs)}')
+        values = diagnostics_values(
+            probe, diagnostics, '/ujoint',
+            lambda v: v['accepted'] == str(count)
+            and v['ignored.cross_joint_states'] == str(count), 10.0)
+
+    assert {k: v for k, v in values.items() if k.startswith('dropped.')} == {
+        k: '0' for k in values if k.startswith('dropped.')}
+    assert values['received'] == str(count) and values['_message'] == 'OK', values
+    log = node.output()
+    assert 'dropping' not in log and 'WARN' not in log, log
+
+    positions = by_stamp_and_names(joint_states)
+    orientation = {stamp_ns(m): m.quaternion for m in orientations}
+    output = {stamp_ns(m): m.position[0] for m in outputs}
+    assert [stamp_ns(m) for m in own()] == stamps
+    for stamp, phi1 in zip(stamps, angles):
+        cfg = positions[stamp]
+        assert cfg['input_shaft_joint'] == phi1
+        robot.update_cfg({name: cfg[name] for name in robot.actuated_joint_names})
+        q = orientation[stamp]
+        np.testing.assert_allclose(rotation(robot, 'ujoint_cross', 'ujoint_base'),
+                                   Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix(),
+                                   atol=TOLERANCE)
+        phi2 = angle_about_z(rx(alpha) @ rotation(robot, 'ujoint_output_shaft', 'ujoint_base'))
+        assert abs(wrapped(phi2 - output[stamp])) < TOLERANCE
+
+
+def test_a_urdf_prefix_that_urdf_names_cannot_hold_is_refused_at_start_up(
+        colcon_install, colcon_install_env, tmp_path):
+    executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
+    code, output = run_to_exit([str(executable), '--ros-args', '-p', 'urdf_prefix:=rear axle/'],
+                               ros_env(10, colcon_install_env), tmp_path / 'bad.log')
+    assert_start_refused(code, output, 'cannot start', 'urdf_prefix', "'rear axle/'")
+
+
+def test_a_double_cardan_urdf_turns_its_end_shaft_with_the_input_when_both_nodes_run(
+        start_node, tmp_path):  # noqa: F811
+    """Both nodes on one /joint_states, prefixes front_ and rear_: end angle = input angle."""
+    domain = 11
+    alpha, length = 0.5, 0.6
+    common = ('-p', f'shaft_angle:={alpha}', '-r', 'cross_joint_states:=/joint_states')
+    start_node(domain, '-r', '__ns:=/front', '-r', 'input_joint_states:=/joint_states',
+               '-p', 'input_joint:=front_input_shaft_joint', '-p', 'urdf_prefix:=front_',
+               *common)
+    start_node(domain, '-r', '__ns:=/rear', '-r', 'input_joint_states:=/front/output_joint_states',
+               '-p', 'yoke_phase:=1.5707963267948966', '-p', 'urdf_prefix:=rear_', *common)
+    robot = load(expand(double_cardan_xacro(tmp_path, alpha, length)))
+    count = 300
+    with Probe(domain) as probe:
+        joint_states = probe.collect(JointState, '/joint_states')
+        diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
+        publisher = probe.publisher(JointState, '/joint_states')
+        probe.wait_for_subscribers(publisher, count=2)   # the front node and the probe
+        assert probe.spin_until(
+            lambda: probe.node.count_subscribers('/front/output_joint_states') >= 1
+            and probe.node.count_publishers('/joint_states') >= 3, 15.0), (
+            'waited for the rear node on /front/output_joint_states and both nodes on '
+            '/joint_states')
+        probe.spin_for(0.5)
+        stamps, angles = publish_run(probe, publisher, ['front_input_shaft_joint'], count,
+                                     10**9)
+
+        def complete():
+            table = by_stamp_and_names(joint_states)
+            return sum(len(table.get(stamp, ())) == 5 for stamp in stamps)
+
+        assert probe.spin_until(lambda: complete() == count, 20.0), (
+            f'waited for the input and both cross_joint_states at {count} stamps; '
+            f'{complete()} complete')
+        front = diagnostics_values(
+            probe, diagnostics, '/front/ujoint',
+            lambda v: v['accepted'] == str(count)
+            and int(v['ignored.cross_joint_states']) == 2 * count, 10.0)
+    assert front['_message'] == 'OK', front
+
+    positions = by_stamp_and_names(joint_states)
+    base = robot.get_transform('front_ujoint_base', 'world')[:3, :3]
+    end_angles = []
+    for stamp, phi1 in zip(stamps, angles):
+        cfg = positions[stamp]
+        robot.update_cfg({name: cfg[name] for name in robot.actuated_joint_names})
+        end_shaft = rotation(robot, 'rear_ujoint_output_shaft', 'world')
+        end_angle = angle_about_z((base @ rx(-alpha) @ rx(-alpha)).T @ end_shaft)
+        assert abs(wrapped(end_angle - phi1)) < TOLERANCE, (stamp, end_angle, phi1)
+        end_angles.append(end_angle)
+    # Hence the speeds: the end shaft's angle steps as the input's between any two stamps.
+    np.testing.assert_allclose(wrapped(np.diff(end_angles)), np.diff(angles), atol=2e-9)
