@@ -83,10 +83,14 @@ def test_remap_name_follows_ros2_rules(name, rules, expected):
 
 def test_the_package_ships_both_launch_files():
     assert sorted(path.name for path in LAUNCH_DIR.glob('*.launch.py')) == [
-        'double_cardan.launch.py', 'ujoint.launch.py']
+        'double_cardan.launch.py', 'driveline.launch.py', 'ujoint.launch.py']
 
 
-@pytest.mark.parametrize('path', sorted(LAUNCH_DIR.glob('*.launch.py')), ids=lambda p: p.name)
+# driveline.launch.py starts robot_state_publisher and RViz, which this checker does not know:
+# test_driveline_launch.py checks it.
+@pytest.mark.parametrize('path', sorted(set(LAUNCH_DIR.glob('*.launch.py'))
+                                        - {LAUNCH_DIR / 'driveline.launch.py'}),
+                         ids=lambda p: p.name)
 def test_launch_file_passes_the_static_check(path):
     report = check_launch_file(path)
     assert not report.problems, _problems(report)
