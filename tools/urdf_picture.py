@@ -118,7 +118,7 @@ def draw(output, shaft_angle, yoke_phase=0.0):
                        fontsize=9)
     figure.suptitle(f'urdf/cardan_example.urdf.xacro, shaft_angle = '
                     f'{math.degrees(shaft_angle):.0f} deg, yoke_phase = {yoke_phase:g}: the '
-                    'URDF visuals placed by yourdfpy at the node\'s joint positions '
+                    "URDF visuals placed by yourdfpy at the node's joint positions "
                     '(input blue, cross orange, output green)', fontsize=9)
     figure.tight_layout()
     output.parent.mkdir(parents=True, exist_ok=True)
