@@ -277,3 +277,37 @@ def test_the_cross_joint_states_encoder_writes_what_rclpy_reads():
         assert list(decoded.velocity) == velocities[k].tolist()
     with pytest.raises(ValueError, match='shape'):
         encoder.encode_many(np.arange(5), np.arange(5), positions[:, :1], velocities)
+
+
+def test_a_users_xacro_can_read_the_geometry_from_the_nodes_params_file(tmp_path):
+    """Declared once: the xacro takes shaft_angle, yoke_phase, prefix from the node's YAML."""
+    from ujoint_ros.parameters import check_parameters, load_params_file
+    params = tmp_path / 'rear_joint.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    shaft_angle: 0.45\n    yoke_phase: 0.8\n'
+                      '    urdf_prefix: rear_\n    input_joint: rear_input_shaft_joint\n')
+    robot_xacro = tmp_path / 'my_robot.urdf.xacro'
+    robot_xacro.write_text(f"""<?xml version="1.0"?>
+<robot name="my_robot" xmlns:xacro="http://www.ros.org/wiki/xacro">
+  <xacro:include filename="{MACRO}"/>
+  <xacro:property name="rear"
+                  value="${{xacro.load_yaml('{params}')['/**']['ros__parameters']}}"/>
+  <link name="chassis"/>
+  <xacro:cardan_joint prefix="${{rear['urdf_prefix']}}" parent="chassis"
+                      shaft_angle="${{rear['shaft_angle']}}" yoke_phase="${{rear['yoke_phase']}}">
+    <origin xyz="1.2 0 0.3" rpy="0 ${{pi / 2}} 0"/>
+  </xacro:cardan_joint>
+</robot>
+""")
+    robot = load(expand(robot_xacro))
+    values = load_params_file(params)
+    joint, _ = check_parameters(values)
+    names = [values['input_joint'], *joint_names(values['urdf_prefix'])]
+    assert robot.actuated_joint_names == names
+    cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
+    for phi1 in np.linspace(-3.0, 3.0, 7):
+        s = joint.solve(phi1, 1.0)
+        position, _ = cross_joints.of(float(phi1), s)
+        robot.update_cfg(dict(zip(names, (phi1, *position))))
+        output = rotation(robot, 'rear_ujoint_output_shaft', 'rear_ujoint_base')
+        phi2 = angle_about_z(rx(joint.shaft_angle) @ output)
+        assert abs(wrapped(phi2 - s.output_angle)) < TOLERANCE
