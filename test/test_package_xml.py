@@ -28,13 +28,14 @@ PYTHON_ROSDEP_KEYS = {
     'rosbags': 'python3-rosbags',
     'scipy': 'python3-scipy',
     'tqdm': 'python3-tqdm',
+    'yourdfpy': 'python3-yourdfpy-pip',
     'yaml': 'python3-yaml',
     'zstandard': 'python3-zstandard',
 }
 # ROS packages imported from Python whose names follow no *_msgs-like pattern.
 ROS_PACKAGES = {
     'ament_flake8', 'ament_index_python', 'ament_pep257', 'launch', 'launch_ros', 'rclpy',
-    'rosbag2_py', 'rosidl_runtime_py', 'rpyutils',
+    'rosbag2_py', 'rosidl_runtime_py', 'rpyutils', 'xacro',
 }
 ROS_PACKAGE_SUFFIXES = ('_msgs', '_srvs', '_interfaces')
 
