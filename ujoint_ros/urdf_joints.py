@@ -32,6 +32,7 @@ Pure numpy (no rclpy); every function takes floats or arrays (broadcast together
 rad/s.
 """
 
+import math
 import re
 
 import numpy as np
@@ -43,6 +44,7 @@ OUTPUT_PIN_JOINT = 'output_pin_joint'
 #: The input shaft's joint in the macro (the node's input, not published by it).
 INPUT_SHAFT_JOINT = 'input_shaft_joint'
 
+_sin, _cos, _atan2 = math.sin, math.cos, math.atan2
 #: What a prefix may hold: it begins link, joint and TF frame names, which must stay plain
 #: names (no spaces, quotes or XML markup; no leading '/', which tf2 refuses in frame ids).
 _PREFIX = re.compile(r'([A-Za-z_][A-Za-z0-9_./-]*)?')
@@ -132,23 +134,29 @@ class CrossJointState:
         self.shaft_angle = float(shaft_angle)
         self.yoke_phase = float(yoke_phase)
         self.offset = float(output_offset(shaft_angle, yoke_phase))
+        self._sin_a, self._cos_a = math.sin(self.shaft_angle), math.cos(self.shaft_angle)
 
     def of(self, phi1, solution, bend_rate=0.0):
         """
         Return ``((gamma, eta), (gamma', eta'))`` for input angle ``phi1`` and its solution.
 
         ``solution`` is a :class:`ujoint_ros.model.JointSolution` (floats or arrays): its
-        cross roll, output angle and body rate are used.
+        cross roll, output angle and body rate are used. A float ``phi1`` (the node's path)
+        takes the same formulas with ``math``, a tenth of numpy's cost on scalars.
         """
         theta = phi1 + self.yoke_phase
         gamma = solution.cross_roll
         rate = solution.body_rate
-        if isinstance(rate, tuple):
-            rate1, rate3 = rate[0], rate[2]
-        else:
-            rate1, rate3 = rate[..., 0], rate[..., 2]
-        eta = pin_angle(theta, gamma, self.shaft_angle, solution.output_angle + self.offset)
-        eta_rate = pin_rate(theta, gamma, rate3, bend_rate)
         if isinstance(phi1, float):
-            return (gamma, float(eta)), (rate1, float(eta_rate))
-        return (gamma, eta), (rate1, eta_rate)
+            rate1, _, rate3 = rate
+            st, ct = _sin(theta), _cos(theta)
+            sg, cg = _sin(gamma), _cos(gamma)
+            psi = solution.output_angle + self.offset
+            sp, cp = _sin(psi), _cos(psi)
+            sa, ca = self._sin_a, self._cos_a
+            eta = _atan2(-st * cg * cp + ct * cg * sp * ca - sg * sp * sa,
+                         ct * cp + st * sp * ca)
+            return (gamma, eta), (rate1, -rate3 - bend_rate * st * sg)
+        rate1, rate3 = rate[..., 0], rate[..., 2]
+        eta = pin_angle(theta, gamma, self.shaft_angle, solution.output_angle + self.offset)
+        return (gamma, eta), (rate1, pin_rate(theta, gamma, rate3, bend_rate))
