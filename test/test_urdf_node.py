@@ -68,6 +68,15 @@ def test_on_one_joint_states_the_urdf_follows_the_node_and_its_own_messages_are_
         probe.wait_for_publishers('/output_joint_states')
         probe.wait_for_publishers('/cross_orientation')
         probe.spin_for(0.5)
+        # The node's writer on /joint_states offers the QoS of its other outputs.
+        writers = {info.topic_type: info.qos_profile for info
+                   in probe.node.get_publishers_info_by_topic('/joint_states')
+                   if info.node_name == 'ujoint'}
+        (output_qos,) = [info.qos_profile for info
+                         in probe.node.get_publishers_info_by_topic('/output_joint_states')]
+        assert (writers['sensor_msgs/msg/JointState'].reliability,
+                writers['sensor_msgs/msg/JointState'].durability) == (
+            output_qos.reliability, output_qos.durability)
         stamps, angles = publish_run(probe, publisher, ['input_shaft_joint', 'wheel_joint'],
                                      count, 10**9)
 
