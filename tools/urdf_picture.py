@@ -16,18 +16,24 @@ import argparse
 import io
 import math
 from pathlib import Path
+import sys
 
 import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402 (after the backend is chosen)
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 import numpy as np  # noqa: E402
-from ujoint_ros.model import CardanJoint  # noqa: E402
-from ujoint_ros.urdf_joints import CrossJointState, joint_names  # noqa: E402
 import xacro  # noqa: E402
 import yourdfpy  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+try:
+    from ujoint_ros.model import CardanJoint
+    from ujoint_ros.urdf_joints import CrossJointState, joint_names
+except ImportError:  # run from a source tree where the package is not installed
+    sys.path.insert(0, str(REPO_ROOT))
+    from ujoint_ros.model import CardanJoint
+    from ujoint_ros.urdf_joints import CrossJointState, joint_names
 EXAMPLE = REPO_ROOT / 'urdf' / 'cardan_example.urdf.xacro'
 INPUT_ANGLES_DEG = (0.0, 45.0, 90.0, 135.0)
 
