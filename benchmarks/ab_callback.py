@@ -35,7 +35,10 @@ sys.path.insert(0, str(HERE.parent))
 
 from hotpath import inputs, per_call_us  # noqa: E402
 
-SUBSCRIBED = {'state': (True,) + (False,) * 4, 'none': (False,) * 5, 'all': (True,) * 5}
+# As many flags as the node has lazy outputs (the first is output_joint_states); the number
+# differs between trees.
+SUBSCRIBED = {'state': lambda n: (True,) + (False,) * (n - 1), 'none': lambda n: (False,) * n,
+              'all': lambda n: (True,) * n}
 
 
 def stage(tree, name, folder):
@@ -74,7 +77,7 @@ def main(argv=None):
                 node = importlib.import_module(f'ujoint_{key}.node').UJointNode(
                     namespace=f'/{key}')
                 node._next_subscription_poll = math.inf   # no looking at the matches
-                node._set_subscribed(SUBSCRIBED[args.subscribed])
+                node._set_subscribed(SUBSCRIBED[args.subscribed](len(node._hot_handles)))
                 nodes[key] = node
             times = {'a': [], 'b': []}
             run = 0

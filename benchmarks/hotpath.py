@@ -55,10 +55,11 @@ def measure(node, count, start_s):
     # The callback with all five outputs subscribed (their publishes still go nowhere), then as
     # the node runs when nothing subscribes: lazy publishing skips every encode and publish.
     node._next_subscription_poll = math.inf
-    node._set_subscribed((True,) * 5)
+    outputs = len(node._hot_handles)   # the lazy outputs; cross_joint_states is the sixth
+    node._set_subscribed((True,) * outputs)
     figures = {'callback': per_call_us(node._on_input, messages)}
     # As in the DDS benchmark, where the driver subscribes to output_joint_states alone.
-    node._set_subscribed((True,) + (False,) * 4)
+    node._set_subscribed((True,) + (False,) * (outputs - 1))
     figures['callback, output_joint_states subscribed'] = per_call_us(
         node._on_input, inputs(count, start_s + 25))
     node._next_subscription_poll = -math.inf
