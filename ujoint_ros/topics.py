@@ -13,6 +13,7 @@ CROSS_ORIENTATION = 'cross_orientation'
 CROSS_WRENCH = 'cross_wrench'
 INPUT_SHAFT_WRENCH = 'input_shaft_wrench'
 OUTPUT_SHAFT_WRENCH = 'output_shaft_wrench'
+CROSS_JOINT_STATES = 'cross_joint_states'
 MARKERS = 'markers'
 DIAGNOSTICS = '/diagnostics'
 
@@ -28,6 +29,7 @@ OUTPUTS = (
     (CROSS_WRENCH, WRENCH_STAMPED),
     (INPUT_SHAFT_WRENCH, WRENCH_STAMPED),
     (OUTPUT_SHAFT_WRENCH, WRENCH_STAMPED),
+    (CROSS_JOINT_STATES, JOINT_STATE),
 )
 #: The names alone of :data:`OUTPUTS`.
 OUTPUT_NAMES = tuple(name for name, _ in OUTPUTS)
