@@ -687,3 +687,63 @@ def test_write_many_writes_what_write_writes(tmp_path, chunk_size):
     with BagReader(paths[1]) as reader:
         assert [m.data for m in reader.messages()] == [
             d for _, d in sorted(zip(log_times, datas), key=lambda pair: pair[0])]
+
+
+def rewrite_with_mcap_writer(path, out, compression, chunk_size):
+    """
+    Write ``out`` with mcap's own Writer (its public API only) from what ``path`` holds.
+
+    The same calls BagWriter received: the header, the rosbag2 metadata of the open, every
+    schema and channel, every message in file order with its sequence, the metadata of the
+    close; mcap's Writer decides chunks, indexes, statistics and summary on its own.
+    """
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, validate_crcs=True)
+        header = reader.get_header()
+        summary = reader.get_summary()
+        metadata = list(reader.iter_metadata())
+        messages = [m for _, _, m in reader.iter_messages(log_time_order=False)]
+    with open(out, 'wb') as stream:
+        writer = Writer(stream, chunk_size=chunk_size, compression=compression)
+        writer.start(profile=header.profile, library=header.library)
+        writer.add_metadata(metadata[0].name, metadata[0].metadata)
+        for schema in summary.schemas.values():
+            assert writer.register_schema(schema.name, schema.encoding, schema.data) == schema.id
+        for channel in summary.channels.values():
+            assert writer.register_channel(channel.topic, channel.message_encoding,
+                                           channel.schema_id, channel.metadata) == channel.id
+        for message in messages:
+            writer.add_message(message.channel_id, message.log_time, message.data,
+                               message.publish_time, message.sequence)
+        writer.add_metadata(metadata[-1].name, metadata[-1].metadata)
+        writer.finish()
+
+
+@pytest.mark.parametrize('compression, mcap_compression', [
+    ('zstd', CompressionType.ZSTD), ('lz4', CompressionType.LZ4), ('none', CompressionType.NONE)])
+@pytest.mark.parametrize('chunk_size', [300, 4096, 1 << 20])
+def test_bag_writer_file_is_byte_for_byte_what_mcaps_writer_writes(
+        tmp_path, compression, mcap_compression, chunk_size):
+    """write() and write_many() mixed, channels interleaved: the file mcap's Writer makes."""
+    rng = np.random.default_rng(23)
+    count = 900
+    topics = rng.integers(0, 3, count).tolist()
+    datas = [bytes(rng.integers(0, 256, int(rng.integers(4, 90)), dtype=np.uint8))
+             for _ in range(count)]
+    # Not sorted: chunks then overlap in time, and the bulk path must take each chunk's extremes.
+    log_times = (10**18 + rng.integers(0, 10**9, count)).tolist()
+    publish_times = [t - 5 for t in log_times]
+    path = tmp_path / 'ours.mcap'
+    with BagWriter(path, compression=compression, chunk_size=chunk_size) as writer:
+        ids = [writer.add_topic(f'/t{k}', 'std_msgs/msg/String') for k in range(3)]
+        channel_ids = [ids[k] for k in topics]
+        for start, stop in ((0, 1), (1, 300), (300, 301), (301, 302), (302, count)):
+            if stop - start == 1:
+                writer.write(channel_ids[start], datas[start], log_times[start],
+                             publish_times[start])
+            else:
+                writer.write_many(channel_ids[start:stop], datas[start:stop],
+                                  log_times[start:stop], publish_times[start:stop])
+    reference = tmp_path / 'mcap.mcap'
+    rewrite_with_mcap_writer(path, reference, mcap_compression, chunk_size)
+    assert path.read_bytes() == reference.read_bytes()

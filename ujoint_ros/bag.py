@@ -38,12 +38,14 @@ import sys
 from typing import Dict, FrozenSet, Iterable, Iterator, List, NamedTuple, Optional, Tuple, Union
 import zlib
 
-from mcap.data_stream import ReadDataStream
+import lz4.frame
+from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.opcode import Opcode
 from mcap.reader import make_reader
-from mcap.records import Channel, MessageIndex, Schema
-from mcap.writer import CompressionType, Writer
+from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata,
+                          MetadataIndex, Schema, Statistics, SummaryOffset)
 import yaml
+import zstandard
 
 PathLike = Union[str, os.PathLike]
 
@@ -62,10 +64,10 @@ _RECORD = struct.Struct('<BQ')  # opcode, record length
 _MESSAGE = struct.Struct('<HIQQ')  # channel id, sequence, log time, publish time
 _CHUNK = struct.Struct('<QQQII')  # start, end, uncompressed size, CRC, compression length
 _U64 = struct.Struct('<Q')
-_BULK_MESSAGE = struct.Struct('<BQHIQQ')  # record header, then the message's fixed fields
-#: The fields of those 31 bytes, for a packed numpy record that builds many headers at once.
-_BULK_MESSAGE_FIELDS = [('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'),
-                        ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')]
+#: A message record's header and fixed fields (31 bytes), as a packed numpy record that builds
+#: many at once.
+_MESSAGE_HEADER_FIELDS = [('opcode', 'u1'), ('length', '<u8'), ('channel', '<u2'),
+                          ('sequence', '<u4'), ('log_time', '<u8'), ('publish_time', '<u8')]
 _FOOTER = struct.Struct('<QQI')  # summary start, summary offset start, summary CRC
 _FOOTER_LENGTH = 9 + _FOOTER.size
 _OP_FOOTER = int(Opcode.FOOTER)
@@ -74,6 +76,9 @@ _OP_CHANNEL = int(Opcode.CHANNEL)
 _OP_MESSAGE = int(Opcode.MESSAGE)
 _OP_CHUNK = int(Opcode.CHUNK)
 _OP_DATA_END = int(Opcode.DATA_END)
+_OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
+_MESSAGE_HEADER = struct.Struct('<BQHIQQ')  # record header, then the fixed fields
+_INDEX_HEADER = struct.Struct('<BQHI')  # record header, channel id, length of the entries
 # Larger chunks are not something any writer produces; a header claiming one is corrupt.
 _MAX_CHUNK_SIZE = 4 << 30
 _UINT64_LIMIT = 1 << 64
@@ -82,12 +87,14 @@ _UINT64_LIMIT = 1 << 64
 _INFINITE_DURATION = {'sec': 9223372036, 'nsec': 854775807}
 _RELIABILITIES = ('reliable', 'best_effort')
 
+#: Chunk compression by the name BagWriter takes: (the name the file records, the compressor),
+#: with the compressors and levels mcap's writer uses.
 _COMPRESSION = {
-    'zstd': CompressionType.ZSTD,
-    'lz4': CompressionType.LZ4,
-    'none': CompressionType.NONE,
-    '': CompressionType.NONE,
-    None: CompressionType.NONE,
+    'zstd': ('zstd', zstandard.compress),
+    'lz4': ('lz4', lz4.frame.compress),
+    'none': ('', bytes),
+    '': ('', bytes),
+    None: ('', bytes),
 }
 
 # rosbag2 (LocalMessageDefinitionSource) finds the dependencies of a .msg with this pattern:
@@ -882,16 +889,251 @@ class _Topic:
         self.count = 0
 
 
-class _PackedMessageIndex(MessageIndex):
-    """A MessageIndex that packs its records in one call (mcap's writes two per message)."""
+def _record_bytes(record) -> bytes:
+    """Return one record of ``mcap.records`` as it is written to a file."""
+    builder = RecordBuilder()
+    record.write(builder)
+    return builder.end()
 
-    def write(self, stream) -> None:
-        records = self.records
-        stream.start_record(Opcode.MESSAGE_INDEX)
-        stream.write2(self.channel_id)
-        stream.write4(16 * len(records))
-        stream.write(struct.pack(f'<{2 * len(records)}Q', *itertools.chain.from_iterable(records)))
-        stream.finish_record()
+
+class _ChunkedWriter:
+    """
+    Write an indexed, chunked MCAP file from ``mcap.records`` and the MCAP specification.
+
+    Byte for byte the file that ``mcap.writer.Writer`` (default options) writes for the same
+    calls: the same records in the same places, chunks cut after the first message that takes
+    the chunk past ``chunk_size`` bytes, schemas and channels inside the chunk in progress, a
+    summary with schemas, channels, statistics, chunk, attachment and metadata indexes and
+    summary offsets, and CRCs of the chunks and the summary. It exists because that writer
+    takes messages one call each (about 4 us a message), and the replay writes millions: here
+    :meth:`add_messages` appends a whole batch to the chunk with numpy, with nothing of the
+    mcap package but its public record classes.
+    """
+
+    def __init__(self, stream, chunk_size: int, compression: str):
+        self._stream = stream
+        self._chunk_size = chunk_size
+        self._compression, self._compress = _COMPRESSION[compression]
+        self._schemas: List[Schema] = []
+        self._channels: List[Channel] = []
+        self._metadata_indexes: List[MetadataIndex] = []
+        self._chunk_indexes: List[ChunkIndex] = []
+        self._channel_counts: Dict[int, int] = {}
+        self._message_count = 0
+        self._start_time = 0
+        self._end_time = 0
+        self._new_chunk()
+
+    def _new_chunk(self) -> None:
+        self._pieces: List[bytes] = []
+        self._chunk_bytes = 0
+        self._chunk_messages = 0
+        self._chunk_start = 0
+        self._chunk_end = 0
+        # channel id -> (log times, offsets in the chunk), in the order of first appearance
+        self._indexes: Dict[int, Tuple[list, list]] = {}
+
+    def start(self, profile: str, library: str) -> None:
+        self._stream.write(_MAGIC + _record_bytes(Header(profile=profile, library=library)))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, name=name, encoding=encoding, data=data)
+        self._schemas.append(schema)
+        self._add_to_chunk(_record_bytes(schema))
+        return schema.id
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: Dict[str, str]) -> int:
+        channel = Channel(id=len(self._channels) + 1, topic=topic,
+                          message_encoding=message_encoding, schema_id=schema_id,
+                          metadata=metadata)
+        self._channels.append(channel)
+        self._add_to_chunk(_record_bytes(channel))
+        return channel.id
+
+    def _add_to_chunk(self, record: bytes) -> None:
+        self._pieces.append(record)
+        self._chunk_bytes += len(record)
+        if self._chunk_bytes > self._chunk_size:
+            self._finish_chunk()
+
+    def add_metadata(self, name: str, data: Dict[str, str]) -> None:
+        """Write a metadata record now, between chunks (the chunk in progress goes on)."""
+        record = _record_bytes(Metadata(name=name, metadata=data))
+        offset = self._stream.tell()
+        self._stream.write(record)
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(record),
+                                                    name=name))
+
+    def add_messages(self, channel_ids, sequences, datas, log_times, publish_times) -> None:
+        """
+        Append messages in the order given; the arguments are sequences of equal length.
+
+        ``channel_ids`` and ``sequences`` are numpy integer arrays, ``datas`` a list of bytes,
+        the times lists of int (ns). Nothing is checked here.
+        """
+        import numpy as np   # only writers pay the import
+        count = len(datas)
+        header = np.dtype(_MESSAGE_HEADER_FIELDS)
+        size = header.itemsize
+        headers = np.empty(count, dtype=header)
+        sizes = np.fromiter(map(len, datas), dtype=np.int64, count=count) + size
+        headers['opcode'] = _OP_MESSAGE
+        headers['length'] = sizes - 9
+        headers['channel'] = channel_ids
+        headers['sequence'] = sequences
+        headers['log_time'] = log_times
+        headers['publish_time'] = publish_times
+        header_bytes = headers.tobytes()
+        ends = np.cumsum(sizes)
+        starts = ends - sizes
+        ids = np.asarray(channel_ids)
+        single = ids.min() == ids.max()
+        start = 0
+        while start < count:
+            base = self._chunk_bytes
+            # Up to and including the message that takes the chunk past chunk_size, where
+            # mcap's writer cuts it.
+            limit = self._chunk_size - base + int(starts[start])
+            stop = max(min(int(np.searchsorted(ends, limit, side='right')) + 1, count),
+                       start + 1)
+            pieces = [None] * (2 * (stop - start))
+            pieces[0::2] = [header_bytes[k:k + size]
+                            for k in range(start * size, stop * size, size)]
+            pieces[1::2] = datas[start:stop]
+            self._pieces.append(b''.join(pieces))
+            offsets = (starts[start:stop] - int(starts[start]) + base).tolist()
+            logs = log_times[start:stop]
+            if single:
+                self._index(int(ids[start]), logs, offsets)
+            else:
+                block = ids[start:stop]
+                # First appearance order, as mcap's writer makes its indexes and counts.
+                _, first = np.unique(block, return_index=True)
+                for channel_id in block[np.sort(first)].tolist():
+                    taken = np.flatnonzero(block == channel_id).tolist()
+                    self._index(channel_id, [logs[k] for k in taken],
+                                [offsets[k] for k in taken])
+            low, high = min(logs), max(logs)
+            if self._chunk_messages == 0:
+                self._chunk_start, self._chunk_end = low, high
+            else:
+                self._chunk_start = min(self._chunk_start, low)
+                self._chunk_end = max(self._chunk_end, high)
+            if self._message_count == 0:
+                self._start_time, self._end_time = low, high
+            else:
+                self._start_time = min(self._start_time, low)
+                self._end_time = max(self._end_time, high)
+            self._chunk_messages += stop - start
+            self._message_count += stop - start
+            self._chunk_bytes = base + int(ends[stop - 1] - starts[start])
+            if self._chunk_bytes > self._chunk_size:
+                self._finish_chunk()
+            start = stop
+
+    def add_message(self, channel_id: int, sequence: int, data: bytes, log_time: int,
+                    publish_time: int) -> None:
+        """Append one message; what :meth:`add_messages` does for one, without numpy."""
+        base = self._chunk_bytes
+        record = _MESSAGE_HEADER.pack(_OP_MESSAGE, 22 + len(data), channel_id, sequence,
+                                      log_time, publish_time)
+        self._pieces.append(record)
+        self._pieces.append(data)
+        self._index(channel_id, [log_time], [base])
+        if self._chunk_messages == 0:
+            self._chunk_start = self._chunk_end = log_time
+        else:
+            self._chunk_start = min(self._chunk_start, log_time)
+            self._chunk_end = max(self._chunk_end, log_time)
+        if self._message_count == 0:
+            self._start_time = self._end_time = log_time
+        else:
+            self._start_time = min(self._start_time, log_time)
+            self._end_time = max(self._end_time, log_time)
+        self._chunk_messages += 1
+        self._message_count += 1
+        self._chunk_bytes = base + len(record) + len(data)
+        if self._chunk_bytes > self._chunk_size:
+            self._finish_chunk()
+
+    def _index(self, channel_id: int, logs: list, offsets: list) -> None:
+        index = self._indexes.get(channel_id)
+        if index is None:
+            index = self._indexes[channel_id] = ([], [])
+        index[0].extend(logs)
+        index[1].extend(offsets)
+        self._channel_counts[channel_id] = self._channel_counts.get(channel_id, 0) + len(logs)
+
+    def _finish_chunk(self) -> None:
+        """Write the chunk in progress and its message indexes; none without messages."""
+        if self._chunk_messages == 0:
+            return
+        import numpy as np
+        data = b''.join(self._pieces)
+        compressed = self._compress(data)
+        chunk = _record_bytes(Chunk(
+            compression=self._compression, data=compressed,
+            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+            uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data)))
+        stream = self._stream
+        chunk_offset = stream.tell()
+        stream.write(chunk)
+        index_start = chunk_offset + len(chunk)
+        index_offsets = {}
+        indexes = []
+        at = index_start
+        for channel_id, (logs, offsets) in self._indexes.items():
+            # A MessageIndex record packed at once (mcap.records writes two fields at a time).
+            entries = np.empty((len(logs), 2), dtype='<u8')
+            entries[:, 0] = logs
+            entries[:, 1] = offsets
+            record = _INDEX_HEADER.pack(_OP_MESSAGE_INDEX, 6 + entries.nbytes, channel_id,
+                                        entries.nbytes) + entries.tobytes()
+            index_offsets[channel_id] = at
+            at += len(record)
+            indexes.append(record)
+        stream.write(b''.join(indexes))
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+            chunk_start_offset=chunk_offset, chunk_length=len(chunk),
+            message_index_offsets=index_offsets, message_index_length=at - index_start,
+            compression=self._compression, compressed_size=len(compressed),
+            uncompressed_size=len(data)))
+        self._new_chunk()
+
+    def finish(self) -> None:
+        """Write the last chunk, the data end, the summary and the footer."""
+        self._finish_chunk()
+        stream = self._stream
+        stream.write(_record_bytes(DataEnd(data_section_crc=0)))
+        summary_start = stream.tell()
+        statistics = Statistics(
+            message_count=self._message_count, schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=0,
+            metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
+            message_start_time=self._start_time, message_end_time=self._end_time,
+            channel_message_counts=self._channel_counts)
+        groups = ((Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
+                  (Opcode.STATISTICS, [statistics]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
+                  (Opcode.ATTACHMENT_INDEX, []), (Opcode.METADATA_INDEX, self._metadata_indexes))
+        summary = bytearray()
+        offsets = []
+        for opcode, records in groups:
+            group_start = len(summary)
+            for record in records:
+                summary += _record_bytes(record)
+            offsets.append(SummaryOffset(group_opcode=opcode,
+                                         group_start=summary_start + group_start,
+                                         group_length=len(summary) - group_start))
+        offset_start = summary_start + len(summary)
+        for record in offsets:
+            summary += _record_bytes(record)
+        crc = zlib.crc32(struct.pack('<BQQQ', _OP_FOOTER, _FOOTER.size, summary_start,
+                                     offset_start), zlib.crc32(summary))
+        stream.write(bytes(summary) + _record_bytes(Footer(
+            summary_start=summary_start, summary_offset_start=offset_start,
+            summary_crc=crc)) + _MAGIC)
 
 
 class BagWriter:
@@ -931,8 +1173,8 @@ class BagWriter:
         self._start_time: Optional[int] = None
         self._end_time: Optional[int] = None
         try:
-            self._writer: Optional[Writer] = Writer(
-                self._stream, chunk_size=chunk_size, compression=_COMPRESSION[compression])
+            self._writer: Optional[_ChunkedWriter] = _ChunkedWriter(
+                self._stream, chunk_size, compression)
             self._writer.start(profile=PROFILE, library=_library_name())
             # rosbag2 writes its metadata record on open and again on close; readers take the
             # last one, and a file cut off before the close still carries the first.
@@ -947,7 +1189,7 @@ class BagWriter:
     def __exit__(self, exc_type, exc, traceback) -> None:
         self.close()
 
-    def _require_open(self) -> Writer:
+    def _require_open(self) -> '_ChunkedWriter':
         if self._writer is None:
             raise ValueError(f'{self.path}: the BagWriter is closed')
         return self._writer
@@ -1027,8 +1269,8 @@ class BagWriter:
             publish_time, 'publish_time')
         record.count += 1
         try:
-            writer.add_message(channel_id, log_time, bytes(data), publish_time,
-                               sequence=record.count & 0xFFFFFFFF)
+            writer.add_message(channel_id, record.count & 0xFFFFFFFF, bytes(data), log_time,
+                               publish_time)
         except OSError as err:
             raise BagError(self.path, f'write failed: {err.strerror or err}') from None
         self._message_count += 1
@@ -1043,9 +1285,8 @@ class BagWriter:
 
         ``channel_ids``, ``datas`` (bytes), ``log_times`` (ns) and ``publish_times`` (ns,
         default: the log times) are sequences of equal length. Everything is checked before
-        anything is written. Costs about 1 us per message instead of 4: the message records go
-        straight into the chunk buffer of the mcap writer (mcap 1.6's ``ChunkBuilder``), one
-        chunk at a time, with the chunks cut where ``write`` would cut them.
+        anything is written. The file is the one ``write`` called for each message would give,
+        at a fraction of its cost per message (numpy packs the record headers of the batch).
         """
         writer = self._require_open()
         channel_ids = list(channel_ids)
@@ -1071,94 +1312,25 @@ class BagWriter:
         for times, what in ((log_times, 'log_time'), (publish_times, 'publish_time')):
             for value in (min(times), max(times)):
                 _check_time(value, what)
-        builder = getattr(writer, '_Writer__chunk_builder', None)
-        statistics = getattr(writer, '_Writer__statistics', None)
-        if builder is None or statistics is None:   # not mcap 1.6's chunked writer
-            for channel_id, data, log_time, publish_time in zip(
-                    channel_ids, datas, log_times, publish_times):
-                self.write(channel_id, data, log_time, publish_time)
-            return
-        import numpy as np   # only bulk writers pay the import
+        import numpy as np   # only writers of many messages pay the import
         ids = np.array(channel_ids, dtype=np.int64)
-        channels = [(int(c), ids == c) for c in np.unique(ids)]
         sequences = np.empty(count, dtype=np.int64)
-        for channel_id, mask in channels:
+        for channel_id in np.unique(ids).tolist():
             record = self._channels[channel_id]
+            mask = ids == channel_id
             taken = int(mask.sum())
             sequences[mask] = np.arange(record.count + 1, record.count + taken + 1) & 0xFFFFFFFF
             record.count += taken
-        sizes = np.fromiter(map(len, datas), dtype=np.int64, count=count) + 31
-        ends = np.cumsum(sizes)
-        starts = ends - sizes
-        # Every record header of the call packed at once (numpy, not one struct.pack each):
-        # 31 bytes each, cut apart below.
-        headers = np.empty(count, dtype=np.dtype(_BULK_MESSAGE_FIELDS))
-        headers['opcode'] = _OP_MESSAGE
-        headers['length'] = sizes - 9
-        headers['channel'] = ids
-        headers['sequence'] = sequences
-        headers['log_time'] = log_times
-        headers['publish_time'] = publish_times
-        header_bytes = headers.tobytes()
-        log_array = headers['log_time']
-        chunk_size = writer._Writer__chunk_size
-        finalize = writer._Writer__maybe_finalize_chunk
-        size = _BULK_MESSAGE.size
-        start = 0
         try:
-            while start < count:
-                buffer = builder.record_writer._buffer
-                base = buffer.tell()
-                # Up to and including the message that takes the chunk past chunk_size, where
-                # the mcap writer finalizes a chunk.
-                limit = chunk_size - base + int(starts[start])
-                stop = min(int(np.searchsorted(ends, limit, side='right')) + 1, count)
-                stop = max(stop, start + 1)
-                logs = log_times[start:stop]
-                pieces = [None] * (2 * (stop - start))
-                pieces[0::2] = [header_bytes[k:k + size]
-                                for k in range(start * size, stop * size, size)]
-                pieces[1::2] = datas[start:stop]
-                buffer.write(b''.join(pieces))
-                offsets_array = starts[start:stop] - int(starts[start]) + base
-                indices = builder.message_indices
-                for channel_id, mask in channels:
-                    selected = mask[start:stop]
-                    taken = int(selected.sum())
-                    if not taken:
-                        continue
-                    index = indices.get(channel_id)
-                    if index is None:
-                        index = _PackedMessageIndex(channel_id=channel_id, records=[])
-                        indices[channel_id] = index
-                    if taken == stop - start:
-                        index.records.extend(zip(logs, offsets_array.tolist()))
-                    else:
-                        index.records.extend(zip(log_array[start:stop][selected].tolist(),
-                                                 offsets_array[selected].tolist()))
-                    statistics.channel_message_counts[channel_id] += taken
-                low, high = min(logs), max(logs)
-                if builder.num_messages == 0:
-                    builder.message_start_time = low
-                else:
-                    builder.message_start_time = min(builder.message_start_time, low)
-                builder.message_end_time = max(builder.message_end_time, high)
-                builder.num_messages += stop - start
-                if statistics.message_count == 0:
-                    statistics.message_start_time = low
-                else:
-                    statistics.message_start_time = min(statistics.message_start_time, low)
-                statistics.message_end_time = max(statistics.message_end_time, high)
-                statistics.message_count += stop - start
-                finalize()
-                self._message_count += stop - start
-                if self._start_time is None or low < self._start_time:
-                    self._start_time = low
-                if self._end_time is None or high > self._end_time:
-                    self._end_time = high
-                start = stop
+            writer.add_messages(ids, sequences, datas, log_times, publish_times)
         except OSError as err:
             raise BagError(self.path, f'write failed: {err.strerror or err}') from None
+        self._message_count += count
+        low, high = min(log_times), max(log_times)
+        if self._start_time is None or low < self._start_time:
+            self._start_time = low
+        if self._end_time is None or high > self._end_time:
+            self._end_time = high
 
     def close(self) -> None:
         """Finish the file (summary, indexes, statistics, metadata) and close it. Idempotent."""
@@ -1203,7 +1375,7 @@ class BagWriter:
             'ros_distro': ROS_DISTRO,
         }
 
-    def _write_rosbag2_metadata(self, writer: Writer) -> None:
+    def _write_rosbag2_metadata(self, writer: '_ChunkedWriter') -> None:
         serialized = yaml.safe_dump(self._bag_metadata(), sort_keys=False,
                                     default_flow_style=False)
         writer.add_metadata('rosbag2', {'serialized_metadata': serialized,
