@@ -5,16 +5,19 @@
 Input bags are made in ``tmp_path`` with BagWriter and ``cdr.encode_joint_state``. The reference
 decodes the input with rosbags (not ``ujoint_ros.cdr``) and feeds it message by message through
 :class:`JointPipeline` with its float model: the node's own path. Every bag the replay writes is
-opened with rosbags ``AnyReader`` (it reads a bare ``.mcap``) and with the mcap library's reader
-with CRC validation, and compared by decoded fields, never by bytes.
+opened with rosbags ``AnyReader`` (it reads a bare ``.mcap``), with the mcap library's reader
+with CRC validation and with Foxglove's ``mcap-ros2-support`` decoder, and compared by decoded
+fields, never by bytes.
 """
 
+import dataclasses
 import math
 import os
 from pathlib import Path
 import re
 
 from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -217,6 +220,40 @@ def read_with_mcap(path):
     return messages, channels
 
 
+def plain_fields(value):
+    """Return a decoded message (rosbags or mcap-ros2-support) as nested dicts and lists."""
+    if dataclasses.is_dataclass(value):
+        return {f.name: plain_fields(getattr(value, f.name)) for f in dataclasses.fields(value)
+                if not f.name.startswith('__')}   # rosbags' __msgtype__ is no field of ROS
+    slots = getattr(type(value), '__slots__', None)
+    if slots and not isinstance(value, (str, bytes)):
+        return {name: plain_fields(getattr(value, name)) for name in slots}
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [plain_fields(item) for item in value]
+    return value
+
+
+def read_with_mcap_ros2(path):
+    """Return [(topic, log_time, publish_time, fields)] as mcap-ros2-support decodes them."""
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, validate_crcs=True, decoder_factories=[DecoderFactory()])
+        return [(channel.topic, message.log_time, message.publish_time, plain_fields(decoded))
+                for _, channel, message, decoded in
+                reader.iter_decoded_messages(log_time_order=False)]
+
+
+def assert_three_decoders_agree(path):
+    """Foxglove's mcap-ros2-support decodes every message to rosbags' fields, in file order."""
+    by_rosbags, _ = read_with_mcap(path)
+    by_mcap_ros2 = read_with_mcap_ros2(path)
+    assert len(by_mcap_ros2) == len(by_rosbags)
+    for ours, theirs in zip(by_mcap_ros2, by_rosbags):
+        assert ours[:3] == (theirs[0], theirs[2], theirs[3])
+        assert ours[3] == plain_fields(theirs[4]), theirs[0]
+
+
 def assert_outputs_match(output_path, expected, topics=OUTPUTS):
     """Compare the replay's outputs, read both ways, with the reference, field by field."""
     found, _ = read_with_anyreader(output_path)
@@ -242,6 +279,7 @@ def assert_outputs_match(output_path, expected, topics=OUTPUTS):
         assert [r[0] for r in rows] == [r[0] for r in found[topic]]
         for (_, msgtype, message), anyreader_row in zip(rows, found[topic]):
             assert decoded_payload(msgtype, message) == anyreader_row[4]
+    assert_three_decoders_agree(output_path)
 
 
 def open_both_ways(path):

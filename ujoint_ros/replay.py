@@ -34,8 +34,9 @@ import time
 from typing import NamedTuple, Optional
 
 import numpy as np
-from ujoint_ros import cdr
-from ujoint_ros.bag import BagError, BagReader, BagWriter, message_definition
+from ujoint_ros import cdr, replay_many
+from ujoint_ros.bag import (BagError, BagReader, BagWriter, DEFAULT_CHUNK_SIZE,
+                            message_definition)
 from ujoint_ros.demo import config_path
 from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, load_params_file, NODE_NAME,
@@ -56,6 +57,8 @@ BLOCK_SIZE = 50_000
 PROGRESS_STEP = 8192
 EXIT_INTERRUPTED = 130
 INTERRUPTED = 'interrupted; the outputs of the inputs read so far were written'
+#: Output chunk compressions, the default first (the mcap library's and Foxglove's default).
+COMPRESSIONS = ('zstd', 'lz4', 'none')
 
 _OUTPUT_NAMES = ('output_joint_states', 'cross_orientation', 'cross_wrench',
                  'input_shaft_wrench', 'output_shaft_wrench')
@@ -120,6 +123,9 @@ class ReplaySettings(NamedTuple):
     copy_input: bool = False
     force: bool = False
     progress: bool = False
+    #: chunk compression of the output ('zstd', 'lz4' or 'none') and its chunk size (bytes)
+    compression: str = 'zstd'
+    chunk_size: int = DEFAULT_CHUNK_SIZE
 
 
 class ReplaySummary:
@@ -186,6 +192,38 @@ class ReplaySummary:
     def _peak(self, name, magnitudes):
         if magnitudes.size:
             self.peaks[name] = max(self.peaks[name], float(np.max(magnitudes)))
+
+    def as_dict(self):
+        """
+        Return the summary as plain values (str, int, float, None, dicts of them): picklable.
+
+        Keys: ``input``, ``output``, ``input_topic``, ``status`` ('ok', 'damaged' when the input
+        ended in damage, 'interrupted'), ``error`` (one line, or None), ``messages`` (read),
+        ``inputs``, ``answered``, ``outputs`` (written), ``copied``, ``drops`` and ``repairs``
+        ({reason: count}, reasons with a count only), ``ratio_min`` and ``ratio_max`` (extremes
+        of omega2 / omega1, None without a moving input), ``cos_a`` and ``inv_cos_a`` (their
+        bounds for a constant input speed), ``shaft_angle`` (rad), ``peaks`` ({name: N*m}) and
+        ``elapsed`` (s).
+        """
+        cos_a = math.cos(self.joint.shaft_angle)
+        moving = self.ratio_min <= self.ratio_max
+        if self.error is None:
+            status = 'ok'
+        else:
+            status = 'interrupted' if self.error == INTERRUPTED else 'damaged'
+        return {
+            'input': str(self.input_path), 'output': str(self.output_path),
+            'input_topic': self.input_topic, 'status': status, 'error': self.error,
+            'messages': self.read, 'inputs': self.inputs, 'answered': self.accepted,
+            'outputs': self.outputs_written, 'copied': self.copied,
+            'drops': {reason: count for reason, count in sorted(self.drops.items()) if count},
+            'repairs': {reason: count for reason, count in sorted(self.repairs.items())
+                        if count},
+            'ratio_min': self.ratio_min if moving else None,
+            'ratio_max': self.ratio_max if moving else None,
+            'cos_a': cos_a, 'inv_cos_a': 1.0 / cos_a, 'shaft_angle': self.joint.shaft_angle,
+            'peaks': dict(self.peaks), 'elapsed': self.elapsed,
+        }
 
     def report(self):
         """Return the summary as text, one fact per line."""
@@ -627,7 +665,8 @@ def replay(settings, warn=None):
         # collector would only rescan the block held in memory, again and again.
         gc.disable()
         try:
-            with BagWriter(output_path, overwrite=settings.force) as writer:
+            with BagWriter(output_path, compression=settings.compression,
+                           chunk_size=settings.chunk_size, overwrite=settings.force) as writer:
                 replayer = _Replayer(writer, summary, joint, estimator, values, input_topic,
                                      copy_topics)
                 error = replayer.run(messages, progress)
@@ -642,6 +681,49 @@ def replay(settings, warn=None):
     elif error is not None:
         summary.error = str(error)
     return summary
+
+
+def replay_file(input, output=None, params=None, *, input_topic=None, namespace='',
+                copy_input=False, force=False, compression='zstd',
+                chunk_size=DEFAULT_CHUNK_SIZE):
+    """
+    Replay one log; return its summary as a plain dict (:meth:`ReplaySummary.as_dict`).
+
+    ``input`` is a ``.mcap`` file or a rosbag2 directory; ``output`` the ``.mcap`` to write
+    (default: ``<input stem>_ujoint.mcap`` beside the input); ``params`` a ``ros__parameters``
+    YAML file of the node (default: the package's ``config/ujoint.yaml``). The keywords are the
+    command line's options. Never raises for a bad log: a log that cannot be replayed gives a
+    dict with ``status`` 'failed', ``error`` its one-line reason (naming the file) and no
+    output; a damaged one gives 'damaged' with the outputs of what came before the damage. The
+    value pickles, so the function can run in worker processes or on a cluster (Dask's
+    ``client.map(replay_file, paths)``), one log per call. Warnings (parameters the node does
+    not declare) are in its ``warnings`` list instead of on stderr.
+    """
+    settings = ReplaySettings(
+        input_path=Path(input), output_path=Path(output) if output is not None else None,
+        params_file=Path(params) if params is not None else None, input_topic=input_topic,
+        namespace=normalize_namespace(namespace), copy_input=copy_input, force=force,
+        compression=compression, chunk_size=chunk_size)
+    started = time.monotonic()
+    warnings = []
+    try:
+        summary = replay(settings, warn=warnings.append).as_dict()
+    except (ReplayError, BagError, ValueError) as error:
+        summary = failed_summary(settings, _one_line(error), time.monotonic() - started)
+    summary['warnings'] = warnings
+    return summary
+
+
+def failed_summary(settings, reason, elapsed=0.0, status='failed'):
+    """Return the :func:`replay_file` dict of a log that gave no output, for ``reason``."""
+    output = settings.output_path or default_output_path(settings.input_path)
+    return {
+        'input': str(settings.input_path), 'output': str(output), 'input_topic': None,
+        'status': status, 'error': reason, 'messages': 0, 'inputs': 0, 'answered': 0,
+        'outputs': 0, 'copied': 0, 'drops': {}, 'repairs': {}, 'ratio_min': None,
+        'ratio_max': None, 'cos_a': None, 'inv_cos_a': None, 'shaft_angle': None,
+        'peaks': {}, 'elapsed': elapsed,
+    }
 
 
 def _progress_bar(total):
@@ -659,17 +741,42 @@ def _namespace_argument(text):
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a positive integer')
+    return value
+
+
 def build_parser():
     """Return the argparse parser of ``ujoint_replay``."""
     parser = argparse.ArgumentParser(
         prog=PROG,
         description='Compute offline, from a recorded bag, the outputs ujoint_node would have '
                     'published for its JointState input, and write them to a new MCAP bag.')
-    parser.add_argument('input', type=Path,
-                        help='the recorded bag: a .mcap file or a rosbag2 directory')
+    parser.add_argument('input', type=Path, nargs='+', metavar='LOG',
+                        help='the recorded bags: .mcap files, rosbag2 directories, or folders '
+                             'holding them (each .mcap and rosbag2 directory directly in it, '
+                             'outputs *_ujoint.mcap skipped)')
     parser.add_argument('-o', '--output', type=Path,
-                        help='the .mcap to write (default: <input stem>_ujoint.mcap beside the '
-                             'input)')
+                        help='the .mcap to write, for one log (default: <input stem>_ujoint.mcap '
+                             'beside the input, or in --output-dir)')
+    parser.add_argument('--output-dir', type=Path,
+                        help='write each output, <input stem>_ujoint.mcap, into this directory')
+    parser.add_argument('-j', '--jobs', type=_positive_int, default=os.cpu_count() or 1,
+                        help='worker processes for many logs (default: the number of CPUs, '
+                             f'{os.cpu_count() or 1} here)')
+    parser.add_argument('--summary', type=Path, metavar='FILE',
+                        help='also write the summary, one row per log, to FILE (.csv or .json)')
+    parser.add_argument('--compression', choices=COMPRESSIONS, default=COMPRESSIONS[0],
+                        help='chunk compression of the output (default: %(default)s)')
+    parser.add_argument('--chunk-size', type=_positive_int, default=DEFAULT_CHUNK_SIZE,
+                        metavar='BYTES',
+                        help='uncompressed chunk size of the output (default: %(default)s, '
+                             "rosbag2's)")
     parser.add_argument('--params-file', type=Path,
                         help="ros__parameters YAML of the node (default: the package's "
                              'config/ujoint.yaml)')
@@ -700,24 +807,83 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as done:   # --help, or a usage error argparse has printed
         return done.code if isinstance(done.code, int) else 0
+    if args.summary is not None:
+        try:
+            replay_many.summary_format(args.summary)
+        except ValueError as error:
+            return _usage_error(parser, str(error))
+    if args.output_dir is not None and not args.output_dir.is_dir():
+        print(f'{PROG}: {args.output_dir}: no such directory (--output-dir)', file=sys.stderr)
+        return 1
+    if len(args.input) > 1 or replay_many.is_folder_of_logs(args.input[0]):
+        if args.output is not None:
+            return _usage_error(parser, '-o/--output names the output of one log; with many '
+                                        'use --output-dir')
+        return _main_many(args)
+    output = args.output
+    if output is None and args.output_dir is not None:
+        output = args.output_dir / default_output_path(args.input[0]).name
     settings = ReplaySettings(
-        input_path=args.input, output_path=args.output, params_file=args.params_file,
+        input_path=args.input[0], output_path=output, params_file=args.params_file,
         input_topic=args.input_topic, namespace=args.namespace, copy_input=args.copy_input,
-        force=args.force, progress=not args.quiet and sys.stderr.isatty())
+        force=args.force, progress=not args.quiet and sys.stderr.isatty(),
+        compression=args.compression, chunk_size=args.chunk_size)
+    started = time.monotonic()
     try:
         summary = replay(settings)
     except (ReplayError, BagError) as error:
         print(f'{PROG}: {_one_line(error)}', file=sys.stderr)
+        if args.summary is not None:
+            replay_many.write_summary(args.summary, [failed_summary(
+                settings, _one_line(error), time.monotonic() - started)])
         return 1
     except KeyboardInterrupt:
         print(f'{PROG}: interrupted', file=sys.stderr)
         return EXIT_INTERRUPTED
+    if args.summary is not None:
+        replay_many.write_summary(args.summary, [summary.as_dict()])
     if not args.quiet:
         print(summary.report())
     if summary.error is not None:
         print(f'{PROG}: {_one_line(summary.error)}', file=sys.stderr)
         return EXIT_INTERRUPTED if summary.error == INTERRUPTED else 1
     return 0
+
+
+def _usage_error(parser, text):
+    parser.print_usage(sys.stderr)
+    print(f'{PROG}: error: {text}', file=sys.stderr)
+    return 2
+
+
+def _main_many(args):
+    """Replay many logs (``main`` with several LOGs or a folder); return the exit status."""
+    logs = replay_many.expand_logs(args.input)
+    try:
+        outputs = replay_many.output_paths(logs, args.output_dir)
+    except ValueError as error:
+        print(f'{PROG}: {error}', file=sys.stderr)
+        return 1
+    options = {'params': args.params_file, 'input_topic': args.input_topic,
+               'namespace': args.namespace, 'copy_input': args.copy_input,
+               'force': args.force, 'compression': args.compression,
+               'chunk_size': args.chunk_size}
+    started = time.monotonic()
+    rows, interrupted = replay_many.replay_many(logs, outputs, options, args.jobs)
+    elapsed = time.monotonic() - started
+    if args.summary is not None:
+        replay_many.write_summary(args.summary, rows)
+    if not args.quiet:
+        print(replay_many.table(rows))
+        print(f'{PROG}: {len(rows)} logs in {elapsed:.2f} s with {min(args.jobs, len(rows))} '
+              'worker processes')
+    failed = [row for row in rows if row['status'] in ('failed', 'damaged')]
+    for row in failed:
+        print(f'{PROG}: {row["error"]}', file=sys.stderr)
+    if interrupted:
+        print(f'{PROG}: interrupted; every output written is complete', file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 1 if failed else 0
 
 
 if __name__ == '__main__':
