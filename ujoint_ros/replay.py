@@ -452,11 +452,12 @@ class _Replayer:
                               for topic, msgtype, keywords in copy_topics}
         self.copy = bool(copy_topics)
 
-    def run(self, messages, progress=None):
+    def run(self, messages, progress=None, stop=None):
         """
         Replay ``messages`` (BagMessage, log-time order); return what ended them early, or None.
 
-        That is the BagError of a damaged input, or a KeyboardInterrupt. Everything read before
+        That is the BagError of a damaged input, or a KeyboardInterrupt (also when ``stop``, a
+        callable asked every PROGRESS_STEP messages, returns true). Everything read before
         it is answered and written; it is returned, not raised, so that the caller reports it
         after finishing the output.
         """
@@ -472,7 +473,7 @@ class _Replayer:
         append_copied = copied.append
         index = 0
         read = 0
-        next_progress = PROGRESS_STEP
+        next_progress = 1 if stop is not None else PROGRESS_STEP   # a stop asked at once
         error = None
         try:
             for message in messages:
@@ -500,9 +501,13 @@ class _Replayer:
                     log_times.clear()
                     copied.clear()
                     index = 0
-                if progress is not None and read + index >= next_progress:
-                    progress.update(read + index - progress.n)
+                if read + index >= next_progress:
                     next_progress += PROGRESS_STEP
+                    if progress is not None:
+                        progress.update(read + index - progress.n)
+                    if stop is not None and stop():
+                        error = KeyboardInterrupt()
+                        break
         except BagError as bag_error:
             error = bag_error
         except KeyboardInterrupt:
@@ -622,13 +627,14 @@ class _Replayer:
                 [message.publish_time for message in copied])
 
 
-def replay(settings, warn=None):
+def replay(settings, warn=None, stop=None):
     """
     Run one replay; return its :class:`ReplaySummary` (``error`` set if it ended early).
 
     Everything that can be checked before writing is checked first: a problem there raises
     ReplayError (or BagError) and no output file is created. ``warn`` is called with one-line
-    warnings (default: print them on stderr).
+    warnings (default: print them on stderr). ``stop``, if given, is asked between blocks of
+    messages whether to end as an interruption does (the output then holds what was read).
     """
     warn = warn or (lambda text: print(f'{PROG}: warning: {text}', file=sys.stderr))
     params_file = Path(settings.params_file) if settings.params_file else config_path()
@@ -669,7 +675,7 @@ def replay(settings, warn=None):
                            chunk_size=settings.chunk_size, overwrite=settings.force) as writer:
                 replayer = _Replayer(writer, summary, joint, estimator, values, input_topic,
                                      copy_topics)
-                error = replayer.run(messages, progress)
+                error = replayer.run(messages, progress, stop)
         finally:
             if gc_was_enabled:
                 gc.enable()
@@ -685,7 +691,7 @@ def replay(settings, warn=None):
 
 def replay_file(input, output=None, params=None, *, input_topic=None, namespace='',
                 copy_input=False, force=False, compression='zstd',
-                chunk_size=DEFAULT_CHUNK_SIZE):
+                chunk_size=DEFAULT_CHUNK_SIZE, stop=None):
     """
     Replay one log; return its summary as a plain dict (:meth:`ReplaySummary.as_dict`).
 
@@ -697,7 +703,7 @@ def replay_file(input, output=None, params=None, *, input_topic=None, namespace=
     output; a damaged one gives 'damaged' with the outputs of what came before the damage. The
     value pickles, so the function can run in worker processes or on a cluster (Dask's
     ``client.map(replay_file, paths)``), one log per call. Warnings (parameters the node does
-    not declare) are in its ``warnings`` list instead of on stderr.
+    not declare) are in its ``warnings`` list instead of on stderr. ``stop``: see :func:`replay`.
     """
     settings = ReplaySettings(
         input_path=Path(input), output_path=Path(output) if output is not None else None,
@@ -707,7 +713,7 @@ def replay_file(input, output=None, params=None, *, input_topic=None, namespace=
     started = time.monotonic()
     warnings = []
     try:
-        summary = replay(settings, warn=warnings.append).as_dict()
+        summary = replay(settings, warn=warnings.append, stop=stop).as_dict()
     except (ReplayError, BagError, ValueError) as error:
         summary = failed_summary(settings, _one_line(error), time.monotonic() - started)
     summary['warnings'] = warnings

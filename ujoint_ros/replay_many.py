@@ -119,17 +119,22 @@ def output_paths(logs, output_dir):
 # -- the workers ----------------------------------------------------------------------------
 
 class _Stop:
-    """A worker's SIGINT: the first stops the replay in progress, the others are ignored."""
+    """
+    A SIGINT in a worker only sets ``requested``.
+
+    The replay in progress asks it between blocks and stops there (never half-way through
+    opening or finishing its output); logs not started yet are not started.
+    """
 
     requested = False
-    replaying = False
+
+    @classmethod
+    def asked(cls):
+        return cls.requested
 
 
 def _on_sigint(signum, frame):
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _Stop.requested = True
-    if _Stop.replaying:
-        raise KeyboardInterrupt
 
 
 def _start_worker():
@@ -147,14 +152,7 @@ def replay_one(job):
     if _Stop.requested:
         return failed_summary(ReplaySettings(Path(log), Path(output)), NOT_STARTED,
                               status='interrupted')
-    _Stop.replaying = True
-    try:
-        return replay_file(log, output, **options)
-    except KeyboardInterrupt:   # before the replay's own loop took it: nothing was written
-        return failed_summary(ReplaySettings(Path(log), Path(output)), NOT_STARTED,
-                              status='interrupted')
-    finally:
-        _Stop.replaying = False
+    return replay_file(log, output, stop=_Stop.asked, **options)
 
 
 def replay_many(logs, outputs, options, jobs):
@@ -168,14 +166,16 @@ def replay_many(logs, outputs, options, jobs):
     rows = [None] * len(work)
     interrupted = False
     if jobs <= 1 or len(work) <= 1:
-        for k, job in enumerate(work):
-            try:
+        # In this process, as a worker would: Ctrl-C stops the replay between blocks.
+        previous = signal.signal(signal.SIGINT, _on_sigint)
+        try:
+            for k, job in enumerate(work):
                 rows[k] = replay_one(job)
-            except KeyboardInterrupt:
-                interrupted = True
-            if interrupted or rows[k]['status'] == 'interrupted':
-                interrupted = True
-                break
+                if _Stop.requested:
+                    break
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            _Stop.requested = False
     else:
         # The workers start with their own SIGINT handler; 'spawn' would re-import the package
         # in each, 'fork' (Linux's default) starts them at once.
