@@ -689,24 +689,27 @@ def replay(settings, warn=None, stop=None):
     return summary
 
 
-def replay_file(input, output=None, params=None, *, input_topic=None, namespace='',
+def replay_file(input_path, output_path=None, params=None, *, input_topic=None, namespace='',
                 copy_input=False, force=False, compression='zstd',
                 chunk_size=DEFAULT_CHUNK_SIZE, stop=None):
     """
     Replay one log; return its summary as a plain dict (:meth:`ReplaySummary.as_dict`).
 
-    ``input`` is a ``.mcap`` file or a rosbag2 directory; ``output`` the ``.mcap`` to write
-    (default: ``<input stem>_ujoint.mcap`` beside the input); ``params`` a ``ros__parameters``
-    YAML file of the node (default: the package's ``config/ujoint.yaml``). The keywords are the
-    command line's options. Never raises for a bad log: a log that cannot be replayed gives a
-    dict with ``status`` 'failed', ``error`` its one-line reason (naming the file) and no
-    output; a damaged one gives 'damaged' with the outputs of what came before the damage. The
-    value pickles, so the function can run in worker processes or on a cluster (Dask's
-    ``client.map(replay_file, paths)``), one log per call. Warnings (parameters the node does
-    not declare) are in its ``warnings`` list instead of on stderr. ``stop``: see :func:`replay`.
+    ``input_path`` is a ``.mcap`` file or a rosbag2 directory; ``output_path`` the ``.mcap`` to
+    write (default: ``<input stem>_ujoint.mcap`` beside the input); ``params`` a
+    ``ros__parameters`` YAML file of the node (default: the package's ``config/ujoint.yaml``).
+    The keywords are the command line's options; ``stop``: see :func:`replay`.
+
+    Never raises for a bad log: a log that cannot be replayed gives a dict with ``status``
+    'failed', ``error`` its one-line reason (naming the file) and no output; a damaged one
+    gives 'damaged' with the outputs of what came before the damage. The value pickles, so the
+    function can run in worker processes or on a cluster (Dask's ``client.map(replay_file,
+    paths)``), one log per call. Warnings (parameters the node does not declare) are in its
+    ``warnings`` list instead of on stderr.
     """
     settings = ReplaySettings(
-        input_path=Path(input), output_path=Path(output) if output is not None else None,
+        input_path=Path(input_path),
+        output_path=Path(output_path) if output_path is not None else None,
         params_file=Path(params) if params is not None else None, input_topic=input_topic,
         namespace=normalize_namespace(namespace), copy_input=copy_input, force=force,
         compression=compression, chunk_size=chunk_size)
