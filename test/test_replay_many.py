@@ -265,3 +265,22 @@ def test_ctrl_c_stops_every_worker_and_leaves_every_output_valid(tmp_path, to_gr
             assert sum(1 for _ in bag.messages()) == row['outputs']
         if row['status'] == 'interrupted':
             assert row['messages'] < 300_000
+
+
+def test_one_log_with_summary_and_output_dir_keeps_the_single_log_report(tmp_path, capsys):
+    out = tmp_path / 'out'
+    out.mkdir()
+    code, stdout, stderr = run_main(capsys, FIXTURES / 'steep_60deg.mcap', '--output-dir', out,
+                                    '--params-file', FIXTURES / 'steep_60deg.yaml',
+                                    '--summary', tmp_path / 'one.json')
+    assert code == 0, stderr
+    assert stdout.startswith('ujoint_replay: ')   # the single log's report, not the table
+    [row] = json.loads((tmp_path / 'one.json').read_text())
+    assert row['status'] == 'ok' and row['output'] == str(out / 'steep_60deg_ujoint.mcap')
+    assert row['outputs'] == len(messages(out / 'steep_60deg_ujoint.mcap'))
+    code, _, stderr = run_main(capsys, tmp_path / 'missing.mcap', '--summary',
+                               tmp_path / 'bad.csv')
+    assert code == 1 and len(stderr.splitlines()) == 1
+    with open(tmp_path / 'bad.csv', newline='') as stream:
+        [bad] = list(csv.DictReader(stream))
+    assert bad['status'] == 'failed' and 'missing.mcap' in bad['error']
