@@ -73,6 +73,7 @@ def test_many_logs_each_give_what_they_give_alone_and_a_bad_one_fails_alone(tmp_
     code, stdout, stderr = run_main(capsys, logs, '--output-dir', out, '-j', 2,
                                     '--params-file', PARAMS, '--summary', tmp_path / 's.json')
     assert code == 1, stderr
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # given back
     rows = {Path(row['input']).stem: row for row in json.loads((tmp_path / 's.json').read_text())}
     assert sorted(rows) == sorted(GOOD + ('cut', 'notes'))
     for name in ('cut', 'notes'):

@@ -177,28 +177,34 @@ def replay_many(logs, outputs, options, jobs):
             signal.signal(signal.SIGINT, previous)
             _Stop.requested = False
     else:
-        # The workers start with their own SIGINT handler; 'spawn' would re-import the package
-        # in each, 'fork' (Linux's default) starts them at once.
-        with ProcessPoolExecutor(max_workers=min(jobs, len(work)),
-                                 initializer=_start_worker) as pool:
-            futures = {pool.submit(replay_one, job): k for k, job in enumerate(work)}
-            try:
-                for future in as_completed(futures):
-                    rows[futures[future]] = _row_of(future, work[futures[future]])
-            except KeyboardInterrupt:
-                interrupted = True
-                # From here on, finishing the outputs comes first: a second Ctrl-C is ignored.
-                signal.signal(signal.SIGINT, signal.SIG_IGN)
-                for future in futures:
-                    future.cancel()
-                for child in multiprocessing.active_children():
-                    try:
-                        os.kill(child.pid, signal.SIGINT)
-                    except OSError:
-                        pass
-                for future, k in futures.items():
-                    if rows[k] is None and not future.cancelled():
-                        rows[k] = _row_of(future, work[k])
+        previous = signal.getsignal(signal.SIGINT)
+        futures = {}
+        try:
+            with ProcessPoolExecutor(max_workers=min(jobs, len(work)),
+                                     initializer=_start_worker) as pool:
+                try:
+                    for k, job in enumerate(work):
+                        futures[pool.submit(replay_one, job)] = k
+                    for future in as_completed(futures):
+                        rows[futures[future]] = _row_of(future, work[futures[future]])
+                except KeyboardInterrupt:
+                    interrupted = True
+                    # Finishing the outputs comes first now: a second Ctrl-C is ignored.
+                    signal.signal(signal.SIGINT, signal.SIG_IGN)
+                    for future in futures:
+                        future.cancel()
+                    # The pool's workers are this process's children (the command has no
+                    # others); a SIGINT of the command alone reaches them so.
+                    for child in multiprocessing.active_children():
+                        try:
+                            os.kill(child.pid, signal.SIGINT)
+                        except OSError:
+                            pass
+                    for future, k in futures.items():
+                        if rows[k] is None and not future.cancelled():
+                            rows[k] = _row_of(future, work[k])
+        finally:
+            signal.signal(signal.SIGINT, previous)
     from ujoint_ros.replay import failed_summary, ReplaySettings
     for k, row in enumerate(rows):
         if row is None:
