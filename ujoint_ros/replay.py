@@ -20,6 +20,10 @@ memory stays bounded on long bags.
 A damaged input (truncated, a corrupt chunk) keeps what came before the damage: the outputs of
 every input read up to there are written, the output file is finished as a valid MCAP, and the
 command exits with 1 after a one-line message naming the file and the problem.
+
+:func:`replay_file` is one log's replay as a function returning a plain dict; many logs at
+once (``ujoint_replay LOG [LOG ...] -j N``) run it in worker processes, see
+:mod:`ujoint_ros.replay_many` and ``doc/replay.md``.
 """
 
 import argparse
