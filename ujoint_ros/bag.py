@@ -19,6 +19,7 @@ encoding ``cdr`` and the metadata ``offered_qos_profiles`` and ``topic_type_hash
 metadata record named ``rosbag2`` holding the serialized bag metadata (version 9, as Jazzy).
 """
 
+import argparse
 from array import array
 from collections import defaultdict
 import functools
@@ -74,8 +75,23 @@ _OP_CHANNEL = int(Opcode.CHANNEL)
 _OP_MESSAGE = int(Opcode.MESSAGE)
 _OP_CHUNK = int(Opcode.CHUNK)
 _OP_DATA_END = int(Opcode.DATA_END)
-# Larger chunks are not something any writer produces; a header claiming one is corrupt.
-_MAX_CHUNK_SIZE = 4 << 30
+#: The largest uncompressed chunk a reader accepts unless told otherwise (bytes), and the
+#: largest single message of a sqlite3 bag. Writers cut chunks of about 1 MiB (rosbag2 768 KiB,
+#: the mcap library and rosbags 1 MiB); 64 times that leaves room for big messages (a chunk
+#: holds at least one whole message) while a chunk at the limit, with the messages cut out of
+#: it, stays within 200 MB of memory. ``max_chunk_size`` raises it (doc/bag_reading.md).
+DEFAULT_MAX_CHUNK_SIZE = 64 << 20
+#: Uncompressed over compressed size above which a chunk is refused as corrupt. The most
+#: compressible JointState stream (a robot standing still) reaches 16:1 with zstd; zeros reach
+#: 21000:1, which is what a decompression bomb is made of (doc/bag_reading.md).
+MAX_COMPRESSION_RATIO = 1000
+#: metadata.yaml is a few kB (about 1 kB a topic); a larger one is not rosbag2's.
+_MAX_METADATA_SIZE = 16 << 20
+#: Records MCAP allows inside a chunk besides messages; opcodes from 0x80 are private records,
+#: which readers skip. Anything else inside a chunk means its bytes are not records.
+_CHUNK_RECORD_OPCODES = frozenset((int(Opcode.SCHEMA), int(Opcode.CHANNEL)))
+_FIRST_PRIVATE_OPCODE = 0x80
+_LAST_DEFINED_OPCODE = int(Opcode.DATA_END)
 _UINT64_LIMIT = 1 << 64
 
 # rmw's RMW_DURATION_INFINITE, which rosbag2 writes for unset deadlines and lifespans.
@@ -166,6 +182,17 @@ class _Corrupt(Exception):
     """A chunk cannot be trusted; the message says why."""
 
 
+class _Refused(_Corrupt):
+    """A chunk that may be intact but is not read: too large, or an unknown compression."""
+
+
+def _chunk_problem(offset: int, err: _Corrupt) -> str:
+    """Return the one-line problem of the chunk at byte ``offset``."""
+    if isinstance(err, _Refused):
+        return f'chunk at byte {offset} {err}'
+    return f'corrupt chunk at byte {offset} ({err}); the file is damaged'
+
+
 # ---------------------------------------------------------------------------------------------
 # Reading
 
@@ -180,8 +207,9 @@ class _McapFile:
     :meth:`messages` raises after the last good message.
     """
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE):
         self.path = path
+        self.max_chunk_size = max_chunk_size
         self.channels: Dict[int, _ChannelInfo] = {}
         self.counts: Dict[int, int] = {}
         self.chunks: List[_ChunkRef] = []
@@ -192,7 +220,6 @@ class _McapFile:
         self._loose_offsets = array('Q')  # and their record offsets
         self._mm: Optional[mmap.mmap] = None
         self._file = None
-        self._zstd = None
         try:
             self._file = open(path, 'rb')
         except FileNotFoundError:
@@ -345,11 +372,15 @@ class _McapFile:
                 elif opcode in (_OP_DATA_END, _OP_FOOTER):
                     problem = footer_problem
                     break
+                elif _LAST_DEFINED_OPCODE < opcode < _FIRST_PRIVATE_OPCODE:
+                    raise _Corrupt(f'opcode 0x{opcode:02x}, which MCAP does not define')
                 else:
                     record_counts = {}
             except _Corrupt as err:
-                kind = 'chunk' if opcode == _OP_CHUNK else 'record'
-                problem = f'corrupt {kind} at byte {pos} ({err}); the file is damaged'
+                if opcode == _OP_CHUNK:
+                    problem = _chunk_problem(pos, err)
+                else:
+                    problem = f'corrupt record at byte {pos} ({err}); the file is damaged'
                 break
             for cid, count in record_counts.items():
                 counts[cid] += count
@@ -390,6 +421,8 @@ class _McapFile:
                 elif opcode == _OP_CHANNEL:
                     channel = Channel.read(ReadDataStream(io.BytesIO(buf[body:pos])))
                     channels[channel.id] = channel
+                elif opcode < _FIRST_PRIVATE_OPCODE:
+                    raise _Corrupt(_misplaced(opcode, pos - 9 - length))
         except _Corrupt:
             raise
         except Exception as err:  # noqa: B902 - struct, unicode and mcap parse errors alike
@@ -399,7 +432,14 @@ class _McapFile:
     # -- chunks -------------------------------------------------------------------------------
 
     def _chunk_data(self, offset: int) -> bytes:
-        """Return the decompressed, CRC-checked records of the chunk at ``offset``."""
+        """
+        Return the decompressed, CRC-checked records of the chunk at ``offset``.
+
+        Nothing is allocated for the records before the header passes the guards: a declared
+        size within ``max_chunk_size``, a known compression, a ratio of declared to compressed
+        size below :data:`MAX_COMPRESSION_RATIO`. Decompression then stops at the declared size,
+        whatever the compressed data would expand to.
+        """
         mm = self._mm
         if mm is None:
             raise ValueError(f'{self.path}: the BagReader is closed')
@@ -410,6 +450,8 @@ class _McapFile:
             stop = offset + 9 + length
             _, _, raw_size, crc, name_length = _CHUNK.unpack_from(mm, offset + 9)
             pos = offset + 9 + _CHUNK.size
+            if pos + name_length + 8 > min(stop, self._size):
+                raise _Corrupt(f'its compression name of {name_length} bytes overruns it')
             compression = mm[pos:pos + name_length].decode()
             pos += name_length
             (data_length,) = _U64.unpack_from(mm, pos)
@@ -418,41 +460,32 @@ class _McapFile:
             raise _Corrupt(f'unparsable chunk header: {err}') from None
         if stop > self._size or pos + data_length > stop:
             raise _Corrupt('the chunk runs past the end of the file')
-        if raw_size > _MAX_CHUNK_SIZE:
-            raise _Corrupt(f'the chunk claims an uncompressed size of {raw_size} bytes')
+        if raw_size > self.max_chunk_size:
+            raise _Refused(f'declares {raw_size} bytes uncompressed, more than the limit of '
+                           f'{self.max_chunk_size} bytes (max_chunk_size, --max-chunk-size); '
+                           'the file is damaged or hostile, or needs a higher limit')
+        decompress = _DECOMPRESSORS.get(compression)
+        if decompress is None:
+            raise _Refused(f'uses compression {compression[:40]!r}; only zstd, lz4 and none '
+                           '(an empty name) can be read')
+        if raw_size > MAX_COMPRESSION_RATIO * max(data_length, 1):
+            raise _Corrupt(f'it declares {raw_size} bytes from {data_length} compressed, a ratio '
+                           f'above {MAX_COMPRESSION_RATIO}:1 that no real log reaches')
         data = mm[pos:pos + data_length]
-        if compression == '':
-            raw = data
-        elif compression == 'zstd':
-            raw = self._decompress_zstd(data, raw_size)
-        elif compression == 'lz4':
-            raw = _decompress_lz4(data)
-        else:
-            raise BagError(self.path, f'chunk at byte {offset} uses compression '
-                           f'{compression!r}; only zstd and lz4 are supported')
+        raw = decompress(data, raw_size) if raw_size else b''
         if len(raw) != raw_size:
             raise _Corrupt(f'it decompresses to {len(raw)} bytes instead of {raw_size}')
         if crc and zlib.crc32(raw) != crc:
             raise _Corrupt('CRC mismatch')
         return raw
 
-    def _decompress_zstd(self, data: bytes, raw_size: int) -> bytes:
-        if self._zstd is None:
-            import zstandard
-            self._zstd = (zstandard.ZstdDecompressor(), zstandard.ZstdError)
-        decompressor, error = self._zstd
-        try:
-            return decompressor.decompress(data, max_output_size=raw_size)
-        except error as err:
-            raise _Corrupt(f'zstd cannot decompress it: {err}') from None
-
     def _chunk_messages(self, ref: _ChunkRef, wanted: Dict[int, Tuple[str, str]]) -> list:
         """Return the wanted messages of one chunk, sorted by log time (stable)."""
         try:
             raw = self._chunk_data(ref.offset)
         except _Corrupt as err:
-            raise BagError(self.path, f'corrupt chunk at byte {ref.offset} ({err}); the file is '
-                           'damaged, the messages before it were read') from None
+            raise BagError(self.path, f'{_chunk_problem(ref.offset, err)}; the messages before '
+                           'it were read') from None
         known = self.channels
         out = []
         append = out.append
@@ -481,6 +514,8 @@ class _McapFile:
                     previous = log_time
                     append(make(BagMessage, (names[0], names[1], raw[body + 22:pos],
                                              log_time, publish_time)))
+                elif opcode not in _CHUNK_RECORD_OPCODES and opcode < _FIRST_PRIVATE_OPCODE:
+                    raise _Corrupt(_misplaced(opcode, body - 9))
             if pos != size:
                 raise _Corrupt(f'its last record overruns it by {pos - size} bytes')
         except (_Corrupt, struct.error) as err:
@@ -547,12 +582,63 @@ class _McapFile:
                                  log_time, publish_time)
 
 
-def _decompress_lz4(data: bytes) -> bytes:
+def _misplaced(opcode: int, at: int) -> str:
+    """Say why a record of ``opcode`` at byte ``at`` of a chunk's records makes it corrupt."""
+    if _LAST_DEFINED_OPCODE < opcode < _FIRST_PRIVATE_OPCODE or opcode == 0:
+        return f'opcode 0x{opcode:02x} at byte {at} of its records, which MCAP does not define'
+    return f'a {Opcode(opcode).name} record at byte {at} of its records, where MCAP allows none'
+
+
+def _decompress_zstd(data: bytes, raw_size: int) -> bytes:
+    """
+    Decompress one zstd frame into at most ``raw_size`` bytes.
+
+    python-zstandard sizes its output by the frame's own content size when the frame has one,
+    whatever ``max_output_size`` says: a frame declaring another size than the chunk is refused
+    before that allocation.
+    """
+    import zstandard
+    try:
+        content_size = zstandard.frame_content_size(data)
+        if content_size not in (-1, raw_size):
+            raise _Corrupt(f'its zstd frame declares {content_size} bytes, the chunk {raw_size}')
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=raw_size)
+    except zstandard.ZstdError as err:
+        raise _Corrupt(f'zstd cannot decompress it within {raw_size} bytes: {err}') from None
+
+
+def _decompress_lz4(data: bytes, raw_size: int) -> bytes:
+    """Decompress one lz4 frame into at most ``raw_size`` + 1 bytes (one more says: too many)."""
     import lz4.frame
     try:
-        return lz4.frame.decompress(data)
-    except (RuntimeError, ValueError) as err:
+        content_size = lz4.frame.get_frame_info(data)['content_size']
+        if content_size not in (0, raw_size):   # 0: the frame does not say
+            raise _Corrupt(f'its lz4 frame declares {content_size} bytes, the chunk {raw_size}')
+        return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=raw_size + 1)
+    except (RuntimeError, ValueError, KeyError) as err:
         raise _Corrupt(f'lz4 cannot decompress it: {err}') from None
+
+
+def _no_compression(data: bytes, raw_size: int) -> bytes:
+    return data
+
+
+#: Chunk compressions by MCAP name: each takes the data and the declared size, and never
+#: returns more than one byte past that size.
+_DECOMPRESSORS = {'': _no_compression, 'zstd': _decompress_zstd, 'lz4': _decompress_lz4}
+
+
+def chunk_size_argument(text: str) -> int:
+    """
+    Parse a size for ``--max-chunk-size``: bytes, or a number with K, M or G (KiB, MiB, GiB).
+
+    Raises ``argparse.ArgumentTypeError`` (a usage error on a command line) with the reason.
+    """
+    match = re.fullmatch(r'\s*(\d+)\s*([kKmMgG]?)i?[bB]?\s*', text)
+    if match is None or int(match.group(1)) < 1:
+        raise argparse.ArgumentTypeError(f'expected a positive size such as 268435456, 256M '
+                                         f'or 1G, got {text!r}')
+    return int(match.group(1)) << {'': 0, 'k': 10, 'm': 20, 'g': 30}[match.group(2).lower()]
 
 
 class BagReader:
@@ -568,17 +654,26 @@ class BagReader:
     Every problem with the bag raises :class:`BagError`: at construction for a missing,
     unreadable or non-MCAP path or a bad ``metadata.yaml``; from :meth:`messages` for a
     truncated file or a corrupt chunk, after the messages that precede the damage.
+
+    ``max_chunk_size`` (bytes, default :data:`DEFAULT_MAX_CHUNK_SIZE`) is the largest
+    uncompressed chunk read; a chunk declaring more is refused before anything is allocated for
+    it (see ``doc/bag_reading.md`` for this and the other guards against hostile files).
     """
 
-    def __init__(self, path: PathLike):
+    def __init__(self, path: PathLike, max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE):
         self.path = Path(path)
+        if (isinstance(max_chunk_size, bool) or not isinstance(max_chunk_size, int)
+                or max_chunk_size < 1):
+            raise ValueError('max_chunk_size must be a positive number of bytes, got '
+                             f'{max_chunk_size!r}')
+        self.max_chunk_size = max_chunk_size
         self._files: List[_McapFile] = []
         try:
             if self.path.is_dir():
                 for file_path in self._directory_files():
-                    self._files.append(_McapFile(file_path))
+                    self._files.append(_McapFile(file_path, max_chunk_size))
             elif self.path.exists():
-                self._files.append(_McapFile(self.path))
+                self._files.append(_McapFile(self.path, max_chunk_size))
             else:
                 raise BagError(self.path, 'no such file or directory')
         except BaseException:
@@ -608,6 +703,11 @@ class BagReader:
             raise BagError(self.path, f'a directory without metadata.yaml is not a rosbag2 '
                            f'bag{hint}')
         try:
+            size = metadata_path.stat().st_size
+            if size > _MAX_METADATA_SIZE:
+                raise BagError(metadata_path, f'{size} bytes long, more than the '
+                               f'{_MAX_METADATA_SIZE} a rosbag2 metadata.yaml can need; not '
+                               'read')
             document = yaml.safe_load(metadata_path.read_text(encoding='utf-8'))
         except (OSError, UnicodeDecodeError) as err:
             raise BagError(metadata_path, f'cannot read it: {err}') from None

@@ -38,7 +38,7 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from ujoint_ros import cdr
-from ujoint_ros.bag import BagError, BagReader
+from ujoint_ros.bag import BagError, BagReader, chunk_size_argument, DEFAULT_MAX_CHUNK_SIZE
 from ujoint_ros.parameters import load_params_file
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -133,10 +133,10 @@ def _find_input_topic(bag, topics, namespace, input_topic):
     return others[0] if len(others) == 1 else None
 
 
-def _read(bag, topics_wanted):
+def _read(bag, topics_wanted, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
     """Return {topic: [CDR bytes]} of the wanted topics, in log-time order."""
     data = {topic: [] for topic in topics_wanted}
-    with BagReader(bag) as reader:
+    with BagReader(bag, max_chunk_size) as reader:
         for message in reader.messages(list(topics_wanted)):
             data[message.topic].append(message.data)
     return data
@@ -172,16 +172,18 @@ def _fitted_speed(t, angle, window=FIT_WINDOW):
     return speed
 
 
-def load(bag, namespace=None, input_topic=None, input_joint=None):
+def load(bag, namespace=None, input_topic=None, input_joint=None,
+         max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
     """
     Decode what :func:`draw` needs from ``bag``; raise :class:`PlotError` if it cannot.
 
     ``namespace`` and ``input_topic`` default to what the bag holds (see the module docstring);
-    ``input_joint`` names the joint within multi-joint input messages.
+    ``input_joint`` names the joint within multi-joint input messages; ``max_chunk_size``
+    (bytes) is the reader's limit on a chunk (:class:`ujoint_ros.bag.BagReader`).
     """
     bag = Path(bag)
     try:
-        with BagReader(bag) as reader:
+        with BagReader(bag, max_chunk_size) as reader:
             topics = {topic: (info.msgtype, info.message_count)
                       for topic, info in reader.topics().items()}
     except BagError as error:
@@ -195,7 +197,7 @@ def load(bag, namespace=None, input_topic=None, input_joint=None):
     if input_topic is not None:
         wanted.append(input_topic)
     try:
-        raws = _read(bag, wanted)
+        raws = _read(bag, wanted, max_chunk_size)
     except BagError as error:
         raise PlotError(str(error)) from None
     except cdr.CdrError as error:
@@ -470,15 +472,19 @@ def build_parser():
                         'with (default: <bag>.yaml beside a .mcap, if there is one)')
     parser.add_argument('--shaft-angle', type=float, metavar='RAD',
                         help='shaft angle a (rad) when the bag has no recorded parameters')
+    parser.add_argument('--max-chunk-size', type=chunk_size_argument, metavar='SIZE',
+                        default=DEFAULT_MAX_CHUNK_SIZE,
+                        help='largest uncompressed chunk of the bag to read, bytes or with K, '
+                        'M, G (default: 64M); larger ones are refused')
     return parser
 
 
 def plot(bag, output, namespace=None, input_topic=None, input_joint=None, params_file=None,
-         shaft_angle=None):
+         shaft_angle=None, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
     """Draw ``bag`` into the PNG ``output``; return the shaft angle (rad) used, or None."""
     if input_joint is None:
         input_joint = input_joint_from(bag, namespace, params_file)
-    data = load(bag, namespace, input_topic, input_joint)
+    data = load(bag, namespace, input_topic, input_joint, max_chunk_size)
     angle, source = shaft_angle_from(data, params_file, shaft_angle)
     figure = draw(data, angle, source)
     try:
@@ -498,7 +504,7 @@ def main(argv=None):
         return 2
     try:
         plot(args.bag, args.output, args.namespace, args.input_topic, args.input_joint,
-             args.params_file, args.shaft_angle)
+             args.params_file, args.shaft_angle, args.max_chunk_size)
     except PlotError as error:
         print(f'ujoint_plot: {error}', file=sys.stderr)
         return 1

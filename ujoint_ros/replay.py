@@ -35,7 +35,8 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 from ujoint_ros import cdr
-from ujoint_ros.bag import BagError, BagReader, BagWriter, message_definition
+from ujoint_ros.bag import (BagError, BagReader, BagWriter, chunk_size_argument,
+                            DEFAULT_MAX_CHUNK_SIZE, message_definition)
 from ujoint_ros.demo import config_path
 from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, load_params_file, NODE_NAME,
@@ -120,6 +121,7 @@ class ReplaySettings(NamedTuple):
     copy_input: bool = False
     force: bool = False
     progress: bool = False
+    max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE
 
 
 class ReplaySummary:
@@ -602,7 +604,7 @@ def replay(settings, warn=None):
     input_path = Path(settings.input_path)
     output_path = Path(settings.output_path or default_output_path(input_path))
     topics_out = output_topics(namespace)
-    with BagReader(input_path) as bag:
+    with BagReader(input_path, settings.max_chunk_size) as bag:
         topics = bag.topics()
         if not any(info.message_count for info in topics.values()):
             # A bag cut off before its first chunk holds no message that can be trusted: say so
@@ -685,6 +687,10 @@ def build_parser():
                         help='replace the output if it exists (never the input)')
     parser.add_argument('--quiet', action='store_true',
                         help='print neither the progress bar nor the summary')
+    parser.add_argument('--max-chunk-size', type=chunk_size_argument, metavar='SIZE',
+                        default=DEFAULT_MAX_CHUNK_SIZE,
+                        help='largest uncompressed chunk of the input to read, bytes or with '
+                             'K, M, G (default: 64M); larger ones are refused')
     return parser
 
 
@@ -703,7 +709,8 @@ def main(argv=None) -> int:
     settings = ReplaySettings(
         input_path=args.input, output_path=args.output, params_file=args.params_file,
         input_topic=args.input_topic, namespace=args.namespace, copy_input=args.copy_input,
-        force=args.force, progress=not args.quiet and sys.stderr.isatty())
+        force=args.force, progress=not args.quiet and sys.stderr.isatty(),
+        max_chunk_size=args.max_chunk_size)
     try:
         summary = replay(settings)
     except (ReplayError, BagError) as error:
