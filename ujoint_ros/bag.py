@@ -519,8 +519,8 @@ class _McapFile:
             if pos != size:
                 raise _Corrupt(f'its last record overruns it by {pos - size} bytes')
         except (_Corrupt, struct.error) as err:
-            raise BagError(self.path, f'corrupt chunk at byte {ref.offset} ({err}); the file is '
-                           'damaged, the messages before it were read') from None
+            raise BagError(self.path, f'{_chunk_problem(ref.offset, _Corrupt(err))}; the '
+                           'messages before it were read') from None
         if not ordered:
             out.sort(key=_log_time)
         if out and (out[0].log_time < ref.start or out[-1].log_time > ref.end):
