@@ -1,16 +1,19 @@
 # SPDX-License-Identifier: Apache-2.0
 """
-Read and write ROS 2 bags stored as MCAP, the way ``ros2 bag record`` (Jazzy) writes them.
+Read ROS 2 bags (MCAP and sqlite3 storage) and write them as MCAP, as ``ros2 bag record``.
 
 All bag I/O of the package goes through this module. Messages stay raw CDR bytes here;
 decoding them is the job of ``ujoint_ros.cdr``. Times are integer nanoseconds (ns) since the
 epoch of the recording clock, exactly as stored in the file.
 
-Reading (:class:`BagReader`) accepts a bare ``.mcap`` file or a rosbag2 directory whose
-``metadata.yaml`` lists its ``.mcap`` files. Messages stream out in log-time order, one chunk
+Reading (:class:`BagReader`) accepts a bare ``.mcap`` or ``.db3`` file or a rosbag2 directory
+whose ``metadata.yaml`` lists its files. Messages stream out in log-time order, one chunk
 at a time, so a bag never has to fit in memory. A file whose end is cut off (a power loss while
 recording) or that holds a corrupt chunk still yields every message that can be trusted, and
-only then raises :class:`BagError`, so a replay keeps what came before the damage.
+only then raises :class:`BagError`, so a replay keeps what came before the damage. MCAP is read
+by this module's own reader (measured faster than the libraries, and the only one that
+recovers damaged files); sqlite3 storage by ``rosbags``. Hostile files (decompression bombs,
+absurd sizes) are refused before anything is allocated for them: ``doc/bag_reading.md``.
 
 Writing (:class:`BagWriter`) produces one ``.mcap`` file laid out like the one rosbag2's MCAP
 storage plugin (``rosbag2_storage_mcap``) writes: profile ``ros2``; schemas with encoding
@@ -628,6 +631,130 @@ def _no_compression(data: bytes, raw_size: int) -> bytes:
 _DECOMPRESSORS = {'': _no_compression, 'zstd': _decompress_zstd, 'lz4': _decompress_lz4}
 
 
+_SQLITE_MAGIC = b'SQLite format 3\x00'
+#: The tables of rosbag2's sqlite3 storage other than messages, whose text rosbags reads whole.
+_SQLITE_SMALL_TABLES = ('topics', 'message_definitions', 'metadata', 'schema')
+
+
+class _Sqlite3File:
+    """
+    One file of rosbag2's sqlite3 storage (``.db3``), read with ``rosbags``.
+
+    Before rosbags fetches anything, SQL checks the sizes it would load: no message larger than
+    ``max_chunk_size``, no text of the other tables larger than a metadata.yaml may be
+    (``length()`` of a blob reads its header, not the blob). sqlite3 storage keeps one time per
+    message, the time it was received: it is the log time and the publish time alike.
+    """
+
+    def __init__(self, path: Path, max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE):
+        self.path = path
+        self.damage: Optional[str] = None
+        self._reader = None
+        if path.suffix != '.db3':
+            raise BagError(path, 'an SQLite file: rosbag2 sqlite3 storage files end in .db3, '
+                           'rename it so')
+        offered_qos = self._check(max_chunk_size)
+        from rosbags.rosbag2 import Reader, ReaderError
+        from rosbags.interfaces import MessageDefinitionFormat
+        try:
+            reader = Reader(path)
+            reader.open()
+        except (ReaderError, OSError, ValueError, KeyError) as err:
+            raise BagError(path, f'cannot read it as rosbag2 sqlite3 storage: {err}') from None
+        self._reader = reader
+        self.channels: Dict[int, _ChannelInfo] = {}
+        self.counts: Dict[int, int] = {}
+        for connection in reader.connections:
+            definition = connection.msgdef
+            self.channels[connection.id] = _ChannelInfo(
+                connection.topic, connection.msgtype, connection.ext.serialization_format,
+                offered_qos.get(connection.id),
+                definition.data if definition.format == MessageDefinitionFormat.MSG else None)
+            self.counts[connection.id] = connection.msgcount
+        self.start_time: Optional[int] = None
+        self.end_time: Optional[int] = None
+        if reader.message_count:
+            self.start_time, self.end_time = reader.start_time, reader.end_time - 1
+
+    def _check(self, max_chunk_size: int) -> Dict[int, str]:
+        """Refuse sizes no rosbag2 bag has; return the offered QoS text of each topic id."""
+        import sqlite3
+        try:
+            database = sqlite3.connect(f'file:{self.path}?mode=ro&immutable=1', uri=True)
+        except sqlite3.Error as err:
+            raise BagError(self.path, f'cannot open it: {err}') from None
+        try:
+            tables = {name for (name,) in database.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if not {'messages', 'topics'} <= tables:
+                raise BagError(self.path, 'an SQLite file without the messages and topics '
+                               'tables of rosbag2')
+            (largest,) = database.execute('SELECT max(length(data)) FROM messages').fetchone()
+            if largest is not None and largest > max_chunk_size:
+                raise BagError(self.path, f'holds a message of {largest} bytes, more than the '
+                               f'limit of {max_chunk_size} bytes (max_chunk_size, '
+                               '--max-chunk-size); the file is damaged or hostile, or needs a '
+                               'higher limit')
+            for table in _SQLITE_SMALL_TABLES:
+                if table not in tables:
+                    continue
+                for column in [row[1] for row in database.execute(
+                        f'PRAGMA table_info({table})')]:
+                    (largest,) = database.execute(
+                        f'SELECT max(length("{column}")) FROM {table}').fetchone()
+                    if largest is not None and largest > _MAX_METADATA_SIZE:
+                        raise BagError(self.path, f'{table}.{column} holds {largest} bytes, '
+                                       f'more than the {_MAX_METADATA_SIZE} rosbag2 can need; '
+                                       'not read')
+            columns = [row[1] for row in database.execute('PRAGMA table_info(topics)')]
+            if 'offered_qos_profiles' not in columns:
+                return {}
+            return {topic_id: text for topic_id, text in database.execute(
+                'SELECT id, offered_qos_profiles FROM topics') if isinstance(text, str)}
+        except sqlite3.Error as err:
+            raise BagError(self.path, f'a damaged or foreign SQLite file: {err}') from None
+        finally:
+            database.close()
+
+    def close(self) -> None:
+        reader, self._reader = self._reader, None
+        if reader is not None:
+            reader.close()
+
+    def messages(self, wanted: Dict[int, Tuple[str, str]]) -> Iterator[BagMessage]:
+        """Yield the messages of the wanted channels in log-time order."""
+        reader = self._reader
+        if reader is None:
+            raise ValueError(f'{self.path}: the BagReader is closed')
+        connections = [c for c in reader.connections if c.id in wanted]
+        if not connections:
+            return
+        make = tuple.__new__
+        stream = reader.messages(connections)
+        while True:
+            try:
+                connection, log_time, data = next(stream)
+            except StopIteration:
+                return
+            except Exception as err:  # noqa: B902 - apsw's and rosbags' errors alike
+                raise BagError(self.path, f'cannot read a message: {err}; the messages before '
+                               'it were read') from None
+            names = wanted[connection.id]
+            yield make(BagMessage, (names[0], names[1], data, log_time, log_time))
+
+
+def _open_file(path: Path, max_chunk_size: int) -> Union[_McapFile, _Sqlite3File]:
+    """Open one storage file, MCAP or sqlite3, by its first bytes."""
+    try:
+        with open(path, 'rb') as stream:
+            head = stream.read(len(_SQLITE_MAGIC))
+    except OSError:
+        head = b''   # _McapFile says what is wrong
+    if head == _SQLITE_MAGIC:
+        return _Sqlite3File(path, max_chunk_size)
+    return _McapFile(path, max_chunk_size)
+
+
 def chunk_size_argument(text: str) -> int:
     """
     Parse a size for ``--max-chunk-size``: bytes, or a number with K, M or G (KiB, MiB, GiB).
@@ -667,13 +794,13 @@ class BagReader:
             raise ValueError('max_chunk_size must be a positive number of bytes, got '
                              f'{max_chunk_size!r}')
         self.max_chunk_size = max_chunk_size
-        self._files: List[_McapFile] = []
+        self._files: List[Union[_McapFile, _Sqlite3File]] = []
         try:
             if self.path.is_dir():
                 for file_path in self._directory_files():
-                    self._files.append(_McapFile(file_path, max_chunk_size))
+                    self._files.append(_open_file(file_path, max_chunk_size))
             elif self.path.exists():
-                self._files.append(_McapFile(self.path, max_chunk_size))
+                self._files.append(_open_file(self.path, max_chunk_size))
             else:
                 raise BagError(self.path, 'no such file or directory')
         except BaseException:
@@ -694,12 +821,13 @@ class BagReader:
         self._topics = topics
 
     def _directory_files(self) -> List[Path]:
-        """Return the ``.mcap`` files that the directory's ``metadata.yaml`` lists, in order."""
+        """Return the storage files that the directory's ``metadata.yaml`` lists, in order."""
         metadata_path = self.path / 'metadata.yaml'
         if not metadata_path.is_file():
             found = sorted(p.name for p in self.path.glob('*.mcap'))
+            found += sorted(p.name for p in self.path.glob('*.db3'))
             hint = (f'; to read a single file, pass it, e.g. {self.path / found[0]}'
-                    if found else ' and holds no .mcap file')
+                    if found else ' and holds no .mcap or .db3 file')
             raise BagError(self.path, f'a directory without metadata.yaml is not a rosbag2 '
                            f'bag{hint}')
         try:
@@ -722,9 +850,9 @@ class BagReader:
             raise BagError(metadata_path, f'version is {version!r}, expected an integer '
                            '(Jazzy writes 8 or 9)')
         storage = info.get('storage_identifier')
-        if storage != 'mcap':
-            raise BagError(metadata_path, f'storage_identifier is {storage!r}; only mcap bags '
-                           'can be read (convert others with ros2 bag convert)')
+        if storage not in ('mcap', 'sqlite3'):
+            raise BagError(metadata_path, f'storage_identifier is {storage!r}; only mcap and '
+                           'sqlite3 bags can be read (convert others with ros2 bag convert)')
         if info.get('compression_mode') or info.get('compression_format'):
             raise BagError(metadata_path, 'the bag uses rosbag2 file or message compression; '
                            'decompress it first (ros2 bag convert), chunk compression is fine')
