@@ -94,6 +94,11 @@ _MAX_METADATA_SIZE = 16 << 20
 #: which readers skip. Anything else inside a chunk means its bytes are not records.
 _CHUNK_RECORD_OPCODES = frozenset((int(Opcode.SCHEMA), int(Opcode.CHANNEL)))
 _FIRST_PRIVATE_OPCODE = 0x80
+#: Bytes of records outside chunks read between two releases of the file's mapped pages.
+_RELEASE_EVERY = 64 << 20
+#: Beyond a chunk, what a page fault in it may have mapped as well (fault_around_bytes: 64 KiB
+#: by default; released up to 1 MiB to be safe, pages that are read again just come back).
+_FAULT_AROUND = 1 << 20
 _LAST_DEFINED_OPCODE = int(Opcode.DATA_END)
 _UINT64_LIMIT = 1 << 64
 
@@ -223,6 +228,7 @@ class _McapFile:
         self._loose_offsets = array('Q')  # and their record offsets
         self._mm: Optional[mmap.mmap] = None
         self._file = None
+        self._touched = 0  # bytes read outside chunks since the mapping was last released
         try:
             self._file = open(path, 'rb')
         except FileNotFoundError:
@@ -367,6 +373,7 @@ class _McapFile:
                         chunks.append(_ChunkRef(times[0], times[1], pos,
                                                 frozenset(record_counts)))
                 elif opcode in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
+                    self._touch(9 + length)
                     record_counts = defaultdict(int)
                     times = self._scan_records(mm[pos:stop], schemas, channels, record_counts)
                     if times is not None:
@@ -475,12 +482,37 @@ class _McapFile:
             raise _Corrupt(f'it declares {raw_size} bytes from {data_length} compressed, a ratio '
                            f'above {MAX_COMPRESSION_RATIO}:1 that no real log reaches')
         data = mm[pos:pos + data_length]
+        # The kernel maps the pages around a fault too (64 KiB here): on both sides of the
+        # chunk lie message indexes, which nothing reads but a fault maps all the same.
+        self._release(max(offset - _FAULT_AROUND, 0), stop + _FAULT_AROUND)
         raw = decompress(data, raw_size) if raw_size else b''
         if len(raw) != raw_size:
             raise _Corrupt(f'it decompresses to {len(raw)} bytes instead of {raw_size}')
         if crc and zlib.crc32(raw) != crc:
             raise _Corrupt('CRC mismatch')
         return raw
+
+    def _release(self, start: int, stop: int) -> None:
+        """
+        Drop the mapped pages of bytes [start, stop) from this process's resident memory.
+
+        Pages of a file mapping that were read stay resident until unmapped: without this, a
+        replay's memory grew by the size of its input (30 MB a million messages). The pages
+        stay in the kernel's page cache, and come back on the next access.
+        """
+        page = mmap.PAGESIZE
+        first = start // page * page
+        try:
+            self._mm.madvise(mmap.MADV_DONTNEED, first, min(stop, self._size) - first)
+        except (AttributeError, OSError, ValueError):
+            pass   # no madvise here: the pages go when the file is closed
+
+    def _touch(self, length: int) -> None:
+        """Count ``length`` bytes read outside chunks; release the mapping every 64 MiB."""
+        self._touched += length
+        if self._touched > _RELEASE_EVERY:
+            self._touched = 0
+            self._release(0, self._size)
 
     def _chunk_messages(self, ref: _ChunkRef, wanted: Dict[int, Tuple[str, str]]) -> list:
         """Return the wanted messages of one chunk, sorted by log time (stable)."""
@@ -580,6 +612,7 @@ class _McapFile:
             _, length = _RECORD.unpack_from(mm, pos)
             cid, _, log_time, publish_time = _MESSAGE.unpack_from(mm, pos + 9)
             names = wanted.get(cid)
+            self._touch(9 + length)
             if names is not None:
                 yield BagMessage(names[0], names[1], mm[pos + 9 + 22:pos + 9 + length],
                                  log_time, publish_time)
