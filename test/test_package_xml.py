@@ -17,11 +17,15 @@ import pytest
 # rosdep keys of the Python libraries that are not ROS packages (ROS packages are their own key).
 PYTHON_ROSDEP_KEYS = {
     'catkin_pkg': 'python3-catkin-pkg',
+    'dask': 'python3-dask',
+    'distributed': 'python3-distributed',
     'hypothesis': 'python3-hypothesis',
     'lz4': 'python3-lz4',
     'matplotlib': 'python3-matplotlib',
     'PIL': 'python3-pil',
     'mcap': 'python3-mcap',
+    'mcap_ros2': 'python3-mcap-ros2-support-pip',
+    'mujoco': 'python3-mujoco-pip',
     'numpy': 'python3-numpy',
     'psutil': 'python3-psutil',
     'pytest': 'python3-pytest',

@@ -1,16 +1,19 @@
 # SPDX-License-Identifier: Apache-2.0
 """
-Read and write ROS 2 bags stored as MCAP, the way ``ros2 bag record`` (Jazzy) writes them.
+Read ROS 2 bags (MCAP and sqlite3 storage) and write them as MCAP, as ``ros2 bag record``.
 
 All bag I/O of the package goes through this module. Messages stay raw CDR bytes here;
 decoding them is the job of ``ujoint_ros.cdr``. Times are integer nanoseconds (ns) since the
 epoch of the recording clock, exactly as stored in the file.
 
-Reading (:class:`BagReader`) accepts a bare ``.mcap`` file or a rosbag2 directory whose
-``metadata.yaml`` lists its ``.mcap`` files. Messages stream out in log-time order, one chunk
+Reading (:class:`BagReader`) accepts a bare ``.mcap`` or ``.db3`` file or a rosbag2 directory
+whose ``metadata.yaml`` lists its files. Messages stream out in log-time order, one chunk
 at a time, so a bag never has to fit in memory. A file whose end is cut off (a power loss while
 recording) or that holds a corrupt chunk still yields every message that can be trusted, and
-only then raises :class:`BagError`, so a replay keeps what came before the damage.
+only then raises :class:`BagError`, so a replay keeps what came before the damage. MCAP is read
+by this module's own reader (measured faster than the libraries, and the only one that
+recovers damaged files); sqlite3 storage by ``rosbags``. Hostile files (decompression bombs,
+absurd sizes) are refused before anything is allocated for them: ``doc/bag_reading.md``.
 
 Writing (:class:`BagWriter`) produces one ``.mcap`` file laid out like the one rosbag2's MCAP
 storage plugin (``rosbag2_storage_mcap``) writes: profile ``ros2``; schemas with encoding
@@ -19,6 +22,7 @@ encoding ``cdr`` and the metadata ``offered_qos_profiles`` and ``topic_type_hash
 metadata record named ``rosbag2`` holding the serialized bag metadata (version 9, as Jazzy).
 """
 
+import argparse
 from array import array
 from collections import defaultdict
 import functools
@@ -79,8 +83,28 @@ _OP_DATA_END = int(Opcode.DATA_END)
 _OP_MESSAGE_INDEX = int(Opcode.MESSAGE_INDEX)
 _MESSAGE_HEADER = struct.Struct('<BQHIQQ')  # record header, then the fixed fields
 _INDEX_HEADER = struct.Struct('<BQHI')  # record header, channel id, length of the entries
-# Larger chunks are not something any writer produces; a header claiming one is corrupt.
-_MAX_CHUNK_SIZE = 4 << 30
+#: The largest uncompressed chunk a reader accepts unless told otherwise (bytes), and the
+#: largest single message of a sqlite3 bag. Writers cut chunks of about 1 MiB (rosbag2 768 KiB,
+#: the mcap library and rosbags 1 MiB); 64 times that leaves room for big messages (a chunk
+#: holds at least one whole message) while a chunk at the limit, with the messages cut out of
+#: it, stays within 200 MB of memory. ``max_chunk_size`` raises it (doc/bag_reading.md).
+DEFAULT_MAX_CHUNK_SIZE = 64 << 20
+#: Uncompressed over compressed size above which a chunk is refused as corrupt. The most
+#: compressible JointState stream (a robot standing still) reaches 16:1 with zstd; zeros reach
+#: 21000:1, which is what a decompression bomb is made of (doc/bag_reading.md).
+MAX_COMPRESSION_RATIO = 1000
+#: metadata.yaml is a few kB (about 1 kB a topic); a larger one is not rosbag2's.
+_MAX_METADATA_SIZE = 16 << 20
+#: Records MCAP allows inside a chunk besides messages; opcodes from 0x80 are private records,
+#: which readers skip. Anything else inside a chunk means its bytes are not records.
+_CHUNK_RECORD_OPCODES = frozenset((int(Opcode.SCHEMA), int(Opcode.CHANNEL)))
+_FIRST_PRIVATE_OPCODE = 0x80
+#: Bytes of records outside chunks read between two releases of the file's mapped pages.
+_RELEASE_EVERY = 64 << 20
+#: Beyond a chunk, what a page fault in it may have mapped as well (fault_around_bytes: 64 KiB
+#: by default; released up to 1 MiB to be safe, pages that are read again just come back).
+_FAULT_AROUND = 1 << 20
+_LAST_DEFINED_OPCODE = int(Opcode.DATA_END)
 _UINT64_LIMIT = 1 << 64
 
 # rmw's RMW_DURATION_INFINITE, which rosbag2 writes for unset deadlines and lifespans.
@@ -173,6 +197,17 @@ class _Corrupt(Exception):
     """A chunk cannot be trusted; the message says why."""
 
 
+class _Refused(_Corrupt):
+    """A chunk that may be intact but is not read: too large, or an unknown compression."""
+
+
+def _chunk_problem(offset: int, err: _Corrupt) -> str:
+    """Return the one-line problem of the chunk at byte ``offset``."""
+    if isinstance(err, _Refused):
+        return f'chunk at byte {offset} {err}'
+    return f'corrupt chunk at byte {offset} ({err}); the file is damaged'
+
+
 # ---------------------------------------------------------------------------------------------
 # Reading
 
@@ -187,8 +222,9 @@ class _McapFile:
     :meth:`messages` raises after the last good message.
     """
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE):
         self.path = path
+        self.max_chunk_size = max_chunk_size
         self.channels: Dict[int, _ChannelInfo] = {}
         self.counts: Dict[int, int] = {}
         self.chunks: List[_ChunkRef] = []
@@ -199,7 +235,7 @@ class _McapFile:
         self._loose_offsets = array('Q')  # and their record offsets
         self._mm: Optional[mmap.mmap] = None
         self._file = None
-        self._zstd = None
+        self._touched = 0  # bytes read outside chunks since the mapping was last released
         try:
             self._file = open(path, 'rb')
         except FileNotFoundError:
@@ -344,6 +380,7 @@ class _McapFile:
                         chunks.append(_ChunkRef(times[0], times[1], pos,
                                                 frozenset(record_counts)))
                 elif opcode in (_OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE):
+                    self._touch(9 + length)
                     record_counts = defaultdict(int)
                     times = self._scan_records(mm[pos:stop], schemas, channels, record_counts)
                     if times is not None:
@@ -352,11 +389,15 @@ class _McapFile:
                 elif opcode in (_OP_DATA_END, _OP_FOOTER):
                     problem = footer_problem
                     break
+                elif _LAST_DEFINED_OPCODE < opcode < _FIRST_PRIVATE_OPCODE:
+                    raise _Corrupt(f'opcode 0x{opcode:02x}, which MCAP does not define')
                 else:
                     record_counts = {}
             except _Corrupt as err:
-                kind = 'chunk' if opcode == _OP_CHUNK else 'record'
-                problem = f'corrupt {kind} at byte {pos} ({err}); the file is damaged'
+                if opcode == _OP_CHUNK:
+                    problem = _chunk_problem(pos, err)
+                else:
+                    problem = f'corrupt record at byte {pos} ({err}); the file is damaged'
                 break
             for cid, count in record_counts.items():
                 counts[cid] += count
@@ -397,6 +438,8 @@ class _McapFile:
                 elif opcode == _OP_CHANNEL:
                     channel = Channel.read(ReadDataStream(io.BytesIO(buf[body:pos])))
                     channels[channel.id] = channel
+                elif opcode < _FIRST_PRIVATE_OPCODE:
+                    raise _Corrupt(_misplaced(opcode, pos - 9 - length))
         except _Corrupt:
             raise
         except Exception as err:  # noqa: B902 - struct, unicode and mcap parse errors alike
@@ -406,7 +449,14 @@ class _McapFile:
     # -- chunks -------------------------------------------------------------------------------
 
     def _chunk_data(self, offset: int) -> bytes:
-        """Return the decompressed, CRC-checked records of the chunk at ``offset``."""
+        """
+        Return the decompressed, CRC-checked records of the chunk at ``offset``.
+
+        Nothing is allocated for the records before the header passes the guards: a declared
+        size within ``max_chunk_size``, a known compression, a ratio of declared to compressed
+        size below :data:`MAX_COMPRESSION_RATIO`. Decompression then stops at the declared size,
+        whatever the compressed data would expand to.
+        """
         mm = self._mm
         if mm is None:
             raise ValueError(f'{self.path}: the BagReader is closed')
@@ -417,6 +467,8 @@ class _McapFile:
             stop = offset + 9 + length
             _, _, raw_size, crc, name_length = _CHUNK.unpack_from(mm, offset + 9)
             pos = offset + 9 + _CHUNK.size
+            if pos + name_length + 8 > min(stop, self._size):
+                raise _Corrupt(f'its compression name of {name_length} bytes overruns it')
             compression = mm[pos:pos + name_length].decode()
             pos += name_length
             (data_length,) = _U64.unpack_from(mm, pos)
@@ -425,41 +477,57 @@ class _McapFile:
             raise _Corrupt(f'unparsable chunk header: {err}') from None
         if stop > self._size or pos + data_length > stop:
             raise _Corrupt('the chunk runs past the end of the file')
-        if raw_size > _MAX_CHUNK_SIZE:
-            raise _Corrupt(f'the chunk claims an uncompressed size of {raw_size} bytes')
+        if raw_size > self.max_chunk_size:
+            raise _Refused(f'declares {raw_size} bytes uncompressed, more than the limit of '
+                           f'{self.max_chunk_size} bytes (max_chunk_size, --max-chunk-size); '
+                           'the file is damaged or hostile, or needs a higher limit')
+        decompress = _DECOMPRESSORS.get(compression)
+        if decompress is None:
+            raise _Refused(f'uses compression {compression[:40]!r}; only zstd, lz4 and none '
+                           '(an empty name) can be read')
+        if raw_size > MAX_COMPRESSION_RATIO * max(data_length, 1):
+            raise _Corrupt(f'it declares {raw_size} bytes from {data_length} compressed, a ratio '
+                           f'above {MAX_COMPRESSION_RATIO}:1 that no real log reaches')
         data = mm[pos:pos + data_length]
-        if compression == '':
-            raw = data
-        elif compression == 'zstd':
-            raw = self._decompress_zstd(data, raw_size)
-        elif compression == 'lz4':
-            raw = _decompress_lz4(data)
-        else:
-            raise BagError(self.path, f'chunk at byte {offset} uses compression '
-                           f'{compression!r}; only zstd and lz4 are supported')
+        # The kernel maps the pages around a fault too (64 KiB here): on both sides of the
+        # chunk lie message indexes, which nothing reads but a fault maps all the same.
+        self._release(max(offset - _FAULT_AROUND, 0), stop + _FAULT_AROUND)
+        raw = decompress(data, raw_size) if raw_size else b''
         if len(raw) != raw_size:
             raise _Corrupt(f'it decompresses to {len(raw)} bytes instead of {raw_size}')
         if crc and zlib.crc32(raw) != crc:
             raise _Corrupt('CRC mismatch')
         return raw
 
-    def _decompress_zstd(self, data: bytes, raw_size: int) -> bytes:
-        if self._zstd is None:
-            import zstandard
-            self._zstd = (zstandard.ZstdDecompressor(), zstandard.ZstdError)
-        decompressor, error = self._zstd
+    def _release(self, start: int, stop: int) -> None:
+        """
+        Drop the mapped pages of bytes [start, stop) from this process's resident memory.
+
+        Pages of a file mapping that were read stay resident until unmapped: without this, a
+        replay's memory grew by the size of its input (30 MB a million messages). The pages
+        stay in the kernel's page cache, and come back on the next access.
+        """
+        page = mmap.PAGESIZE
+        first = start // page * page
         try:
-            return decompressor.decompress(data, max_output_size=raw_size)
-        except error as err:
-            raise _Corrupt(f'zstd cannot decompress it: {err}') from None
+            self._mm.madvise(mmap.MADV_DONTNEED, first, min(stop, self._size) - first)
+        except (AttributeError, OSError, ValueError):
+            pass   # no madvise here: the pages go when the file is closed
+
+    def _touch(self, length: int) -> None:
+        """Count ``length`` bytes read outside chunks; release the mapping every 64 MiB."""
+        self._touched += length
+        if self._touched > _RELEASE_EVERY:
+            self._touched = 0
+            self._release(0, self._size)
 
     def _chunk_messages(self, ref: _ChunkRef, wanted: Dict[int, Tuple[str, str]]) -> list:
         """Return the wanted messages of one chunk, sorted by log time (stable)."""
         try:
             raw = self._chunk_data(ref.offset)
         except _Corrupt as err:
-            raise BagError(self.path, f'corrupt chunk at byte {ref.offset} ({err}); the file is '
-                           'damaged, the messages before it were read') from None
+            raise BagError(self.path, f'{_chunk_problem(ref.offset, err)}; the messages before '
+                           'it were read') from None
         known = self.channels
         out = []
         append = out.append
@@ -488,11 +556,13 @@ class _McapFile:
                     previous = log_time
                     append(make(BagMessage, (names[0], names[1], raw[body + 22:pos],
                                              log_time, publish_time)))
+                elif opcode not in _CHUNK_RECORD_OPCODES and opcode < _FIRST_PRIVATE_OPCODE:
+                    raise _Corrupt(_misplaced(opcode, body - 9))
             if pos != size:
                 raise _Corrupt(f'its last record overruns it by {pos - size} bytes')
         except (_Corrupt, struct.error) as err:
-            raise BagError(self.path, f'corrupt chunk at byte {ref.offset} ({err}); the file is '
-                           'damaged, the messages before it were read') from None
+            raise BagError(self.path, f'{_chunk_problem(ref.offset, _Corrupt(err))}; the '
+                           'messages before it were read') from None
         if not ordered:
             out.sort(key=_log_time)
         if out and (out[0].log_time < ref.start or out[-1].log_time > ref.end):
@@ -549,17 +619,193 @@ class _McapFile:
             _, length = _RECORD.unpack_from(mm, pos)
             cid, _, log_time, publish_time = _MESSAGE.unpack_from(mm, pos + 9)
             names = wanted.get(cid)
+            self._touch(9 + length)
             if names is not None:
                 yield BagMessage(names[0], names[1], mm[pos + 9 + 22:pos + 9 + length],
                                  log_time, publish_time)
 
 
-def _decompress_lz4(data: bytes) -> bytes:
+def _misplaced(opcode: int, at: int) -> str:
+    """Say why a record of ``opcode`` at byte ``at`` of a chunk's records makes it corrupt."""
+    if _LAST_DEFINED_OPCODE < opcode < _FIRST_PRIVATE_OPCODE or opcode == 0:
+        return f'opcode 0x{opcode:02x} at byte {at} of its records, which MCAP does not define'
+    return f'a {Opcode(opcode).name} record at byte {at} of its records, where MCAP allows none'
+
+
+def _decompress_zstd(data: bytes, raw_size: int) -> bytes:
+    """
+    Decompress one zstd frame into at most ``raw_size`` bytes.
+
+    python-zstandard sizes its output by the frame's own content size when the frame has one,
+    whatever ``max_output_size`` says: a frame declaring another size than the chunk is refused
+    before that allocation.
+    """
+    import zstandard
+    try:
+        content_size = zstandard.frame_content_size(data)
+        if content_size not in (-1, raw_size):
+            raise _Corrupt(f'its zstd frame declares {content_size} bytes, the chunk {raw_size}')
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=raw_size)
+    except zstandard.ZstdError as err:
+        raise _Corrupt(f'zstd cannot decompress it within {raw_size} bytes: {err}') from None
+
+
+def _decompress_lz4(data: bytes, raw_size: int) -> bytes:
+    """Decompress one lz4 frame into at most ``raw_size`` + 1 bytes (one more says: too many)."""
     import lz4.frame
     try:
-        return lz4.frame.decompress(data)
-    except (RuntimeError, ValueError) as err:
+        content_size = lz4.frame.get_frame_info(data)['content_size']
+        if content_size not in (0, raw_size):   # 0: the frame does not say
+            raise _Corrupt(f'its lz4 frame declares {content_size} bytes, the chunk {raw_size}')
+        return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=raw_size + 1)
+    except (RuntimeError, ValueError, KeyError) as err:
         raise _Corrupt(f'lz4 cannot decompress it: {err}') from None
+
+
+def _no_compression(data: bytes, raw_size: int) -> bytes:
+    return data
+
+
+#: Chunk compressions by MCAP name: each takes the data and the declared size, and never
+#: returns more than one byte past that size.
+_DECOMPRESSORS = {'': _no_compression, 'zstd': _decompress_zstd, 'lz4': _decompress_lz4}
+
+
+_SQLITE_MAGIC = b'SQLite format 3\x00'
+#: The tables of rosbag2's sqlite3 storage other than messages, whose text rosbags reads whole.
+_SQLITE_SMALL_TABLES = ('topics', 'message_definitions', 'metadata', 'schema')
+
+
+class _Sqlite3File:
+    """
+    One file of rosbag2's sqlite3 storage (``.db3``), read with ``rosbags``.
+
+    Before rosbags fetches anything, SQL checks the sizes it would load: no message larger than
+    ``max_chunk_size``, no text of the other tables larger than a metadata.yaml may be
+    (``length()`` of a blob reads its header, not the blob). sqlite3 storage keeps one time per
+    message, the time it was received: it is the log time and the publish time alike.
+    """
+
+    def __init__(self, path: Path, max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE):
+        self.path = path
+        self.damage: Optional[str] = None
+        self._reader = None
+        if path.suffix != '.db3':
+            raise BagError(path, 'an SQLite file: rosbag2 sqlite3 storage files end in .db3, '
+                           'rename it so')
+        offered_qos = self._check(max_chunk_size)
+        from rosbags.rosbag2 import Reader, ReaderError
+        from rosbags.interfaces import MessageDefinitionFormat
+        try:
+            reader = Reader(path)
+            reader.open()
+        except (ReaderError, OSError, ValueError, KeyError) as err:
+            raise BagError(path, f'cannot read it as rosbag2 sqlite3 storage: {err}') from None
+        self._reader = reader
+        self.channels: Dict[int, _ChannelInfo] = {}
+        self.counts: Dict[int, int] = {}
+        for connection in reader.connections:
+            definition = connection.msgdef
+            self.channels[connection.id] = _ChannelInfo(
+                connection.topic, connection.msgtype, connection.ext.serialization_format,
+                offered_qos.get(connection.id),
+                definition.data if definition.format == MessageDefinitionFormat.MSG else None)
+            self.counts[connection.id] = connection.msgcount
+        self.start_time: Optional[int] = None
+        self.end_time: Optional[int] = None
+        if reader.message_count:
+            self.start_time, self.end_time = reader.start_time, reader.end_time - 1
+
+    def _check(self, max_chunk_size: int) -> Dict[int, str]:
+        """Refuse sizes no rosbag2 bag has; return the offered QoS text of each topic id."""
+        import sqlite3
+        try:
+            database = sqlite3.connect(f'file:{self.path}?mode=ro&immutable=1', uri=True)
+        except sqlite3.Error as err:
+            raise BagError(self.path, f'cannot open it: {err}') from None
+        try:
+            tables = {name for (name,) in database.execute(
+                "SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if not {'messages', 'topics'} <= tables:
+                raise BagError(self.path, 'an SQLite file without the messages and topics '
+                               'tables of rosbag2')
+            (largest,) = database.execute('SELECT max(length(data)) FROM messages').fetchone()
+            if largest is not None and largest > max_chunk_size:
+                raise BagError(self.path, f'holds a message of {largest} bytes, more than the '
+                               f'limit of {max_chunk_size} bytes (max_chunk_size, '
+                               '--max-chunk-size); the file is damaged or hostile, or needs a '
+                               'higher limit')
+            for table in _SQLITE_SMALL_TABLES:
+                if table not in tables:
+                    continue
+                for column in [row[1] for row in database.execute(
+                        f'PRAGMA table_info({table})')]:
+                    (largest,) = database.execute(
+                        f'SELECT max(length("{column}")) FROM {table}').fetchone()
+                    if largest is not None and largest > _MAX_METADATA_SIZE:
+                        raise BagError(self.path, f'{table}.{column} holds {largest} bytes, '
+                                       f'more than the {_MAX_METADATA_SIZE} rosbag2 can need; '
+                                       'not read')
+            columns = [row[1] for row in database.execute('PRAGMA table_info(topics)')]
+            if 'offered_qos_profiles' not in columns:
+                return {}
+            return {topic_id: text for topic_id, text in database.execute(
+                'SELECT id, offered_qos_profiles FROM topics') if isinstance(text, str)}
+        except sqlite3.Error as err:
+            raise BagError(self.path, f'a damaged or foreign SQLite file: {err}') from None
+        finally:
+            database.close()
+
+    def close(self) -> None:
+        reader, self._reader = self._reader, None
+        if reader is not None:
+            reader.close()
+
+    def messages(self, wanted: Dict[int, Tuple[str, str]]) -> Iterator[BagMessage]:
+        """Yield the messages of the wanted channels in log-time order."""
+        reader = self._reader
+        if reader is None:
+            raise ValueError(f'{self.path}: the BagReader is closed')
+        connections = [c for c in reader.connections if c.id in wanted]
+        if not connections:
+            return
+        make = tuple.__new__
+        stream = reader.messages(connections)
+        while True:
+            try:
+                connection, log_time, data = next(stream)
+            except StopIteration:
+                return
+            except Exception as err:  # noqa: B902 - apsw's and rosbags' errors alike
+                raise BagError(self.path, f'cannot read a message: {err}; the messages before '
+                               'it were read') from None
+            names = wanted[connection.id]
+            yield make(BagMessage, (names[0], names[1], data, log_time, log_time))
+
+
+def _open_file(path: Path, max_chunk_size: int) -> Union[_McapFile, _Sqlite3File]:
+    """Open one storage file, MCAP or sqlite3, by its first bytes."""
+    try:
+        with open(path, 'rb') as stream:
+            head = stream.read(len(_SQLITE_MAGIC))
+    except OSError:
+        head = b''   # _McapFile says what is wrong
+    if head == _SQLITE_MAGIC:
+        return _Sqlite3File(path, max_chunk_size)
+    return _McapFile(path, max_chunk_size)
+
+
+def chunk_size_argument(text: str) -> int:
+    """
+    Parse a size for ``--max-chunk-size``: bytes, or a number with K, M or G (KiB, MiB, GiB).
+
+    Raises ``argparse.ArgumentTypeError`` (a usage error on a command line) with the reason.
+    """
+    match = re.fullmatch(r'\s*(\d+)\s*([kKmMgG]?)i?[bB]?\s*', text)
+    if match is None or int(match.group(1)) < 1:
+        raise argparse.ArgumentTypeError(f'expected a positive size such as 268435456, 256M '
+                                         f'or 1G, got {text!r}')
+    return int(match.group(1)) << {'': 0, 'k': 10, 'm': 20, 'g': 30}[match.group(2).lower()]
 
 
 class BagReader:
@@ -575,17 +821,26 @@ class BagReader:
     Every problem with the bag raises :class:`BagError`: at construction for a missing,
     unreadable or non-MCAP path or a bad ``metadata.yaml``; from :meth:`messages` for a
     truncated file or a corrupt chunk, after the messages that precede the damage.
+
+    ``max_chunk_size`` (bytes, default :data:`DEFAULT_MAX_CHUNK_SIZE`) is the largest
+    uncompressed chunk read; a chunk declaring more is refused before anything is allocated for
+    it (see ``doc/bag_reading.md`` for this and the other guards against hostile files).
     """
 
-    def __init__(self, path: PathLike):
+    def __init__(self, path: PathLike, max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE):
         self.path = Path(path)
-        self._files: List[_McapFile] = []
+        if (isinstance(max_chunk_size, bool) or not isinstance(max_chunk_size, int)
+                or max_chunk_size < 1):
+            raise ValueError('max_chunk_size must be a positive number of bytes, got '
+                             f'{max_chunk_size!r}')
+        self.max_chunk_size = max_chunk_size
+        self._files: List[Union[_McapFile, _Sqlite3File]] = []
         try:
             if self.path.is_dir():
                 for file_path in self._directory_files():
-                    self._files.append(_McapFile(file_path))
+                    self._files.append(_open_file(file_path, max_chunk_size))
             elif self.path.exists():
-                self._files.append(_McapFile(self.path))
+                self._files.append(_open_file(self.path, max_chunk_size))
             else:
                 raise BagError(self.path, 'no such file or directory')
         except BaseException:
@@ -606,15 +861,21 @@ class BagReader:
         self._topics = topics
 
     def _directory_files(self) -> List[Path]:
-        """Return the ``.mcap`` files that the directory's ``metadata.yaml`` lists, in order."""
+        """Return the storage files that the directory's ``metadata.yaml`` lists, in order."""
         metadata_path = self.path / 'metadata.yaml'
         if not metadata_path.is_file():
             found = sorted(p.name for p in self.path.glob('*.mcap'))
+            found += sorted(p.name for p in self.path.glob('*.db3'))
             hint = (f'; to read a single file, pass it, e.g. {self.path / found[0]}'
-                    if found else ' and holds no .mcap file')
+                    if found else ' and holds no .mcap or .db3 file')
             raise BagError(self.path, f'a directory without metadata.yaml is not a rosbag2 '
                            f'bag{hint}')
         try:
+            size = metadata_path.stat().st_size
+            if size > _MAX_METADATA_SIZE:
+                raise BagError(metadata_path, f'{size} bytes long, more than the '
+                               f'{_MAX_METADATA_SIZE} a rosbag2 metadata.yaml can need; not '
+                               'read')
             document = yaml.safe_load(metadata_path.read_text(encoding='utf-8'))
         except (OSError, UnicodeDecodeError) as err:
             raise BagError(metadata_path, f'cannot read it: {err}') from None
@@ -629,9 +890,9 @@ class BagReader:
             raise BagError(metadata_path, f'version is {version!r}, expected an integer '
                            '(Jazzy writes 8 or 9)')
         storage = info.get('storage_identifier')
-        if storage != 'mcap':
-            raise BagError(metadata_path, f'storage_identifier is {storage!r}; only mcap bags '
-                           'can be read (convert others with ros2 bag convert)')
+        if storage not in ('mcap', 'sqlite3'):
+            raise BagError(metadata_path, f'storage_identifier is {storage!r}; only mcap and '
+                           'sqlite3 bags can be read (convert others with ros2 bag convert)')
         if info.get('compression_mode') or info.get('compression_format'):
             raise BagError(metadata_path, 'the bag uses rosbag2 file or message compression; '
                            'decompress it first (ros2 bag convert), chunk compression is fine')

@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 from ujoint_ros import cdr
-from ujoint_ros.bag import BagError, BagReader
+from ujoint_ros.bag import BagError, BagReader, chunk_size_argument, DEFAULT_MAX_CHUNK_SIZE
 from ujoint_ros.identify import identify, IdentifyError, output_angle, wrap
 
 PROG = 'ujoint_identify'
@@ -88,7 +88,7 @@ def _missing(joint, topic, seen):
 
 
 def load_samples(bag_path, input_topic, input_joint, output_joint, output_topic=None,
-                 stamp_tolerance=DEFAULT_STAMP_TOLERANCE):
+                 stamp_tolerance=DEFAULT_STAMP_TOLERANCE, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
     """
     Return ``(t, phi1, phi2, omega1, omega2, notes)`` read from the log at ``bag_path``.
 
@@ -96,7 +96,7 @@ def load_samples(bag_path, input_topic, input_joint, output_joint, output_topic=
     ``notes`` lines about what was left out. Raises :class:`LogError` or ``BagError``.
     """
     notes = []
-    with BagReader(bag_path) as reader:
+    with BagReader(bag_path, max_chunk_size) as reader:
         topics = reader.topics()
         for topic in {input_topic, output_topic or input_topic}:
             if topic not in topics:
@@ -215,6 +215,10 @@ def build_parser():
     parser.add_argument('-o', '--output', type=Path,
                         help='write shaft_angle and yoke_phase to this parameters YAML')
     parser.add_argument('--plot', type=Path, help='draw the fit into this image (png, svg)')
+    parser.add_argument('--max-chunk-size', type=chunk_size_argument, metavar='SIZE',
+                        default=DEFAULT_MAX_CHUNK_SIZE,
+                        help='largest uncompressed chunk of the log to read, bytes or with K, '
+                        'M, G (default: 64M); larger ones are refused')
     return parser
 
 
@@ -222,7 +226,7 @@ def run(args):
     """Identify from parsed ``args``; return the result. Raises LogError, BagError, ..."""
     t, phi1, phi2, omega1, omega2, notes = load_samples(
         args.bag, args.input_topic, args.input_joint, args.output_joint, args.output_topic,
-        args.stamp_tolerance)
+        args.stamp_tolerance, args.max_chunk_size)
     keep = np.ones(t.size, dtype=bool)
     if args.start is not None:
         keep &= t >= args.start

@@ -39,8 +39,8 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 from ujoint_ros import cdr, replay_many
-from ujoint_ros.bag import (BagError, BagReader, BagWriter, DEFAULT_CHUNK_SIZE,
-                            message_definition)
+from ujoint_ros.bag import (BagError, BagReader, BagWriter, chunk_size_argument,
+                            DEFAULT_CHUNK_SIZE, DEFAULT_MAX_CHUNK_SIZE, message_definition)
 from ujoint_ros.live_identify import ReplayIdentification
 from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, config_path, load_params_file, NODE_NAME,
@@ -132,6 +132,7 @@ class ReplaySettings(NamedTuple):
     #: chunk compression of the output ('zstd', 'lz4' or 'none') and its chunk size (bytes)
     compression: str = 'zstd'
     chunk_size: int = DEFAULT_CHUNK_SIZE
+    max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE
 
 
 class ReplaySummary:
@@ -684,7 +685,7 @@ def replay(settings, warn=None, stop=None):
     input_path = Path(settings.input_path)
     output_path = Path(settings.output_path or default_output_path(input_path))
     topics_out = output_topics(namespace)
-    with BagReader(input_path) as bag:
+    with BagReader(input_path, settings.max_chunk_size) as bag:
         topics = bag.topics()
         if not any(info.message_count for info in topics.values()):
             # A bag cut off before its first chunk holds no message that can be trusted: say so
@@ -729,7 +730,7 @@ def replay(settings, warn=None, stop=None):
 
 def replay_file(input_path, output_path=None, params=None, *, input_topic=None, namespace='',
                 copy_input=False, force=False, compression='zstd',
-                chunk_size=DEFAULT_CHUNK_SIZE, stop=None):
+                chunk_size=DEFAULT_CHUNK_SIZE, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE, stop=None):
     """
     Replay one log; return its summary as a plain dict (:meth:`ReplaySummary.as_dict`).
 
@@ -750,7 +751,7 @@ def replay_file(input_path, output_path=None, params=None, *, input_topic=None, 
         output_path=Path(output_path) if output_path is not None else None,
         params_file=Path(params) if params is not None else None, input_topic=input_topic,
         namespace=normalize_namespace(namespace), copy_input=copy_input, force=force,
-        compression=compression, chunk_size=chunk_size)
+        compression=compression, chunk_size=chunk_size, max_chunk_size=max_chunk_size)
     started = time.monotonic()
     warnings = []
     try:
@@ -839,6 +840,10 @@ def build_parser():
                         help='replace the output if it exists (never the input)')
     parser.add_argument('--quiet', action='store_true',
                         help='print neither the progress bar nor the summary')
+    parser.add_argument('--max-chunk-size', type=chunk_size_argument, metavar='SIZE',
+                        default=DEFAULT_MAX_CHUNK_SIZE,
+                        help='largest uncompressed chunk of the input to read, bytes or with '
+                             'K, M, G (default: 64M); larger ones are refused')
     return parser
 
 
@@ -874,7 +879,8 @@ def main(argv=None) -> int:
         input_path=args.input[0], output_path=output, params_file=args.params_file,
         input_topic=args.input_topic, namespace=args.namespace, copy_input=args.copy_input,
         force=args.force, progress=not args.quiet and sys.stderr.isatty(),
-        compression=args.compression, chunk_size=args.chunk_size)
+        compression=args.compression, chunk_size=args.chunk_size,
+        max_chunk_size=args.max_chunk_size)
     started = time.monotonic()
     try:
         summary = replay(settings)
@@ -914,7 +920,7 @@ def _main_many(args):
     options = {'params': args.params_file, 'input_topic': args.input_topic,
                'namespace': args.namespace, 'copy_input': args.copy_input,
                'force': args.force, 'compression': args.compression,
-               'chunk_size': args.chunk_size}
+               'chunk_size': args.chunk_size, 'max_chunk_size': args.max_chunk_size}
     started = time.monotonic()
     rows, interrupted = replay_many.replay_many(logs, outputs, options, args.jobs)
     elapsed = time.monotonic() - started
