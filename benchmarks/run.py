@@ -10,8 +10,9 @@ Sections (``--only`` picks some):
 
 - ``model``: :meth:`ujoint_ros.model.CardanJoint.solve` on one float sample (us per call;
   baseline: a trivial Python function of the same arity) and over 1e6 samples (samples/s;
-  baselines: ``numpy.sin`` over 1e6 elements and the whole-array evaluation the model used before
-  it worked in blocks).
+  baselines: ``numpy.sin`` over 1e6 elements and the model's formulas evaluated on the whole
+  arrays at once instead of in blocks). The throughput is reported, not held to a target: the
+  replay spends a few percent of its time in the model.
 - ``hotpath``: the node's subscription callback in-process, part by part (``hotpath.py``).
 - ``dds``: the live node and the bare relay (``relay.py``, on the node's input thread), each in
   its own process, driven over DDS by ``driver.py`` in another: CPU at 1 kHz, latency p50/p99
@@ -73,7 +74,6 @@ QOS_DEPTH = 1000
 NODE_PARAMETERS = ('shaft_angle:=0.5235987755982988', f'qos_depth:={QOS_DEPTH}')
 TARGETS = {
     'one_sample_us': 5.0,
-    'vector_samples_per_s': 10e6,
     'node_cpu_percent': 10.0,
     'node_p99_ms': 1.5,
     'node_rate': 5000.0,
@@ -171,11 +171,12 @@ def bench_model(args):
     geometry, inertia = joint._geometry, joint.inertia
 
     def whole_array(t1):
-        # What CardanJoint.solve did for arrays before the blocks: every formula on 1e6 values.
-        return model._solve(np, geometry, inertia, phi1, omega1, epsilon1, t1, model._stack)
+        # The same formulas on the whole arrays at once: every intermediate holds 1e6 values.
+        return model.JointSolution(*model._solve(np, geometry, inertia, phi1, omega1, epsilon1,
+                                                 t1, model._stack))
 
-    # Same results to rounding (the blocks take sin and cos from tan, see model._solve_blocks):
-    # the largest difference of any field, relative to that field's largest magnitude.
+    # The same formulas block by block: equal results (the largest difference of any field,
+    # relative to that field's largest magnitude, reported).
     new, old = solve(phi1, omega1, epsilon1, torque1), whole_array(torque1)
     difference = {f: float(np.max(np.abs(getattr(new, f) - getattr(old, f)))
                            / max(np.max(np.abs(getattr(old, f))), 1e-300))
@@ -225,8 +226,7 @@ def bench_model(args):
     for name in ('torque', 'torque, into reused outputs (out=)', 'no torque',
                  'torque, check=True'):
         rows.append(row('model', f'solve, {count:.0e} samples, {name}', vector[name] / 1e6,
-                        'M samples/s', 'numpy.sin', sin / 1e6,
-                        TARGETS['vector_samples_per_s'] / 1e6, lower=False))
+                        'M samples/s', 'numpy.sin', sin / 1e6, None, lower=False))
     rows.append(row('model', f'solve, {model._BLOCK} samples in cache again and again, torque '
                     '(the arithmetic alone)', vector['torque, one block in cache'] / 1e6,
                     'M samples/s', 'numpy.sin', sin / 1e6, None, lower=False))
@@ -665,9 +665,9 @@ def markdown(report):
         '- Each value is the median of repeated runs; each baseline was measured in the same '
         'invocation, interleaved with it where possible. "ratio" is value / baseline.',
         '- model: `CardanJoint.solve` on Python floats as the node calls it, timed with '
-        '`timeit` (us per call); over 1e6 samples of every input (M samples/s). "before" is '
-        'the whole-array evaluation the model used before it worked in blocks of '
-        f'{model._BLOCK} samples; the results agree to rounding (largest difference of any '
+        '`timeit` (us per call); over 1e6 samples of every input (M samples/s, no target). '
+        '"before" is the same formulas on the whole arrays at once instead of in blocks of '
+        f'{model._BLOCK} samples; the results agree (largest difference of any '
         f'field {difference:.1e} of its largest value). The floor is what writing the 25 '
         'output values of a sample into fresh memory costs alone; "into reused outputs" '
         'writes into the same arrays each time (`out=`), which takes no fresh memory.',
