@@ -200,14 +200,23 @@ class CardanJoint:
         return (f'CardanJoint(shaft_angle={self.shaft_angle!r}, yoke_phase={self.yoke_phase!r},'
                 f' inertia={self.inertia!r})')
 
-    def solve(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True, out=None):
+    def solve(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True, out=None, *,
+              shaft_angle=None, shaft_angle_rate=None, shaft_angle_acceleration=None):
         """
         Evaluate the joint at one or many input samples.
 
         ``phi1`` input angle (rad), ``omega1`` speed (rad/s), ``epsilon1`` acceleration
         (rad/s^2), optionally ``torque1`` input torque (N*m). Floats take the pure-Python path;
-        arrays broadcast. ``check=False`` skips the finiteness check of the inputs, for callers
-        (the node) that have checked them already.
+        arrays broadcast. ``check=False`` skips the checks of the inputs, for callers (the
+        node) that have checked them already.
+
+        A moving bend: ``shaft_angle`` alpha (rad, in [0, pi/2)), ``shaft_angle_rate``
+        alpha-dot (rad/s) and ``shaft_angle_acceleration`` alpha-double-dot (rad/s^2), each
+        optional and broadcast like the others (alpha defaults to the joint's shaft angle, its
+        rates to 0). The output shaft's housing then turns about the base ``x1`` by alpha; the
+        output angle, speed and acceleration are relative to the housing, zero-offset so that
+        at alpha = the joint's shaft angle the angle is the fixed joint's (see
+        :func:`_solve`). With none of the three given, the fixed joint's results, bit for bit.
 
         ``out``, for arrays only: a :class:`JointSolution` of float64 C-contiguous arrays to
         write the results into, as numpy's ``out=`` (for example what an earlier call with
@@ -215,29 +224,49 @@ class CardanJoint:
         fields are not used (and may be None) without ``torque1``.
         Returns a :class:`JointSolution` (of ``out``'s arrays when given).
         """
-        scalar = _all_floats(phi1, omega1, epsilon1, torque1)
+        moving = not (shaft_angle is None and shaft_angle_rate is None
+                      and shaft_angle_acceleration is None)
+        if moving:
+            alpha, rate, acceleration = self._bend(shaft_angle, shaft_angle_rate,
+                                                   shaft_angle_acceleration, check)
+            scalar = _all_floats(phi1, omega1, epsilon1, torque1, alpha, rate, acceleration)
+        else:
+            scalar = _all_floats(phi1, omega1, epsilon1, torque1)
         if check:
             _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
         if scalar:
             if out is not None:
                 raise ValueError('out= takes arrays for array inputs; these inputs are floats')
+            if moving:
+                return _new_tuple(JointSolution, _solve(
+                    math, self._moved(math, alpha), self.inertia, phi1, omega1, epsilon1,
+                    torque1, _tuple, False, (rate, acceleration)))
             return _new_tuple(JointSolution, _solve(
                 math, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1, _tuple))
         phi1 = np.asarray(phi1, dtype=float)
         omega1 = np.asarray(omega1, dtype=float)
         epsilon1 = np.asarray(epsilon1, dtype=float)
         torque1 = None if torque1 is None else np.asarray(torque1, dtype=float)
-        if not _in_blocks(phi1, omega1, epsilon1, torque1):
+        inputs = (phi1, omega1, epsilon1, torque1)
+        if moving:
+            alpha, rate, acceleration = (np.asarray(v, dtype=float)
+                                         for v in (alpha, rate, acceleration))
+            inputs += (alpha, rate, acceleration)
+        if not _in_blocks(*inputs):
             # Every field gets the shape of all inputs broadcast together, not only the
             # fields that depend on each input.
-            phi1 = np.broadcast_to(phi1, _broadcast_shape(phi1, omega1, epsilon1, torque1))
+            phi1 = np.broadcast_to(phi1, _broadcast_shape(*inputs))
         if out is not None:
-            _check_out(out, phi1.shape, torque1 is not None, (phi1, omega1, epsilon1, torque1))
-        if _in_blocks(phi1, omega1, epsilon1, torque1):
-            return _solve_in_blocks(self._geometry, self.inertia, phi1, omega1, epsilon1,
-                                    torque1, out)
-        solution = JointSolution(*_solve(np, self._geometry, self.inertia, phi1, omega1,
-                                         epsilon1, torque1, _stack))
+            _check_out(out, phi1.shape, torque1 is not None, inputs)
+        if _in_blocks(phi1, *inputs[1:]):
+            return _solve_in_blocks(self, phi1, *inputs[1:], out=out)
+        if moving:
+            solution = JointSolution(*_solve(np, self._moved(np, alpha), self.inertia, phi1,
+                                             omega1, epsilon1, torque1, _stack, False,
+                                             (rate, acceleration)))
+        else:
+            solution = JointSolution(*_solve(np, self._geometry, self.inertia, phi1, omega1,
+                                             epsilon1, torque1, _stack))
         if out is None:
             return solution
         for target, value in zip(out, solution):
@@ -245,22 +274,48 @@ class CardanJoint:
                 np.copyto(target, value)
         return _solution_of(out, torque1 is not None)
 
-    def output_state(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True):
+    def output_state(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True, *,
+                     shaft_angle=None, shaft_angle_rate=None, shaft_angle_acceleration=None):
         """
         Return the output shaft's state alone for one float sample: an :class:`OutputState`.
 
         The same ``output_angle``, ``output_speed`` and ``output_torque`` as :meth:`solve`
         (to rounding; the same formulas, :func:`_solve` with ``state_only``), for the callers
         that need nothing else: a node whose only subscribed output is the output JointState,
-        a chained joint. It skips the cross's orientation, rates and moments. Arguments and
-        units as :meth:`solve`; floats only.
+        a chained joint. For a fixed bend it skips the cross's orientation, rates and moments
+        (a moving bend's torque needs them). Arguments and units as :meth:`solve`; floats only.
         """
+        moving = not (shaft_angle is None and shaft_angle_rate is None
+                      and shaft_angle_acceleration is None)
+        if moving:
+            alpha, rate, acceleration = self._bend(shaft_angle, shaft_angle_rate,
+                                                   shaft_angle_acceleration, check)
         if check:
-            if not _all_floats(phi1, omega1, epsilon1, torque1):
+            if not _all_floats(phi1, omega1, epsilon1, torque1, *(
+                    (alpha, rate, acceleration) if moving else ())):
                 raise ValueError('output_state takes floats; solve takes arrays')
             _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
+        if moving:
+            return _new_tuple(OutputState, _solve(
+                math, self._moved(math, alpha), self.inertia, phi1, omega1, epsilon1, torque1,
+                _tuple, True, (rate, acceleration)))
         return _new_tuple(OutputState, _solve(math, self._geometry, self.inertia, phi1, omega1,
                                               epsilon1, torque1, _tuple, True))
+
+    def _bend(self, alpha, rate, acceleration, check):
+        """Return a moving bend's (alpha, alpha-dot, alpha-double-dot), defaults filled in."""
+        alpha = self.shaft_angle if alpha is None else alpha
+        rate = 0.0 if rate is None else rate
+        acceleration = 0.0 if acceleration is None else acceleration
+        if check:
+            validate_shaft_angle(alpha)
+            _check_finite(shaft_angle_rate=rate, shaft_angle_acceleration=acceleration)
+        return alpha, rate, acceleration
+
+    def _moved(self, xp, alpha):
+        """Return the geometry at bend angle(s) alpha, the output angle's zero kept."""
+        return _Geometry(xp.cos(alpha), xp.sin(alpha), xp.tan(alpha), self.yoke_phase,
+                         self._geometry.k_beta)
 
 
 def empty_solution(shape, with_torque=True):
@@ -326,7 +381,7 @@ def _geometry(xp, cos_a, sin_a, tan_a, beta):
                                        True)[0])
 
 
-def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False):
+def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
     """
     Evaluate the model with ``xp`` = math (floats) or numpy (arrays): its one set of formulas.
 
@@ -348,6 +403,11 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False):
     f = ca / den
     w2 = f * w1
     w1sq = w1 * w1
+    if bend is not None:
+        # A moving bend: psi_a = dpsi/dalpha, and omega2 = f omega1 + psi_a alpha-dot.
+        ad, add = bend
+        psi_a = -sa * s * c / den
+        w2 = w2 + psi_a * ad
 
     # Theorem 1 on the continuous branch, gamma = pi/2 - atan(u) in (0, pi), u = T cos theta,
     # and the roll rate per input speed g1 = gamma' / omega1 = T s / D, D = 1 + u^2, with its
@@ -356,7 +416,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False):
     dd = 1.0 + u * u
     g1 = ta * s / dd
     dg1 = ta * c * (dd + 2.0 * ta * ta * s * s) / (dd * dd)
-    if state_only:
+    if state_only and (t1 is None or bend is None):
         if t1 is None:
             return phi2, w2, None
         # sin^2 gamma = 1 / D, cos^2 gamma = u^2 / D, sin gamma cos gamma = u / D.
@@ -379,12 +439,31 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False):
         # Output acceleration, epsilon2 = f epsilon1 + f' omega1^2.
         df = ca * sa2 * 2.0 * s * c / (den * den)
         e2 = f * e1 + df * w1sq
+        if bend is not None:
+            # + 2 f_a omega1 alpha-dot + psi_aa alpha-dot^2 + psi_a alpha-double-dot, with
+            # f_a = d^2 psi / dtheta dalpha and psi_aa = d^2 psi / dalpha^2.
+            den2 = den * den
+            f_a = sa * (ca * ca * s * s - c * c) / den2
+            psi_aa = -s * c * ca * (1.0 + sa2 * s * s) / den2
+            e2 = e2 + (2.0 * f_a * w1 * ad + psi_aa * ad * ad + psi_a * add)
 
         # Body rate and acceleration of the cross (cross frame), for any input acceleration.
         rate1 = g1 * w1
         rate2 = w1 * sg
         rate3 = w1 * cg
         acc1 = dg1 * w1sq + g1 * e1
+        if bend is not None:
+            # gamma' = g1 omega1 + g_a alpha-dot and gamma'' gain, with h = sec^2 alpha,
+            # g_a = dgamma/dalpha = -h c / D, g_ta = d^2 gamma / dtheta dalpha =
+            # h s (1 - u^2) / D^2 and g_aa = d^2 gamma / dalpha^2 = -2 T h c s^2 / D^2:
+            # gamma'' += g_a alpha-double-dot + 2 g_ta omega1 alpha-dot + g_aa alpha-dot^2.
+            h = 1.0 + ta * ta
+            dd2 = dd * dd
+            g_a = -h * c / dd
+            g_ta = h * s * (1.0 - u * u) / dd2
+            g_aa = -2.0 * ta * h * c * s * s / dd2
+            rate1 = rate1 + g_a * ad
+            acc1 = acc1 + (g_a * add + 2.0 * g_ta * w1 * ad + g_aa * ad * ad)
         acc2 = e1 * sg + w1 * rate1 * cg
         acc3 = e1 * cg - w1 * rate1 * sg
 
@@ -403,15 +482,17 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False):
 
         sg2, cg2, sgcg = sg * sg, cg * cg, sg * cg
 
-    # Output torque by the power balance T1 omega1 - T2 omega2 = dK/dt, written without
-    # dividing by omega1: J = g.I.g = I1 g1^2 + I2 sin^2 gamma + I3 cos^2 gamma is the cross's
-    # inertia about the input axis (K = J omega1^2 / 2), J' = dJ/dtheta.
-    i1, i2, i3 = inertia
-    j = i1 * g1 * g1 + i2 * sg2 + i3 * cg2
-    dj = 2.0 * g1 * (i1 * dg1 + (i2 - i3) * sgcg)
-    t2 = (t1 - j * e1 - 0.5 * dj * w1sq) / f
-    if state_only:
-        return phi2, w2, t2
+    if bend is None:
+        # Output torque by the power balance T1 omega1 - T2 omega2 = dK/dt, written without
+        # dividing by omega1: J = g.I.g = I1 g1^2 + I2 sin^2 gamma + I3 cos^2 gamma is the
+        # cross's inertia about the input axis (K = J omega1^2 / 2), J' = dJ/dtheta. It is
+        # T2 = -MB.d below at a fixed bend, with no square root.
+        i1, i2, i3 = inertia
+        j = i1 * g1 * g1 + i2 * sg2 + i3 * cg2
+        dj = 2.0 * g1 * (i1 * dg1 + (i2 - i3) * sgcg)
+        t2 = (t1 - j * e1 - 0.5 * dj * w1sq) / f
+        if state_only:
+            return phi2, w2, t2
 
     # Yoke moments in the base frame, with the pins pa = R e1 = (c, s, 0),
     # pb = R e3 = (s sg, -c sg, cg) and n = pa x pb = -R e2 = (s cg, -c cg, -sg).
@@ -422,7 +503,13 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False):
     y2 = -m2 - x2
     input_moment = pack(-(m3 * s * sg + x2 * s * cg), m3 * c * sg + x2 * c * cg,
                         x2 * sg - m3 * cg)
-    output_moment = pack(-(m1 * c + y2 * s * cg), y2 * c * cg - m1 * s, y2 * sg + 0.0 * s)
+    output_y, output_z = y2 * c * cg - m1 * s, y2 * sg + 0.0 * s
+    output_moment = pack(-(m1 * c + y2 * s * cg), output_y, output_z)
+    if bend is not None:
+        # A moving bend: T2 = -MB.d, the output shaft moment along d = (0, sin a, cos a).
+        t2 = sa * output_y + ca * output_z
+        if state_only:
+            return phi2, w2, t2
     return (gamma, quaternion, phi2, w2, e2, rate, acceleration, moment, energy, t2,
             input_moment, output_moment)
 
@@ -433,7 +520,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False):
 _BLOCK = 8192
 
 
-def _in_blocks(phi1, omega1, epsilon1, torque1):
+def _in_blocks(phi1, *others):
     """
     Return whether :func:`_solve_in_blocks` serves these arrays.
 
@@ -444,8 +531,7 @@ def _in_blocks(phi1, omega1, epsilon1, torque1):
     if phi1.ndim == 0 or phi1.size == 0:
         return False
     shape = phi1.shape
-    return all(v is None or v.ndim == 0 or v.shape == shape
-               for v in (omega1, epsilon1, torque1))
+    return all(v is None or v.ndim == 0 or v.shape == shape for v in others)
 
 
 def _check_out(out, shape, with_torque, inputs):
@@ -491,28 +577,37 @@ def _solution_of(arrays, with_torque):
         output_torque=None, input_shaft_moment=None, output_shaft_moment=None)
 
 
-def _solve_in_blocks(g, inertia, phi1, w1, e1, t1, out=None):
+def _solve_in_blocks(joint, phi1, w1, e1, t1, alpha=None, rate=None, acceleration=None,
+                     out=None):
     """
-    Evaluate :func:`_solve` over arrays block by block, into preallocated outputs.
+    Evaluate :func:`_solve` for ``joint`` over arrays block by block, into preallocated outputs.
 
-    The outputs are ``out``'s arrays (checked by :func:`_check_out`), or new ones. A million
-    samples at once would make each intermediate array 8 MB, so that every numpy operation
-    streams through main memory; blocks of :data:`_BLOCK` samples keep them in cache. The
-    formulas are :func:`_solve`'s, applied to each block: the results equal one call of
-    :func:`_solve` on the whole arrays.
+    The outputs are ``out``'s arrays (checked by :func:`_check_out`), or new ones; ``alpha``,
+    ``rate``, ``acceleration`` a moving bend's arrays, or None. A million samples at once would
+    make each intermediate array 8 MB, so that every numpy operation streams through main
+    memory; blocks of :data:`_BLOCK` samples keep them in cache. The formulas are
+    :func:`_solve`'s, applied to each block: the results equal one call on the whole arrays.
     """
     count = phi1.size
     p = phi1.reshape(-1)
     w1, e1 = _flat_or_single(w1), _flat_or_single(e1)
     t1 = None if t1 is None else _flat_or_single(t1)
+    moving = alpha is not None
+    if moving:
+        alpha, rate, acceleration = (_flat_or_single(v) for v in (alpha, rate, acceleration))
     if out is None:
         out = empty_solution(phi1.shape, with_torque=t1 is not None)
     fields = out if t1 is not None else out[:9]
     targets = [v.reshape(count, *v.shape[phi1.ndim:]) for v in fields]
+    geometry, bend = joint._geometry, None
     for start in range(0, count, _BLOCK):
         block = slice(start, min(start + _BLOCK, count))
-        values = _solve(np, g, inertia, p[block], _part(w1, block), _part(e1, block),
-                        None if t1 is None else _part(t1, block), _tuple)
+        if moving:
+            geometry = joint._moved(np, _part(alpha, block))
+            bend = (_part(rate, block), _part(acceleration, block))
+        values = _solve(np, geometry, joint.inertia, p[block], _part(w1, block),
+                        _part(e1, block), None if t1 is None else _part(t1, block), _tuple,
+                        False, bend)
         for target, value in zip(targets, values):
             if target.ndim == 1:
                 target[block] = value
