@@ -9,6 +9,7 @@
     cross_inertia: [2.0e-4, 3.8e-4, 2.0e-4]   # kg*m^2 about input pin, cross normal, output pin
     # Names and frames (read-only).
     input_joint: ""                     # joint name in the input; "" = single-joint messages
+    shaft_angle_joint: ""               # joint whose position is a moving bend; "" = fixed
     output_joint: output_shaft
     base_frame: ujoint_base
     cross_frame: ujoint_cross

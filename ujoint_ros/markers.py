@@ -76,7 +76,7 @@ _HALF_SQRT2 = math.sqrt(0.5)
 
 
 def joint_markers(joint, solution, base_frame, stamp, ns='ujoint', torque_scale=0.05,
-                  size=0.1):
+                  size=0.1, shaft_angle=None):
     """
     Return a ``visualization_msgs/MarkerArray`` drawing one joint sample.
 
@@ -85,7 +85,9 @@ def joint_markers(joint, solution, base_frame, stamp, ns='ujoint', torque_scale=
     ``base_frame`` the frame id of the model's base frame; ``stamp`` a
     ``builtin_interfaces/Time`` (or an ``rclpy.time.Time``); ``torque_scale`` arrow length per
     moment (m per N*m); ``size`` the cross's span (m), from which every other size follows.
-    Markers are ADD (DELETE for an absent shaft moment), ``frame_locked`` False, lifetime 0.
+    ``shaft_angle`` the bend (rad) of a moving one, where the output shaft is drawn (default
+    the joint's). Markers are ADD (DELETE for an absent shaft moment), ``frame_locked`` False,
+    lifetime 0.
     """
     if hasattr(stamp, 'to_msg'):
         stamp = stamp.to_msg()
@@ -93,8 +95,9 @@ def joint_markers(joint, solution, base_frame, stamp, ns='ujoint', torque_scale=
     rotation = _rotation_matrix(qx, qy, qz, qw)
     pa = (rotation[0][0], rotation[1][0], rotation[2][0])
     pb = (rotation[0][2], rotation[1][2], rotation[2][2])
-    sin_a = math.sin(joint.shaft_angle)
-    cos_a = math.cos(joint.shaft_angle)
+    alpha = joint.shaft_angle if shaft_angle is None else shaft_angle
+    sin_a = math.sin(alpha)
+    cos_a = math.cos(alpha)
     d = (0.0, sin_a, cos_a)
     e3 = (0.0, 0.0, 1.0)
 
@@ -103,7 +106,7 @@ def joint_markers(joint, solution, base_frame, stamp, ns='ujoint', torque_scale=
     shaft_length = SHAFT_LENGTH * size
     shaft_middle = depth + 0.5 * shaft_length
     shaft_scale = (SHAFT_DIAMETER * size, SHAFT_DIAMETER * size, shaft_length)
-    half_angle = 0.5 * joint.shaft_angle
+    half_angle = 0.5 * alpha
 
     def part(name, marker_type, position=(0.0, 0.0, 0.0), orientation=(0.0, 0.0, 0.0, 1.0),
              scale=(1.0, 1.0, 1.0), points=()):

@@ -3,7 +3,7 @@
 Closed-form quaternion model of a Cardan (Hooke, universal) joint.
 
 Pure Python and numpy, no ROS. The node, the offline replay and the benchmarks all call this
-module. The model follows Mityushov & Misyura (2020), restated in ``shared/design/model.md``.
+module. The model follows Mityushov & Misyura (2020), restated in ``doc/model.md``.
 
 Frames (REP 103 units: rad, rad/s, rad/s^2, N*m, kg*m^2)
 ---------------------------------------------------------

@@ -105,7 +105,8 @@ class UJointNode(Node):
         self.add_post_set_parameters_callback(self._apply_parameter_change)
 
         values = self._values
-        self.pipeline = JointPipeline(joint, settings, values['input_joint'])
+        self.pipeline = JointPipeline(joint, settings, values['input_joint'],
+                                      values['shaft_angle_joint'])
         qos = qos_profile(values['qos_reliability'], values['qos_depth'])
         base, cross = values['base_frame'], values['cross_frame']
         self._encode_state = cdr.JointStateEncoder('', values['output_joint']).encode
@@ -248,7 +249,8 @@ class UJointNode(Node):
         stamp = Time(sec=out.sec, nanosec=out.nanosec)
         self._pub_markers.publish(joint_markers(
             self.pipeline.joint, out.solution, self._values['base_frame'], stamp,
-            torque_scale=self._values['marker_torque_scale']))
+            torque_scale=self._values['marker_torque_scale'],
+            shaft_angle=None if out.bend is None else out.bend[0]))
 
     # -- events --------------------------------------------------------------------------------
 
@@ -304,7 +306,7 @@ class UJointNode(Node):
         rate = (self.received - self._received_at_last_report) / period
         self._last_report, self._received_at_last_report = now, self.received
         pipeline, values = self.pipeline, self._values
-        alpha = pipeline.joint.shaft_angle
+        alpha = pipeline.shaft_angle   # the live bend when it moves
         cos_a = math.cos(alpha)
         age = None if self._last_input is None else now - self._last_input
 

@@ -53,6 +53,12 @@ SPECS = (
         'Name of the input shaft joint within the incoming JointState. Empty: each message '
         'must hold exactly one joint.', read_only=True),
     ParameterSpec(
+        'shaft_angle_joint', '',
+        'Name of a joint within each incoming JointState whose position is the bend angle '
+        'alpha (rad), for a bend that moves (its velocity, when finite, is alpha-dot; else '
+        'it is estimated like the input speed). The output angle is then relative to the '
+        "output shaft's housing. Empty: the bend is fixed at shaft_angle.", read_only=True),
+    ParameterSpec(
         'output_joint', 'output_shaft',
         'Joint name written into output_joint_states.', read_only=True),
     ParameterSpec(
@@ -152,6 +158,10 @@ def check_parameters(values):
         if spec is None:
             raise ValueError(f'unknown parameter {name!r}')
         _check_one(spec, value)
+    bend_joint = values.get('shaft_angle_joint', '')
+    if bend_joint and bend_joint == values.get('input_joint', ''):
+        raise ValueError(f'shaft_angle_joint must name another joint than input_joint; both are '
+                         f'{bend_joint!r}')
     try:
         joint = CardanJoint(values['shaft_angle'], values['yoke_phase'], values['cross_inertia'])
     except ValueError as error:

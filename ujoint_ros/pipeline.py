@@ -16,6 +16,7 @@ import math
 from typing import NamedTuple
 
 from ujoint_ros.estimator import InputEstimator
+from ujoint_ros.model import LOCK_ANGLE
 
 # Reasons an input is dropped (no outputs).
 DROP_MALFORMED = 'malformed'
@@ -27,9 +28,14 @@ DROP_NON_FINITE_POSITION = 'non_finite_position'
 DROP_DUPLICATE_STAMP = 'duplicate_stamp'
 DROP_WARMUP = 'warmup'
 DROP_OUT_OF_RANGE = 'out_of_range'
+#: With a moving bend (``shaft_angle_joint``): the message lacks that joint, or its position
+#: is no bend angle in [0, pi/2).
+DROP_SHAFT_ANGLE_MISSING = 'shaft_angle_missing'
+DROP_SHAFT_ANGLE_OUT_OF_RANGE = 'shaft_angle_out_of_range'
 DROP_REASONS = (DROP_MALFORMED, DROP_EMPTY, DROP_LENGTH_MISMATCH, DROP_JOINT_MISSING,
                 DROP_NOT_SINGLE_JOINT, DROP_NON_FINITE_POSITION, DROP_DUPLICATE_STAMP,
-                DROP_WARMUP, DROP_OUT_OF_RANGE)
+                DROP_WARMUP, DROP_OUT_OF_RANGE, DROP_SHAFT_ANGLE_MISSING,
+                DROP_SHAFT_ANGLE_OUT_OF_RANGE)
 #: Largest speed (rad/s), acceleration (rad/s^2) or torque (N*m) the model is fed: its products
 #: (omega1^2 tan^3 a, inertia * omega1^2) stay far below the float range (1.8e308).
 LARGEST_INPUT = 1e100
@@ -63,6 +69,9 @@ class PipelineOutput(NamedTuple):
     torque1: object
     #: the model's JointSolution (floats and tuples), or its OutputState (``state_only``)
     solution: object
+    #: with a moving bend, the (alpha, alpha-dot, alpha-double-dot) the model was fed (rad,
+    #: rad/s, rad/s^2); None for a fixed bend
+    bend: object = None
 
 
 class JointPipeline:
@@ -73,11 +82,19 @@ class JointPipeline:
     :class:`ujoint_ros.estimator.EstimatorSettings`; ``input_joint`` the joint's name within
     the message, or '' for messages that hold exactly one joint. ``drops`` and ``repairs`` count
     by reason; ``accepted`` counts inputs answered with outputs.
+
+    ``shaft_angle_joint``, when not '', names the joint of each message whose position is the
+    bend angle alpha (rad; its velocity alpha-dot when present and finite, else estimated as
+    the input's speed is; alpha-double-dot estimated): the model then takes a moving bend.
+    With ``input_joint`` '' a message then holds exactly that joint and one other.
     """
 
-    def __init__(self, joint, estimator_settings, input_joint=''):
+    def __init__(self, joint, estimator_settings, input_joint='', shaft_angle_joint=''):
         self.joint = joint
         self.input_joint = input_joint
+        self.shaft_angle_joint = shaft_angle_joint
+        #: the bend (alpha, alpha-dot, alpha-double-dot) of the last accepted input, or None
+        self.last_bend = None
         self.drops = collections.Counter()
         self.repairs = collections.Counter()
         self.accepted = 0
@@ -90,9 +107,16 @@ class JointPipeline:
         """Use a new joint geometry from the next input on (the estimator keeps its state)."""
         self.joint = joint
 
+    @property
+    def shaft_angle(self):
+        """Return the bend angle (rad) now: the last accepted input's, else the joint's."""
+        return self.joint.shaft_angle if self.last_bend is None else self.last_bend[0]
+
     def set_estimator_settings(self, settings):
         """Restart the estimator with new settings."""
         self.estimator = InputEstimator(settings)
+        # The bend's own estimator: the same filter; assume_constant_speed is the input's.
+        self._bend_estimator = InputEstimator(settings._replace(assume_constant_speed=False))
         self._max_gap_ns = settings.max_gap * 1e9
         self._last_stamp_ns = None
         # The estimator works in float seconds since the first stamp: epoch seconds as floats
@@ -130,10 +154,16 @@ class JointPipeline:
     def _solve(self, accepted, state_only):
         if accepted is None:
             return None
-        _, _, phi1, omega1, epsilon1, torque1 = accepted
         solve = self.joint.output_state if state_only else self.joint.solve
+        if len(accepted) == 7:
+            sec, nanosec, phi1, omega1, epsilon1, torque1, bend = accepted
+            return _new_tuple(PipelineOutput, (
+                sec, nanosec, phi1, omega1, epsilon1, torque1,
+                solve(phi1, omega1, epsilon1, torque1, False, shaft_angle=bend[0],
+                      shaft_angle_rate=bend[1], shaft_angle_acceleration=bend[2]), bend))
+        _, _, phi1, omega1, epsilon1, torque1 = accepted
         return _new_tuple(PipelineOutput, (*accepted, solve(phi1, omega1, epsilon1, torque1,
-                                                            check=False)))
+                                                            check=False), None))
 
     def accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
         """
@@ -147,12 +177,12 @@ class JointPipeline:
         it (the node reads its clock only when it has to).
         """
         accepted = self._accept(sec, nanosec, name, position, velocity, effort, receive_time_ns)
-        return None if accepted is None else PipelineOutput(*accepted, None)
+        return None if accepted is None else _output_without_solution(accepted)
 
     def accept_read(self, layout, sec, nanosec, values, receive_time_ns):
         """:meth:`accept` for a message as :meth:`process_read` takes it."""
         accepted = self._accept_read(layout, sec, nanosec, values, receive_time_ns)
-        return None if accepted is None else PipelineOutput(*accepted, None)
+        return None if accepted is None else _output_without_solution(accepted)
 
     def joint_index(self, name, position_count, velocity_count, effort_count):
         """
@@ -175,9 +205,21 @@ class JointPipeline:
                 return name.index(self.input_joint)
             except ValueError:
                 return DROP_JOINT_MISSING
+        if self.shaft_angle_joint:
+            bend = self.bend_index(name)
+            if bend.__class__ is str:
+                return bend
+            return 1 - bend if count == 2 else DROP_NOT_SINGLE_JOINT
         if count == 1:
             return 0
         return DROP_NOT_SINGLE_JOINT
+
+    def bend_index(self, name):
+        """Return the index of ``shaft_angle_joint`` in a message's names, or why it is missing."""
+        try:
+            return name.index(self.shaft_angle_joint)
+        except ValueError:
+            return DROP_SHAFT_ANGLE_MISSING
 
     def _accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
         """Return :meth:`accept`'s fields but the solution, as a plain tuple (none to build)."""
@@ -185,9 +227,16 @@ class JointPipeline:
         if index.__class__ is str:
             self.drops[index] += 1
             return None
+        bend = None
+        if self.shaft_angle_joint:
+            at = self.bend_index(name)
+            if at.__class__ is str:
+                self.drops[at] += 1
+                return None
+            bend = (position[at], velocity[at] if velocity else None)
         return self._accept_values(sec, nanosec, position[index],
                                    velocity[index] if velocity else None,
-                                   effort[index] if effort else None, receive_time_ns)
+                                   effort[index] if effort else None, receive_time_ns, bend)
 
     def _accept_read(self, layout, sec, nanosec, values, receive_time_ns):
         """Return :meth:`accept_read`'s fields but the solution, as :meth:`_accept` does."""
@@ -195,20 +244,39 @@ class JointPipeline:
             index = self.joint_index(layout.name, *layout.counts)
             self._read_layout = layout
             self._read_at = index if index.__class__ is str else layout.value_indices(index)
+            if self.shaft_angle_joint and index.__class__ is not str:
+                bend = self.bend_index(layout.name)
+                self._read_bend_at = bend if bend.__class__ is str else layout.value_indices(
+                    bend)[:2]
         at = self._read_at
         if at.__class__ is str:
             self.drops[at] += 1
             return None
         position_at, velocity_at, effort_at = at
+        bend = None
+        if self.shaft_angle_joint:
+            bend_at = self._read_bend_at
+            if bend_at.__class__ is str:
+                self.drops[bend_at] += 1
+                return None
+            bend = (values[bend_at[0]], None if bend_at[1] is None else values[bend_at[1]])
         return self._accept_values(sec, nanosec, values[position_at],
                                    None if velocity_at is None else values[velocity_at],
                                    None if effort_at is None else values[effort_at],
-                                   receive_time_ns)
+                                   receive_time_ns, bend)
 
-    def _accept_values(self, sec, nanosec, phi1, measured_speed, torque1, receive_time_ns):
-        """Apply the rules on the input joint's values, after :meth:`joint_index`."""
+    def _accept_values(self, sec, nanosec, phi1, measured_speed, torque1, receive_time_ns,
+                       bend=None):
+        """
+        Apply the rules on the input joint's values, after :meth:`joint_index`.
+
+        ``bend``: with a moving bend, the bend joint's (position, velocity or None).
+        """
         if not math.isfinite(phi1):
             self.drops[DROP_NON_FINITE_POSITION] += 1
+            return None
+        if bend is not None and not 0.0 <= bend[0] < LOCK_ANGLE:   # NaN fails too
+            self.drops[DROP_SHAFT_ANGLE_OUT_OF_RANGE] += 1
             return None
 
         if sec == 0 and nanosec == 0:
@@ -237,6 +305,7 @@ class JointPipeline:
             # counted from a stamp far away cannot tell stamps 1 ns apart (dt == 0 raises).
             self.repairs[REPAIR_STAMP_BACKWARDS if stamp_ns < previous_ns else REPAIR_GAP] += 1
             self.estimator.reset()
+            self._bend_estimator.reset()
             self._origin_ns = None
         if self._origin_ns is None:
             self._origin_ns = stamp_ns
@@ -250,6 +319,21 @@ class JointPipeline:
         reset = _RESET_REPAIRS.get(self.estimator.last_reset_reason)
         if reset is not None:
             self.repairs[reset] += 1
+        if bend is not None:
+            alpha, alpha_velocity = bend
+            if alpha_velocity is not None and not math.isfinite(alpha_velocity):
+                alpha_velocity = None
+            # Same stamps as the input's estimator, which took this one: no ValueError.
+            bend_estimate = self._bend_estimator.step(
+                (stamp_ns - self._origin_ns) * 1e-9, alpha, alpha_velocity)
+            if estimate is None or bend_estimate is None:
+                self.drops[DROP_WARMUP] += 1
+                return None
+            bend = (alpha, *bend_estimate)
+            if not (abs(bend[1]) <= LARGEST_INPUT and abs(bend[2]) <= LARGEST_INPUT):
+                self.drops[DROP_OUT_OF_RANGE] += 1
+                self._bend_estimator.reset()
+                return None
         if estimate is None:
             self.drops[DROP_WARMUP] += 1
             return None
@@ -262,4 +346,14 @@ class JointPipeline:
                 self.estimator.reset()   # its state overflowed: start again
             return None
         self.accepted += 1
+        if bend is not None:
+            self.last_bend = bend
+            return sec, nanosec, phi1, omega1, epsilon1, torque1, bend
         return sec, nanosec, phi1, omega1, epsilon1, torque1
+
+
+def _output_without_solution(accepted):
+    """Return the PipelineOutput of an accepted input's fields, its solution None."""
+    if len(accepted) == 7:
+        return PipelineOutput(*accepted[:6], None, accepted[6])
+    return PipelineOutput(*accepted, None)

@@ -389,7 +389,8 @@ class _Replayer:
         self.input_topic = input_topic
         # The pipeline applies every input rule and runs the estimator as in the node; accept()
         # leaves the model to the replay, which solves a block of accepted inputs at once.
-        self.pipeline = JointPipeline(joint, settings, values['input_joint'])
+        self.pipeline = JointPipeline(joint, settings, values['input_joint'],
+                                      values['shaft_angle_joint'])
         # The model's outputs, kept from block to block (out=): taking 10 MB fresh for each
         # block of 50,000 inputs costs a third of the model's time, if little of the replay's.
         self._solution_arrays = None
@@ -515,7 +516,7 @@ class _Replayer:
     def _solve_block(self, rows, positions, log_times):
         """Return the output pieces of one block of accepted inputs (see :meth:`_flush`)."""
         count = len(rows)
-        sec, nanosec, phi1, omega1, epsilon1, torque1, _ = zip(*rows)
+        sec, nanosec, phi1, omega1, epsilon1, torque1, _, bends = zip(*rows)
         sec = np.array(sec, dtype=np.int64)
         nanosec = np.array(nanosec, dtype=np.int64)
         has_torque = np.fromiter((t is not None for t in torque1), dtype=bool, count=count)
@@ -524,9 +525,14 @@ class _Replayer:
         omega1 = np.array(omega1, dtype=np.float64)
         if self._solution_arrays is None or len(self._solution_arrays.output_angle) < count:
             self._solution_arrays = empty_solution(max(count, BLOCK_SIZE))
+        # A moving bend (shaft_angle_joint): every row has its (alpha, rate, acceleration).
+        bend = {} if bends[0] is None else dict(zip(
+            ('shaft_angle', 'shaft_angle_rate', 'shaft_angle_acceleration'),
+            np.array(bends, dtype=np.float64).T))
         solution = self.joint.solve(np.array(phi1, dtype=np.float64), omega1,
                                     np.array(epsilon1, dtype=np.float64), torque, check=False,
-                                    out=JointSolution(*(v[:count] for v in self._solution_arrays)))
+                                    out=JointSolution(*(v[:count] for v in self._solution_arrays)),
+                                    **bend)
         self.summary.add_solutions(omega1, torque, has_torque, solution)
         keys = np.array(positions, dtype=np.int64) * 8
         angle, speed = solution.output_angle, solution.output_speed
