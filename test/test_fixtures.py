@@ -62,6 +62,7 @@ TORQUE_TOLERANCE = 1e-9
 MAX_FIXTURE_BYTES = 100 * 1024
 #: The live replays run on these domains, one per fixture (90 is the recorder's default).
 LIVE_DOMAINS = {name: 91 + index for index, name in enumerate(NAMES)}
+LIVE_DOMAINS['moving_bend_25deg'] = 6   # 98 is not this test's: the moving bend's own id
 
 
 # -- reading ---------------------------------------------------------------------------------
@@ -249,7 +250,11 @@ def has_velocity(name):
     return recorded(name)['omega1'] is not None
 
 
-WITH_VELOCITY = [name for name in NAMES if has_velocity(name)]
+#: Fixtures with a fixed bend: the references below take their parameters' shaft angle (the
+#: moving bend's fixture has its own references in test_moving_bend_integration.py).
+FIXED = [name for name in NAMES
+         if not fixture_parameters(ENTRIES[name]).get('shaft_angle_joint')]
+WITH_VELOCITY = [name for name in FIXED if has_velocity(name)]
 
 
 # -- the files -------------------------------------------------------------------------------
@@ -383,7 +388,7 @@ def test_offline_replay_reproduces_the_recorded_outputs(name, tmp_path):
 
 # -- independent references ------------------------------------------------------------------
 
-@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('name', FIXED)
 def test_recorded_orientation_and_output_angle_follow_the_pin_geometry(name):
     """
     The cross frame is the pins' frame; the output angle is the output pin's turn about d.
@@ -436,7 +441,7 @@ def test_recorded_output_speed_is_the_pin_rate_within_cos_a_and_its_inverse(name
         assert ratio.max() >= high * (1.0 - slack)
 
 
-@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('name', FIXED)
 def test_recorded_cross_moment_obeys_euler_on_the_pin_body_rate(name):
     """
     The cross moment is Euler's moment of the pins' body rate, for one acceleration per sample.
@@ -462,7 +467,7 @@ def test_recorded_cross_moment_obeys_euler_on_the_pin_body_rate(name):
     assert np.abs(epsilon1 - slope)[settled].max() <= 0.25 * np.abs(slope).max()
 
 
-@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('name', FIXED)
 def test_recorded_output_torque_closes_the_power_balance(name):
     """
     T1 omega1 - T2 omega2 = dK/dt, the rate of the cross's kinetic energy.
@@ -494,7 +499,7 @@ def test_recorded_output_torque_closes_the_power_balance(name):
             <= share * np.abs(measured_rate[inner]).max())
 
 
-@pytest.mark.parametrize('name', NAMES)
+@pytest.mark.parametrize('name', FIXED)
 def test_recorded_shaft_couples_balance_the_cross_and_spare_the_pins(name):
     """
     The shaft moments are the yokes' moments: statics of the cross, no moment about a pin.

@@ -11,6 +11,7 @@ message, by header stamp):
    out where the input nearly stands still, below 2 % of its peak speed);
 3. the cross roll angle gamma (deg), the turn of the cross about the input-yoke pin, from the
    cross orientation ``q = qz(theta) qx(gamma)``: ``gamma = 2 atan2(|(qx, qy)|, |(qz, qw)|)``;
+   with a moving bend (``shaft_angle_joint``), the bend alpha(t) (deg) beside it;
 4. the shaft torques T1 (input effort) and T2 (output effort) (N*m);
 5. the cross torques, the components of ``cross_wrench`` in the cross frame (N*m);
 6. the secondary couples, the components of the shaft wrenches across each shaft (N*m):
@@ -84,6 +85,8 @@ class JointData(NamedTuple):
     output_shaft: Optional[Series]
     #: first stamp of the bag's input and outputs (ns)
     start_ns: int
+    #: a moving bend alpha (rad) at the output stamps (the input's shaft_angle_joint), or None
+    alpha: Optional[np.ndarray] = None
 
 
 def _stamp(fields):
@@ -172,12 +175,13 @@ def _fitted_speed(t, angle, window=FIT_WINDOW):
     return speed
 
 
-def load(bag, namespace=None, input_topic=None, input_joint=None):
+def load(bag, namespace=None, input_topic=None, input_joint=None, shaft_angle_joint=None):
     """
     Decode what :func:`draw` needs from ``bag``; raise :class:`PlotError` if it cannot.
 
     ``namespace`` and ``input_topic`` default to what the bag holds (see the module docstring);
-    ``input_joint`` names the joint within multi-joint input messages.
+    ``input_joint`` names the joint within multi-joint input messages, ``shaft_angle_joint``
+    the one that carries a moving bend.
     """
     bag = Path(bag)
     try:
@@ -201,12 +205,13 @@ def load(bag, namespace=None, input_topic=None, input_joint=None):
     except cdr.CdrError as error:
         raise PlotError(f'{bag}: {error}') from None
     try:
-        return _assemble(bag, namespace, input_topic, input_joint, names, raws)
+        return _assemble(bag, namespace, input_topic, input_joint, names, raws,
+                         shaft_angle_joint)
     except cdr.CdrError as error:
         raise PlotError(f'{bag}: {error}') from None
 
 
-def _assemble(bag, namespace, input_topic, input_joint, names, raws):
+def _assemble(bag, namespace, input_topic, input_joint, names, raws, shaft_angle_joint=None):
     states = [cdr.decode_joint_state(raw) for raw in raws[names['output_joint_states']]]
     if not states:
         raise PlotError(f'{bag}: {names["output_joint_states"]} holds no messages')
@@ -226,16 +231,22 @@ def _assemble(bag, namespace, input_topic, input_joint, names, raws):
         shafts.append(series if len(series.stamps) else None)
     starts = [int(stamps.min())]
 
-    torque1 = None
+    torque1 = alpha = None
     if input_topic is not None and raws.get(input_topic):
         inputs = [cdr.decode_joint_state(raw) for raw in raws[input_topic]]
         inputs = [f for f in inputs if f.name and f.position]
+        if shaft_angle_joint:
+            inputs = [f for f in inputs if shaft_angle_joint in f.name]
+            if not inputs:
+                raise PlotError(f'{bag}: no joint {shaft_angle_joint!r} in {input_topic}')
         joint_names = {tuple(f.name) for f in inputs}
         if input_joint:
             inputs = [f for f in inputs if input_joint in f.name]
             if not inputs:
                 raise PlotError(f'{bag}: no joint {input_joint!r} in {input_topic}')
             index = [f.name.index(input_joint) for f in inputs]
+        elif shaft_angle_joint and all(len(names_) == 2 for names_ in joint_names):
+            index = [1 - f.name.index(shaft_angle_joint) for f in inputs]
         elif all(len(names_) == 1 for names_ in joint_names):
             index = [0] * len(inputs)
         else:
@@ -252,6 +263,9 @@ def _assemble(bag, namespace, input_topic, input_joint, names, raws):
             speed = _fitted_speed((input_stamps - input_stamps[0]) * 1e-9, np.unwrap(position))
             source = f'slope of {input_topic}\npositions, {FIT_WINDOW}-sample fit'
         omega1 = _at(stamps, input_stamps, speed, input_topic, bag)
+        if shaft_angle_joint:
+            alpha = _at(stamps, input_stamps, np.array(
+                [f.position[f.name.index(shaft_angle_joint)] for f in inputs]), input_topic, bag)
         if all(len(f.effort) > k for f, k in zip(inputs, index)):
             torque1 = _at(stamps, input_stamps,
                           np.array([f.effort[k] for f, k in zip(inputs, index)]),
@@ -265,7 +279,7 @@ def _assemble(bag, namespace, input_topic, input_joint, names, raws):
             torque1 = -_at(stamps, shafts[0].stamps, shafts[0].values[:, 2],
                            names['input_shaft_wrench'], bag)
     return JointData(bag, namespace, input_topic, omega1, source, output, torque1, quaternion,
-                     cross, shafts[0], shafts[1], min(starts))
+                     cross, shafts[0], shafts[1], min(starts), alpha)
 
 
 def speed_ratio(data):
@@ -324,15 +338,15 @@ def shaft_angle_from(data, params_file=None, shaft_angle=None):
     return estimate, 'ESTIMATED from the speed-ratio extremes'
 
 
-def input_joint_from(data_bag, namespace, params_file):
-    """Return the input_joint parameter of the recorded parameters, or ''."""
+def input_joint_from(data_bag, namespace, params_file, name='input_joint'):
+    """Return the input_joint (or ``name``) parameter of the recorded parameters, or ''."""
     candidates = [Path(params_file)] if params_file else []
     if Path(data_bag).suffix == '.mcap':
         candidates.append(Path(data_bag).with_suffix('.yaml'))
     for path in candidates:
         if path.is_file():
             try:
-                return load_params_file(path, namespace=namespace or '')['input_joint']
+                return load_params_file(path, namespace=namespace or '')[name]
             except ValueError:
                 return ''
     return ''
@@ -382,8 +396,12 @@ def draw(data, shaft_angle, angle_source):
     roll = axes[2]
     roll.plot(t, np.degrees(cross_roll(data.quaternion)), color='tab:green', lw=1.6,
               label=r'$\gamma$ about the' + '\ninput-yoke pin')
-    roll.set_ylabel('roll (deg)')
-    roll.set_title('Cross roll angle', loc='left', fontsize=10)
+    if data.alpha is not None:
+        roll.plot(t, np.degrees(data.alpha), color='tab:brown', lw=1.6,
+                  label=r'$\alpha$ bend' + '\n(shaft_angle_joint)')
+    roll.set_ylabel('angle (deg)')
+    roll.set_title('Cross roll angle' + (' and the moving bend' if data.alpha is not None
+                                         else ''), loc='left', fontsize=10)
 
     torques = axes[3]
     if data.torque1 is not None:
@@ -415,9 +433,14 @@ def draw(data, shaft_angle, angle_source):
     if data.output_shaft is not None and shaft_angle is not None:
         to = (data.output_shaft.stamps - data.start_ns) * 1e-9
         normal = np.array([0.0, math.cos(shaft_angle), -math.sin(shaft_angle)])
+        if data.alpha is not None:   # the output shaft moves with the bend
+            bend = _at(data.output_shaft.stamps, data.output.stamps, data.alpha,
+                       'output_joint_states', data.bag)
+            normal = np.stack([0.0 * bend, np.cos(bend), -np.sin(bend)], axis=-1)
         couples.plot(to, data.output_shaft.values[:, 0], color='tab:red', lw=1.4,
                      label='output, about $x_1$')
-        couples.plot(to, data.output_shaft.values @ normal, color='tab:orange', lw=1.4,
+        couples.plot(to, np.sum(data.output_shaft.values * normal, axis=-1), color='tab:orange',
+                     lw=1.4,
                      ls='--', label='output, about\nn = (0, cos a, -sin a)')
     couples.set_ylabel('moment (N·m)')
     couples.set_title('Secondary couples (shaft wrench components across each shaft, base '
@@ -466,6 +489,8 @@ def build_parser():
                         '<namespace>/input_joint_states or /joint_states if in the bag)')
     parser.add_argument('--input-joint', help='the input joint within multi-joint messages '
                         '(default: input_joint of the recorded parameters)')
+    parser.add_argument('--shaft-angle-joint', help='the input joint that carries a moving '
+                        'bend (default: shaft_angle_joint of the recorded parameters)')
     parser.add_argument('--params-file', type=Path, help='the parameters the bag was recorded '
                         'with (default: <bag>.yaml beside a .mcap, if there is one)')
     parser.add_argument('--shaft-angle', type=float, metavar='RAD',
@@ -474,11 +499,13 @@ def build_parser():
 
 
 def plot(bag, output, namespace=None, input_topic=None, input_joint=None, params_file=None,
-         shaft_angle=None):
+         shaft_angle=None, shaft_angle_joint=None):
     """Draw ``bag`` into the PNG ``output``; return the shaft angle (rad) used, or None."""
     if input_joint is None:
         input_joint = input_joint_from(bag, namespace, params_file)
-    data = load(bag, namespace, input_topic, input_joint)
+    if shaft_angle_joint is None:
+        shaft_angle_joint = input_joint_from(bag, namespace, params_file, 'shaft_angle_joint')
+    data = load(bag, namespace, input_topic, input_joint, shaft_angle_joint)
     angle, source = shaft_angle_from(data, params_file, shaft_angle)
     figure = draw(data, angle, source)
     try:
@@ -498,7 +525,7 @@ def main(argv=None):
         return 2
     try:
         plot(args.bag, args.output, args.namespace, args.input_topic, args.input_joint,
-             args.params_file, args.shaft_angle)
+             args.params_file, args.shaft_angle, args.shaft_angle_joint)
     except PlotError as error:
         print(f'ujoint_plot: {error}', file=sys.stderr)
         return 1

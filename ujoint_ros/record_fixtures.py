@@ -254,6 +254,29 @@ def multi_joint_samples():
     return samples
 
 
+def moving_bend_samples():
+    """
+    Return 200 samples at 250 Hz of a shaft whose bend moves: 'prop_shaft' and 'bend'.
+
+    The input turns at 4 pi + 2 sin(5 t) rad/s with 1.5 + 0.5 cos(3 t) N*m; the bend is
+    25 + 10 sin(2 pi 2.5 t) deg. Both joints carry positions, velocities and efforts, but the
+    bend's velocity is NaN in the second half: there the node estimates alpha-dot.
+    """
+    stamps = _stamps(250.0, 200)
+    t = _seconds(stamps)
+    omega = 4.0 * math.pi + 2.0 * np.sin(5.0 * t)
+    phi = 4.0 * math.pi * t + 0.4 * (1.0 - np.cos(5.0 * t))
+    w = 2.0 * math.pi * 2.5
+    alpha = math.radians(25.0) + math.radians(10.0) * np.sin(w * t)
+    alpha_rate = np.where(np.arange(len(t)) < 100, math.radians(10.0) * w * np.cos(w * t),
+                          math.nan)
+    torque = 1.5 + 0.5 * np.cos(3.0 * t)
+    return [Sample('/input_joint_states', JOINT_STATE, stamp, (
+        ['prop_shaft', 'bend'], [float(phi[k]), float(alpha[k])],
+        [float(omega[k]), float(alpha_rate[k])], [float(torque[k]), 0.0]))
+        for k, stamp in enumerate(stamps)]
+
+
 SCENARIOS = (
     Scenario('constant_speed_30deg',
              'Constant input speed 4 pi rad/s at a = 30 deg, velocity and effort given.',
@@ -279,6 +302,11 @@ SCENARIOS = (
              '(input_joint drive_shaft) beside /arm/joint_states and /chatter; a = 20 deg.',
              {'shaft_angle': math.radians(20.0), 'input_joint': 'drive_shaft'},
              multi_joint_samples, namespace='/rear_axle', input_topic='/joint_states'),
+    Scenario('moving_bend_25deg',
+             'A bend that moves, 25 +- 10 deg at 2.5 Hz, from the input joint "bend" '
+             '(shaft_angle_joint); its velocity is given, then NaN (estimated).',
+             {'shaft_angle': math.radians(25.0), 'input_joint': 'prop_shaft',
+              'shaft_angle_joint': 'bend'}, moving_bend_samples),
 )
 
 
