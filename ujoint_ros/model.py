@@ -314,8 +314,9 @@ class CardanJoint:
 
     def _moved(self, xp, alpha):
         """Return the geometry at bend angle(s) alpha, the output angle's zero kept."""
-        return _Geometry(xp.cos(alpha), xp.sin(alpha), xp.tan(alpha), self.yoke_phase,
-                         self._geometry.k_beta)
+        # A plain tuple of _Geometry's fields: _solve unpacks it, and it is made per sample.
+        return (xp.cos(alpha), xp.sin(alpha), xp.tan(alpha), self.yoke_phase,
+                self._geometry.k_beta)
 
 
 def empty_solution(shape, with_torque=True):
@@ -425,27 +426,28 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
     else:
         # sin gamma = 1 / sqrt(1 + u^2), cos gamma = u / sqrt(1 + u^2), without two trig calls.
         root = xp.sqrt(dd)
-        gamma = 0.5 * math.pi - xp.atan(u)
         sg = 1.0 / root
         cg = u / root
+        if not state_only:   # a moving bend's output state needs the moments, not these
+            gamma = 0.5 * math.pi - xp.atan(u)
 
-        # Quaternion qz(theta) * qx(gamma), scalar last.
-        sh = xp.sin(0.5 * theta)
-        ch = xp.cos(0.5 * theta)
-        sgh = xp.sin(0.5 * gamma)
-        cgh = xp.cos(0.5 * gamma)
-        quaternion = pack(ch * sgh, sh * sgh, sh * cgh, ch * cgh)
+            # Quaternion qz(theta) * qx(gamma), scalar last.
+            sh = xp.sin(0.5 * theta)
+            ch = xp.cos(0.5 * theta)
+            sgh = xp.sin(0.5 * gamma)
+            cgh = xp.cos(0.5 * gamma)
+            quaternion = pack(ch * sgh, sh * sgh, sh * cgh, ch * cgh)
 
-        # Output acceleration, epsilon2 = f epsilon1 + f' omega1^2.
-        df = ca * sa2 * 2.0 * s * c / (den * den)
-        e2 = f * e1 + df * w1sq
-        if bend is not None:
-            # + 2 f_a omega1 alpha-dot + psi_aa alpha-dot^2 + psi_a alpha-double-dot, with
-            # f_a = d^2 psi / dtheta dalpha and psi_aa = d^2 psi / dalpha^2.
-            den2 = den * den
-            f_a = sa * (ca * ca * s * s - c * c) / den2
-            psi_aa = -s * c * ca * (1.0 + sa2 * s * s) / den2
-            e2 = e2 + (2.0 * f_a * w1 * ad + psi_aa * ad * ad + psi_a * add)
+            # Output acceleration, epsilon2 = f epsilon1 + f' omega1^2.
+            df = ca * sa2 * 2.0 * s * c / (den * den)
+            e2 = f * e1 + df * w1sq
+            if bend is not None:
+                # + 2 f_a omega1 alpha-dot + psi_aa alpha-dot^2 + psi_a alpha-double-dot, with
+                # f_a = d^2 psi / dtheta dalpha and psi_aa = d^2 psi / dalpha^2.
+                den2 = den * den
+                f_a = sa * (ca * ca * s * s - c * c) / den2
+                psi_aa = -s * c * ca * (1.0 + sa2 * s * s) / den2
+                e2 = e2 + (2.0 * f_a * w1 * ad + psi_aa * ad * ad + psi_a * add)
 
         # Body rate and acceleration of the cross (cross frame), for any input acceleration.
         rate1 = g1 * w1
@@ -472,13 +474,14 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
         m1 = i1 * acc1 + (i3 - i2) * rate2 * rate3
         m2 = i2 * acc2 + (i1 - i3) * rate3 * rate1
         m3 = i3 * acc3 + (i2 - i1) * rate1 * rate2
-        energy = 0.5 * (i1 * rate1 * rate1 + i2 * rate2 * rate2 + i3 * rate3 * rate3)
-        rate = pack(rate1, rate2, rate3)
-        acceleration = pack(acc1, acc2, acc3)
-        moment = pack(m1, m2, m3)
-        if t1 is None:
-            return (gamma, quaternion, phi2, w2, e2, rate, acceleration, moment, energy,
-                    None, None, None)
+        if not state_only:
+            energy = 0.5 * (i1 * rate1 * rate1 + i2 * rate2 * rate2 + i3 * rate3 * rate3)
+            rate = pack(rate1, rate2, rate3)
+            acceleration = pack(acc1, acc2, acc3)
+            moment = pack(m1, m2, m3)
+            if t1 is None:
+                return (gamma, quaternion, phi2, w2, e2, rate, acceleration, moment, energy,
+                        None, None, None)
 
         sg2, cg2, sgcg = sg * sg, cg * cg, sg * cg
 
@@ -501,15 +504,15 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
     # yoke MB = m1 pa + y2 n. The joint applies -MA and -MB to the shafts.
     x2 = (m3 * cg - t1) / sg
     y2 = -m2 - x2
-    input_moment = pack(-(m3 * s * sg + x2 * s * cg), m3 * c * sg + x2 * c * cg,
-                        x2 * sg - m3 * cg)
     output_y, output_z = y2 * c * cg - m1 * s, y2 * sg + 0.0 * s
-    output_moment = pack(-(m1 * c + y2 * s * cg), output_y, output_z)
     if bend is not None:
         # A moving bend: T2 = -MB.d, the output shaft moment along d = (0, sin a, cos a).
         t2 = sa * output_y + ca * output_z
         if state_only:
             return phi2, w2, t2
+    input_moment = pack(-(m3 * s * sg + x2 * s * cg), m3 * c * sg + x2 * c * cg,
+                        x2 * sg - m3 * cg)
+    output_moment = pack(-(m1 * c + y2 * s * cg), output_y, output_z)
     return (gamma, quaternion, phi2, w2, e2, rate, acceleration, moment, energy, t2,
             input_moment, output_moment)
 
