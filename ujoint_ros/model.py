@@ -285,22 +285,22 @@ class CardanJoint:
         a chained joint. For a fixed bend it skips the cross's orientation, rates and moments
         (a moving bend's torque needs them). Arguments and units as :meth:`solve`; floats only.
         """
-        moving = not (shaft_angle is None and shaft_angle_rate is None
-                      and shaft_angle_acceleration is None)
-        if moving:
-            alpha, rate, acceleration = self._bend(shaft_angle, shaft_angle_rate,
-                                                   shaft_angle_acceleration, check)
+        if shaft_angle is None and shaft_angle_rate is None and shaft_angle_acceleration is None:
+            if check:
+                if not _all_floats(phi1, omega1, epsilon1, torque1):
+                    raise ValueError('output_state takes floats; solve takes arrays')
+                _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
+            return _new_tuple(OutputState, _solve(math, self._geometry, self.inertia, phi1,
+                                                  omega1, epsilon1, torque1, _tuple, True))
+        alpha, rate, acceleration = self._bend(shaft_angle, shaft_angle_rate,
+                                               shaft_angle_acceleration, check)
         if check:
-            if not _all_floats(phi1, omega1, epsilon1, torque1, *(
-                    (alpha, rate, acceleration) if moving else ())):
+            if not _all_floats(phi1, omega1, epsilon1, torque1, alpha, rate, acceleration):
                 raise ValueError('output_state takes floats; solve takes arrays')
             _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
-        if moving:
-            return _new_tuple(OutputState, _solve(
-                math, self._moved(math, alpha), self.inertia, phi1, omega1, epsilon1, torque1,
-                _tuple, True, (rate, acceleration)))
-        return _new_tuple(OutputState, _solve(math, self._geometry, self.inertia, phi1, omega1,
-                                              epsilon1, torque1, _tuple, True))
+        return _new_tuple(OutputState, _solve(
+            math, self._moved(math, alpha), self.inertia, phi1, omega1, epsilon1, torque1,
+            _tuple, True, (rate, acceleration)))
 
     def _bend(self, alpha, rate, acceleration, check):
         """Return a moving bend's (alpha, alpha-dot, alpha-double-dot), defaults filled in."""
@@ -417,7 +417,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
     dd = 1.0 + u * u
     g1 = ta * s / dd
     dg1 = ta * c * (dd + 2.0 * ta * ta * s * s) / (dd * dd)
-    if state_only and (t1 is None or bend is None):
+    if state_only and (bend is None or t1 is None):
         if t1 is None:
             return phi2, w2, None
         # sin^2 gamma = 1 / D, cos^2 gamma = u^2 / D, sin gamma cos gamma = u / D.
