@@ -78,7 +78,8 @@ def model_xml():
   <worldbody>
     <body name="input">
       <joint name="input" type="hinge" axis="0 0 1"/>
-      <inertial pos="0 0 0" mass="1" diaginertia="{INPUT_INERTIA} {INPUT_INERTIA} {INPUT_INERTIA}"/>
+      <inertial pos="0 0 0" mass="1"
+                diaginertia="{INPUT_INERTIA} {INPUT_INERTIA} {INPUT_INERTIA}"/>
       <body name="cross" quat="{_quat_x(gamma0)}">
         <joint name="cross" type="hinge" axis="1 0 0"/>
         <inertial pos="0 0 0" mass="0.5" diaginertia="{i1} {i2} {i3}"/>
