@@ -50,6 +50,17 @@ Dynamics
   shaft and ``-MB`` to the output shaft; their components across each shaft are the secondary
   couples that load the shaft supports.
 
+A moving bend (``shaft_angle``, ``shaft_angle_rate``, ``shaft_angle_acceleration`` of
+:meth:`CardanJoint.solve`)
+--------------------------------------------------------------------------------------------
+The output shaft's housing turns about the base ``x1`` by alpha(t), ``d = (0, sin alpha,
+cos alpha)``. The output angle psi is relative to the housing (``tan psi = cos alpha tan theta``,
+its zero the fixed joint's at the nominal shaft angle), so ``omega2 = f omega1 + psi_a
+alpha-dot`` with ``psi_a = -sin alpha sin theta cos theta / (1 - sin^2 alpha sin^2 theta)``;
+``gamma(theta, alpha)`` gains ``gamma_a alpha-dot`` in its rate and the second-order terms in its
+acceleration (written out in :func:`_solve` and ``doc/model.md``); ``T2 = -MB.d``, which the
+power balance gives only at ``alpha-dot = 0``.
+
 Limits: no shaft inertia, friction or compliance; the joint locks as ``a -> pi/2``.
 
 Every quantity can be a Python float or a numpy array (broadcast together): one call serves one
