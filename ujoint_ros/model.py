@@ -326,8 +326,9 @@ class CardanJoint:
     def _moved(self, xp, alpha):
         """Return the geometry at bend angle(s) alpha, the output angle's zero kept."""
         # A plain tuple of _Geometry's fields: _solve unpacks it, and it is made per sample.
-        return (xp.cos(alpha), xp.sin(alpha), xp.tan(alpha), self.yoke_phase,
-                self._geometry.k_beta)
+        cos_a, sin_a, tan_a = xp.cos(alpha), xp.sin(alpha), xp.tan(alpha)
+        return (cos_a, sin_a, tan_a, self.yoke_phase, self._geometry.k_beta,
+                *_derived(cos_a, sin_a, tan_a))
 
 
 def empty_solution(shape, with_torque=True):
@@ -379,6 +380,15 @@ class _Geometry(NamedTuple):
     tan_a: object
     beta: object
     k_beta: object
+    #: sin^2 a, cos a - 1 and 2 tan^2 a, which :func:`_solve` takes every sample
+    sin2_a: object
+    cos_a_minus_1: object
+    two_tan2_a: object
+
+
+def _derived(cos_a, sin_a, tan_a):
+    """Return _Geometry's last three fields, each as :func:`_solve` would compute it."""
+    return sin_a * sin_a, cos_a - 1.0, 2.0 * tan_a * tan_a
 
 
 def _geometry(xp, cos_a, sin_a, tan_a, beta):
@@ -388,7 +398,7 @@ def _geometry(xp, cos_a, sin_a, tan_a, beta):
     ``k_beta`` = k(beta), the output angle :func:`_solve` gives at phi1 = 0 before it is taken
     off, so that the output reads exactly zero at input zero.
     """
-    zero = _Geometry(cos_a, sin_a, tan_a, beta, 0.0)
+    zero = _Geometry(cos_a, sin_a, tan_a, beta, 0.0, *_derived(cos_a, sin_a, tan_a))
     return zero._replace(k_beta=_solve(xp, zero, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, None, _tuple,
                                        True)[0])
 
@@ -403,14 +413,13 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
     :class:`OutputState` (the torque's ``J`` and ``J'`` then take ``sin^2 gamma = 1 / D``,
     ``cos^2 gamma = u^2 / D`` and ``sin gamma cos gamma = u / D``, with no square root).
     """
-    ca, sa, ta, beta, k_beta = g
+    ca, sa, ta, beta, k_beta, sa2, ca_m1, two_ta2 = g
     theta = phi1 + beta
     s = xp.sin(theta)
     c = xp.cos(theta)
 
     # Output angle and speed: phi2 = phi1 + k(theta) - k(beta), omega2 = f omega1.
-    phi2 = phi1 + xp.atan2(s * c * (ca - 1.0), c * c + s * s * ca) - k_beta
-    sa2 = sa * sa
+    phi2 = phi1 + xp.atan2(s * c * ca_m1, c * c + s * s * ca) - k_beta
     den = 1.0 - sa2 * s * s
     f = ca / den
     w2 = f * w1
@@ -427,7 +436,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
     u = ta * c
     dd = 1.0 + u * u
     g1 = ta * s / dd
-    dg1 = ta * c * (dd + 2.0 * ta * ta * s * s) / (dd * dd)
+    dg1 = ta * c * (dd + two_ta2 * s * s) / (dd * dd)
     if state_only and (bend is None or t1 is None):
         if t1 is None:
             return phi2, w2, None
