@@ -210,3 +210,24 @@ def test_live_node_with_a_moving_bend_outputs_the_model(start_node):  # noqa: F8
     # The bend's terms are in them: the fixed-angle formulas at alpha(t) differ.
     frozen = CardanJoint(0.4, 0.0, inertia).solve(phi, omega, 0.0, torque, shaft_angle=alpha)
     assert np.abs(frozen.output_speed - expected.output_speed).max() > 1e-2
+
+
+def test_markers_draw_the_output_shaft_at_the_live_bend():
+    """joint_markers with the bend: the output shaft along d(alpha), the yoke about it."""
+    from builtin_interfaces.msg import Time
+    from ujoint_ros.markers import joint_markers, MARKER_IDS
+    joint = CardanJoint(0.3, 0.2, (1e-3, 1.5e-3, 1e-3))
+    alpha = 0.8
+    solution = joint.solve(0.7, 4.0, 1.0, 2.0, shaft_angle=alpha, shaft_angle_rate=0.5)
+    markers = {m.ns + str(m.id): m for m in joint_markers(
+        joint, solution, 'base', Time(sec=1), shaft_angle=alpha).markers}
+    shaft = markers['ujoint' + str(MARKER_IDS['output_shaft'])]
+    q = shaft.pose.orientation
+    axis = Rotation.from_quat([q.x, q.y, q.z, q.w]).apply([0.0, 0.0, 1.0])
+    d = np.array([0.0, math.sin(alpha), math.cos(alpha)])
+    np.testing.assert_allclose(axis, d, atol=1e-12)
+    p = shaft.pose.position
+    np.testing.assert_allclose(np.cross([p.x, p.y, p.z], d), 0.0, atol=1e-12)
+    # The output-yoke pin of the drawn cross is normal to that d, as the pins require.
+    pb = Rotation.from_quat(solution.cross_quaternion).apply([0.0, 0.0, 1.0])
+    assert abs(pb @ d) < 1e-12
