@@ -95,6 +95,8 @@ class JointPipeline:
         self.shaft_angle_joint = shaft_angle_joint
         #: the bend (alpha, alpha-dot, alpha-double-dot) of the last accepted input, or None
         self.last_bend = None
+        # Chosen once: the fixed bend's path checks nothing of the moving one's.
+        self._solve = self._solve_moving if shaft_angle_joint else self._solve_fixed
         self.drops = collections.Counter()
         self.repairs = collections.Counter()
         self.accepted = 0
@@ -151,19 +153,23 @@ class JointPipeline:
         return self._solve(self._accept_read(layout, sec, nanosec, values, receive_time_ns),
                            state_only)
 
-    def _solve(self, accepted, state_only):
+    def _solve_fixed(self, accepted, state_only):
         if accepted is None:
             return None
-        solve = self.joint.output_state if state_only else self.joint.solve
-        if len(accepted) == 7:
-            sec, nanosec, phi1, omega1, epsilon1, torque1, bend = accepted
-            return _new_tuple(PipelineOutput, (
-                sec, nanosec, phi1, omega1, epsilon1, torque1,
-                solve(phi1, omega1, epsilon1, torque1, False, shaft_angle=bend[0],
-                      shaft_angle_rate=bend[1], shaft_angle_acceleration=bend[2]), bend))
         _, _, phi1, omega1, epsilon1, torque1 = accepted
+        solve = self.joint.output_state if state_only else self.joint.solve
         return _new_tuple(PipelineOutput, (*accepted, solve(phi1, omega1, epsilon1, torque1,
                                                             check=False), None))
+
+    def _solve_moving(self, accepted, state_only):
+        if accepted is None:
+            return None
+        sec, nanosec, phi1, omega1, epsilon1, torque1, bend = accepted
+        solve = self.joint.output_state if state_only else self.joint.solve
+        return _new_tuple(PipelineOutput, (
+            sec, nanosec, phi1, omega1, epsilon1, torque1,
+            solve(phi1, omega1, epsilon1, torque1, False, shaft_angle=bend[0],
+                  shaft_angle_rate=bend[1], shaft_angle_acceleration=bend[2]), bend))
 
     def accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
         """
