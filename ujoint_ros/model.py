@@ -301,17 +301,16 @@ class CardanJoint:
                 if not _all_floats(phi1, omega1, epsilon1, torque1):
                     raise ValueError('output_state takes floats; solve takes arrays')
                 _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
-            return _new_tuple(OutputState, _solve(math, self._geometry, self.inertia, phi1,
-                                                  omega1, epsilon1, torque1, _tuple, True))
+            return _solve(math, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1,
+                          _tuple, True)
         alpha, rate, acceleration = self._bend(shaft_angle, shaft_angle_rate,
                                                shaft_angle_acceleration, check)
         if check:
             if not _all_floats(phi1, omega1, epsilon1, torque1, alpha, rate, acceleration):
                 raise ValueError('output_state takes floats; solve takes arrays')
             _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
-        return _new_tuple(OutputState, _solve(
-            math, self._moved(math, alpha), self.inertia, phi1, omega1, epsilon1, torque1,
-            _tuple, True, (rate, acceleration)))
+        return _solve(math, self._moved(math, alpha), self.inertia, phi1, omega1, epsilon1,
+                      torque1, _tuple, True, (rate, acceleration))
 
     def _bend(self, alpha, rate, acceleration, check):
         """Return a moving bend's (alpha, alpha-dot, alpha-double-dot), defaults filled in."""
@@ -409,7 +408,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
 
     Written out component by component, so that one body of formulas serves both backends;
     ``pack`` makes a vector of its components (a tuple, or a stacked array). Returns the
-    fields of a :class:`JointSolution` as a tuple, or with ``state_only`` those of an
+    fields of a :class:`JointSolution` as a tuple, or with ``state_only`` an
     :class:`OutputState` (the torque's ``J`` and ``J'`` then take ``sin^2 gamma = 1 / D``,
     ``cos^2 gamma = u^2 / D`` and ``sin gamma cos gamma = u / D``, with no square root).
     """
@@ -439,7 +438,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
     dg1 = ta * c * (dd + two_ta2 * s * s) / (dd * dd)
     if state_only and (bend is None or t1 is None):
         if t1 is None:
-            return phi2, w2, None
+            return _new_tuple(OutputState, (phi2, w2, None))
         # sin^2 gamma = 1 / D, cos^2 gamma = u^2 / D, sin gamma cos gamma = u / D.
         inv_d = 1.0 / dd
         sg2, cg2, sgcg = inv_d, u * u * inv_d, u * inv_d
@@ -515,7 +514,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
         dj = 2.0 * g1 * (i1 * dg1 + (i2 - i3) * sgcg)
         t2 = (t1 - j * e1 - 0.5 * dj * w1sq) / f
         if state_only:
-            return phi2, w2, t2
+            return _new_tuple(OutputState, (phi2, w2, t2))
 
     # Yoke moments in the base frame, with the pins pa = R e1 = (c, s, 0),
     # pb = R e3 = (s sg, -c sg, cg) and n = pa x pb = -R e2 = (s cg, -c cg, -sg).
@@ -529,7 +528,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
         # A moving bend: T2 = -MB.d, the output shaft moment along d = (0, sin a, cos a).
         t2 = sa * output_y + ca * output_z
         if state_only:
-            return phi2, w2, t2
+            return _new_tuple(OutputState, (phi2, w2, t2))
     input_moment = pack(-(m3 * s * sg + x2 * s * cg), m3 * c * sg + x2 * c * cg,
                         x2 * sg - m3 * cg)
     output_moment = pack(-(m1 * c + y2 * s * cg), output_y, output_z)
