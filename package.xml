@@ -48,6 +48,7 @@
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
   <test_depend>python3-dask</test_depend>
   <test_depend>python3-distributed</test_depend>
+  <test_depend>python3-mujoco-pip</test_depend>
   <test_depend>rosgraph_msgs</test_depend>
 
   <export>

@@ -192,6 +192,46 @@ def test_the_pin_joint_stays_exact_when_the_bend_angle_moves():
                    - pin_rate(theta, gamma, body_rate_3, bend_rate)) < 1e-5
 
 
+@pytest.mark.parametrize('beta', [0.0, 0.7, -2.2])
+def test_forward_kinematics_follows_a_moving_bend_through_the_pipeline(beta):
+    """
+    With shaft_angle_joint, the URDF of the nominal bend still equals the outputs at every input.
+
+    The pipeline takes the bend from the message (25 +- 10 deg at 0.7 Hz); the joint positions
+    the node publishes for it (the instant's alpha) put the output shaft along d(alpha(t)) and
+    at the published output angle about it, and the cross at the published quaternion.
+    """
+    nominal = math.radians(25.0)
+    robot = load(expand(EXAMPLE, shaft_angle=repr(nominal), yoke_phase=repr(beta)))
+    joint = CardanJoint(nominal, beta, (2e-4, 3.8e-4, 2e-4))
+    pipeline = JointPipeline(joint, EstimatorSettings(), 'shaft', 'bend')
+    cross_joints = CrossJointState(nominal, beta)
+    checked = 0
+    for k in range(400):
+        t = k * 1e-3
+        alpha = nominal + math.radians(10.0) * math.sin(2 * math.pi * 0.7 * t)
+        alpha_rate = math.radians(10.0) * 2 * math.pi * 0.7 * math.cos(2 * math.pi * 0.7 * t)
+        phi1 = 8.0 * t + 0.3 * math.sin(5.0 * t)
+        out = pipeline.process(1_700_000_000, k * 1_000_000, ['shaft', 'bend'], [phi1, alpha],
+                               [8.0 + 1.5 * math.cos(5.0 * t), alpha_rate], [], 0)
+        if out is None:
+            continue
+        s = out.solution
+        (gamma, eta), _ = cross_joints.of(out.phi1, s, *out.bend[:2])
+        robot.update_cfg({'input_shaft_joint': phi1, 'cross_joint': gamma,
+                          'output_pin_joint': eta})
+        np.testing.assert_allclose(rotation(robot, 'ujoint_cross', 'ujoint_base'),
+                                   Rotation.from_quat(s.cross_quaternion).as_matrix(),
+                                   atol=TOLERANCE)
+        output = rotation(robot, 'ujoint_output_shaft', 'ujoint_base')
+        np.testing.assert_allclose(output[:, 2], [0.0, math.sin(alpha), math.cos(alpha)],
+                                   atol=TOLERANCE)
+        phi2 = angle_about_z(rx(alpha) @ output)
+        assert abs(wrapped(phi2 - s.output_angle)) < TOLERANCE, (k, phi2, s.output_angle)
+        checked += 1
+    assert checked > 300
+
+
 def double_cardan_xacro(tmp_path, alpha, middle_length):
     """Write a robot with two cardan_joint macros chained into a double Cardan shaft."""
     path = tmp_path / 'double_cardan.urdf.xacro'

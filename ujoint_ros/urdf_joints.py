@@ -136,13 +136,16 @@ class CrossJointState:
         self.offset = float(output_offset(shaft_angle, yoke_phase))
         self._sin_a, self._cos_a = math.sin(self.shaft_angle), math.cos(self.shaft_angle)
 
-    def of(self, phi1, solution, bend_rate=0.0):
+    def of(self, phi1, solution, shaft_angle=None, bend_rate=0.0):
         """
         Return ``((gamma, eta), (gamma', eta'))`` for input angle ``phi1`` and its solution.
 
         ``solution`` is a :class:`ujoint_ros.model.JointSolution` (floats or arrays): its
-        cross roll, output angle and body rate are used. A float ``phi1`` (the node's path)
-        takes the same formulas with ``math``, a tenth of numpy's cost on scalars.
+        cross roll, output angle and body rate are used. With a moving bend, ``shaft_angle``
+        (rad) and ``bend_rate`` (rad/s) are the bend the model was fed for that input (None and
+        0: the fixed bend of this joint); the output angle's zero offset stays the fixed one,
+        as the model's does. A float ``phi1`` (the node's path) takes the same formulas with
+        ``math``, a tenth of numpy's cost on scalars.
         """
         theta = phi1 + self.yoke_phase
         gamma = solution.cross_roll
@@ -153,10 +156,14 @@ class CrossJointState:
             sg, cg = _sin(gamma), _cos(gamma)
             psi = solution.output_angle + self.offset
             sp, cp = _sin(psi), _cos(psi)
-            sa, ca = self._sin_a, self._cos_a
+            if shaft_angle is None:
+                sa, ca = self._sin_a, self._cos_a
+            else:
+                sa, ca = _sin(shaft_angle), _cos(shaft_angle)
             eta = _atan2(-st * cg * cp + ct * cg * sp * ca - sg * sp * sa,
                          ct * cp + st * sp * ca)
             return (gamma, eta), (rate1, -rate3 - bend_rate * st * sg)
         rate1, rate3 = rate[..., 0], rate[..., 2]
-        eta = pin_angle(theta, gamma, self.shaft_angle, solution.output_angle + self.offset)
+        bend = self.shaft_angle if shaft_angle is None else shaft_angle
+        eta = pin_angle(theta, gamma, bend, solution.output_angle + self.offset)
         return (gamma, eta), (rate1, pin_rate(theta, gamma, rate3, bend_rate))
