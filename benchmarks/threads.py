@@ -10,7 +10,13 @@ preempted, mostly by a thread it had just woken). The psutil figures of the dds 
 much; these say why. Then the driver's own figures for the run.
 
     python benchmarks/threads.py node --domain 74 [--param event_thread_batch:=false]
+    python benchmarks/threads.py node --domain 74 --dds-profile --param event_thread_batch:=false
     python benchmarks/threads.py relay --domain 74
+
+The last column, wake-ups per input sample (voluntary switches / 1000 per s), is the figure
+test_node.py once asserted for Fast DDS's event thread (``dds.ev``): about three by default,
+one under ``event_thread_batch`` (SCHED_BATCH), fewer with ``config/fastdds_profile.xml``
+(``--dds-profile``). It moves with the machine's load, so it is reported here, not tested.
 """
 
 import argparse
@@ -56,15 +62,21 @@ def main():
     parser.add_argument('--seconds', type=float, default=8.0, help='s of counters')
     parser.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
                         help='a node parameter (repeatable)')
+    parser.add_argument('--dds-profile', action='store_true',
+                        help="the subject loads the package's config/fastdds_profile.xml")
     arguments = parser.parse_args()
     env = child_environment(source_tree=REPO)
     env['ROS_DOMAIN_ID'] = str(arguments.domain)
+    subject_env = dict(env)
+    if arguments.dds_profile:
+        profile = REPO / 'config' / 'fastdds_profile.xml'
+        subject_env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
     if arguments.subject == 'node':
         command = node_command(arguments.param)
     else:
         command = relay_command()
     with tempfile.TemporaryDirectory() as workdir:
-        subject = ChildProcess(command, env, Path(workdir) / 'subject.log', cwd=REPO,
+        subject = ChildProcess(command, subject_env, Path(workdir) / 'subject.log', cwd=REPO,
                                name=f'the {arguments.subject}')
         try:
             subject.wait_for_output('ready:', 30.0)
@@ -88,7 +100,7 @@ def main():
             subject.close()
         results = json.loads(result_path.read_text())
     print(f'{"thread":24s} {"CPU %":>6s} {"slices/s":>9s} {"slept/s":>8s} {"preempted/s":>12s} '
-          f'{"us/slice":>9s}')
+          f'{"us/slice":>9s} {"wake-ups/sample":>15s}')
     for name, (run_ns, slices, voluntary, involuntary) in after.items():
         if name not in before:
             continue
@@ -97,7 +109,8 @@ def main():
         if d_run / seconds / 1e7 >= 0.05:
             print(f'{name:24s} {d_run / seconds / 1e7:6.2f} {d_slices / seconds:9.0f} '
                   f'{d_voluntary / seconds:8.0f} {d_involuntary / seconds:12.0f} '
-                  f'{d_run / 1e3 / max(1, d_slices):9.1f}')
+                  f'{d_run / 1e3 / max(1, d_slices):9.1f} '
+                  f'{d_voluntary / seconds / 1000.0:15.2f}')
     windows = results['windows']
     print('driver, per window: subject CPU %',
           [round(w['subject_cpu_percent'], 1) for w in windows],

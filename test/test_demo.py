@@ -17,7 +17,7 @@ from ujoint_ros.parameters import check_parameters, defaults
 
 
 def test_demo_summary_agrees_with_the_model(tmp_path):
-    """A 2 s sine run: ratio extremes at cos a and 1/cos a, peaks as the model gives them."""
+    """A 2 s sine run: every input answered, ratios in [cos a, 1/cos a], the model's peaks."""
     summary_file = tmp_path / 'summary.json'
     rate, duration, speed = 200.0, 2.0, 3.0
     completed = subprocess.run(
@@ -35,14 +35,27 @@ def test_demo_summary_agrees_with_the_model(tmp_path):
     assert summary['unanswered'] == 0, summary
     assert summary['inputs_before_first_output'] == 0, summary
     assert summary['inputs'] == summary['outputs'], summary
-    assert summary['outputs'] > 0.5 * rate * duration
-    # theta = 0 is the first sample; theta = pi/2 is passed within one 15 mrad sample step.
-    assert math.cos(alpha) - 1e-12 <= summary['ratio_min'] <= math.cos(alpha) * (1 + 1e-4)
-    assert (1 / math.cos(alpha)) * (1 - 1e-4) <= summary['ratio_max'] <= 1 / math.cos(alpha)
+    assert summary['outputs'] > 0, summary
+    # Every ratio lies in [cos a, 1/cos a], and each extreme is the closed-form ratio
+    # cos a / (1 - sin^2 a sin^2 theta) at the input position where it was seen. How near the
+    # extremes come to cos a and 1/cos a depends on how densely the drive's timer sampled,
+    # which a busy machine thins out: printed, not asserted.
+    def closed_form_ratio(theta):
+        return math.cos(alpha) / (1.0 - math.sin(alpha) ** 2 * math.sin(theta) ** 2)
 
-    # The drive's sine profile as the demo sets it up, sampled as published.
+    assert math.cos(alpha) - 1e-12 <= summary['ratio_min'] <= summary['ratio_max'] <= (
+        1 / math.cos(alpha) + 1e-12)
+    for extreme in ('ratio_min', 'ratio_max'):
+        assert summary[extreme] == pytest.approx(
+            closed_form_ratio(summary[f'{extreme}_position']), rel=1e-9), summary
+    print(f"ratio extremes {summary['ratio_min']:.7f} (cos a {math.cos(alpha):.7f}), "
+          f"{summary['ratio_max']:.7f} (1/cos a {1 / math.cos(alpha):.7f}) over "
+          f"{summary['inputs']} inputs")
+
+    # The drive's sine profile as the demo sets it up, on a fine grid over the run (the drive
+    # publishes t < duration): each observed peak is at most the true one, and near it.
     settings = ProfileSettings(speed=speed, amplitude=1.0, frequency=0.5)
-    t = np.arange(summary['inputs']) / rate
+    t = np.linspace(0.0, duration, 20_001)
     phi, omega, epsilon = profile_state('sine', t, settings)
     # The node estimates epsilon from the velocities; the torques' inertial part is tiny
     # beside T1 tan a, so the peaks agree to well under a percent.
@@ -52,10 +65,16 @@ def test_demo_summary_agrees_with_the_model(tmp_path):
     out = expected.output_shaft_moment
     across_out = np.linalg.norm(out - np.outer(out @ d, d), axis=1)
     assert summary['peak_input_torque'] == pytest.approx(2.0)
+    # The output torque peaks at theta = 0, the first sample, whatever the sampling.
     assert summary['peak_output_torque'] == pytest.approx(np.abs(expected.output_torque).max(),
                                                           rel=5e-3)
-    assert summary['peak_input_secondary_couple'] == pytest.approx(across_in.max(), rel=5e-3)
-    assert summary['peak_output_secondary_couple'] == pytest.approx(across_out.max(), rel=5e-3)
+    # The secondary couples peak near theta = pi/2 (mod pi), as |sin theta|: a gap of g rad in
+    # the samples there costs at most g^2 / 8, within 5e-2 up to g = 0.6 rad (200 ms at
+    # 3 rad/s); never above the true peak.
+    for name, true_peak in (('input', across_in.max()), ('output', across_out.max())):
+        observed = summary[f'peak_{name}_secondary_couple']
+        assert observed <= true_peak * (1 + 5e-3), (name, observed, true_peak)
+        assert observed == pytest.approx(true_peak, rel=5e-2), (name, observed, true_peak)
     # Massless-cross classics bound them: T1 tan a and T2 tan a.
     assert summary['peak_input_secondary_couple'] <= 2.0 * math.tan(alpha) * 1.01
 

@@ -161,8 +161,9 @@ def test_spin_wakes_when_the_thread_dies_and_raises_its_error(monkeypatch):
             input_thread.spin(probe.executor, taker)
         sender.join()
         # Discovery, the message and the wake-up take about a second here; the backstop alone
-        # would have taken 60 s.
-        assert time.monotonic() - started < 30.0
+        # would have taken 60 s. The 30 s is a generous wait, not a figure.
+        waited = time.monotonic() - started
+        assert waited < 30.0, f'spin() woke only after {waited:.0f} s: by its 60 s backstop?'
         assert not taker.is_alive()
 
 
@@ -177,7 +178,8 @@ def test_spin_ends_at_shutdown_and_stops_the_thread(monkeypatch):
         shutdown.start()
         with pytest.raises(ExternalShutdownException):   # as rclpy.spin(); main() takes it
             input_thread.spin(probe.executor, taker)
-        assert time.monotonic() - started < 30.0
+        waited = time.monotonic() - started
+        assert waited < 30.0, f'spin() ended {waited:.0f} s after shutdown: by its backstop?'
         assert not taker.is_alive() and taker.error is None
     finally:
         probe.close()

@@ -68,6 +68,9 @@ class Summary:
         self.inputs = {}
         self.ratio_min = math.inf
         self.ratio_max = -math.inf
+        # Input position (rad) at which each extreme was seen: a check of the ratio there
+        # holds however sparsely a busy machine let the drive sample.
+        self.ratio_min_position = self.ratio_max_position = math.nan
         self.peak = dict.fromkeys(
             ('input_torque', 'output_torque', 'cross_moment', 'input_secondary_couple',
              'output_secondary_couple'), 0.0)
@@ -115,8 +118,10 @@ class Summary:
         phi2, omega2, torque2 = output
         if abs(omega1) > 1e-9:
             ratio = omega2 / omega1
-            self.ratio_min = min(self.ratio_min, ratio)
-            self.ratio_max = max(self.ratio_max, ratio)
+            if ratio < self.ratio_min:
+                self.ratio_min, self.ratio_min_position = ratio, phi1
+            if ratio > self.ratio_max:
+                self.ratio_max, self.ratio_max_position = ratio, phi1
             self.last = (phi1, omega1, phi2, omega2, ratio, torque2)
 
     def on_cross(self, message):
@@ -170,6 +175,8 @@ class Summary:
             'shaft_angle': alpha, 'cos_alpha': math.cos(alpha),
             'inverse_cos_alpha': 1.0 / math.cos(alpha),
             'ratio_min': self.ratio_min, 'ratio_max': self.ratio_max,
+            'ratio_min_position': self.ratio_min_position,
+            'ratio_max_position': self.ratio_max_position,
             **{f'peak_{k}': v for k, v in self.peak.items()}, **self.counts}
 
     def report(self, stream=None):
