@@ -20,6 +20,10 @@ memory stays bounded on long bags.
 A damaged input (truncated, a corrupt chunk) keeps what came before the damage: the outputs of
 every input read up to there are written, the output file is finished as a valid MCAP, and the
 command exits with 1 after a one-line message naming the file and the problem.
+
+An input of which no message is answered (every one dropped: a joint that is not there, or
+messages that are no JointState) is no result: the command exits with 1 after one line that
+says why and names the joints the input holds, and leaves no output file.
 """
 
 import argparse
@@ -40,7 +44,8 @@ from ujoint_ros.demo import config_path
 from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, load_params_file, NODE_NAME,
                                    SPEC_BY_NAME)
-from ujoint_ros.pipeline import DROP_MALFORMED, DROP_REASONS, JointPipeline, REPAIR_REASONS
+from ujoint_ros.pipeline import (DROP_JOINT_MISSING, DROP_MALFORMED, DROP_NOT_SINGLE_JOINT,
+                                 DROP_REASONS, JointPipeline, REPAIR_REASONS)
 import yaml
 
 PROG = 'ujoint_replay'
@@ -589,8 +594,9 @@ def replay(settings, warn=None):
     Run one replay; return its :class:`ReplaySummary` (``error`` set if it ended early).
 
     Everything that can be checked before writing is checked first: a problem there raises
-    ReplayError (or BagError) and no output file is created. ``warn`` is called with one-line
-    warnings (default: print them on stderr).
+    ReplayError (or BagError) and no output file is created. A pass that answers no input
+    raises ReplayError too (:func:`no_answer_reason`) and removes the output it began. ``warn``
+    is called with one-line warnings (default: print them on stderr).
     """
     warn = warn or (lambda text: print(f'{PROG}: warning: {text}', file=sys.stderr))
     params_file = Path(settings.params_file) if settings.params_file else config_path()
@@ -641,7 +647,58 @@ def replay(settings, warn=None):
         summary.error = INTERRUPTED
     elif error is not None:
         summary.error = str(error)
+    elif not summary.accepted:
+        # Nothing answered: an empty output would pass for a result. Say why, name the joints
+        # the input holds, and leave no output file.
+        reason = no_answer_reason(summary, values['input_joint'],
+                                  _joint_names(input_path, input_topic))
+        output_path.unlink(missing_ok=True)
+        raise ReplayError(f'{input_path}: {reason}; no output written')
     return summary
+
+
+#: Input messages read, at most, for the joint names an unanswered input holds.
+_NAMES_SCAN_LIMIT = 100_000
+
+
+def _joint_names(input_path, input_topic):
+    """Return the sorted joint names of the first messages of ``input_topic`` that decode."""
+    names = set()
+    with BagReader(input_path) as bag:
+        for count, message in enumerate(bag.messages([input_topic])):
+            if count >= _NAMES_SCAN_LIMIT:
+                break
+            try:
+                layout = cdr.read_joint_state(message.data)[0]
+            except cdr.CdrError:
+                continue
+            names.update(layout.name)
+    return sorted(names)
+
+
+def no_answer_reason(summary, input_joint, names):
+    """
+    Return, as one line, why no input of ``summary`` was answered, and what would answer them.
+
+    ``input_joint`` is the parameter's value, ``names`` the joints the input's messages hold.
+    """
+    dropped = {reason: count for reason, count in summary.drops.items() if count}
+    listed = ', '.join(names) if names else 'none'
+    topic = summary.input_topic
+    if len(dropped) != 1:
+        counts = _counts(collections.Counter(dropped), DROP_REASONS)
+        return (f'no input answered: the {summary.inputs} messages on {topic} were dropped '
+                f'({counts}); joints seen: {listed}')
+    (reason, count), = dropped.items()
+    head = f'no input answered: all {count} messages on {topic} were dropped as {reason}'
+    if reason == DROP_MALFORMED:
+        return f'{head}: none is a sensor_msgs/msg/JointState'
+    if reason == DROP_JOINT_MISSING and names:
+        return f'{head} (no joint {input_joint!r}); set input_joint to one of: {listed}'
+    if reason == DROP_NOT_SINGLE_JOINT:
+        return (f'{head} (input_joint is empty, and they hold several joints); set input_joint '
+                f'to one of: {listed}')
+    return f'{head}; joints seen: {listed}'
 
 
 def _progress_bar(total):
@@ -664,7 +721,9 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog=PROG,
         description='Compute offline, from a recorded bag, the outputs ujoint_node would have '
-                    'published for its JointState input, and write them to a new MCAP bag.')
+                    'published for its JointState input, and write them to a new MCAP bag. '
+                    'Exit 1, with one line saying why and no output file, if no input is '
+                    'answered (for one, input_joint names no joint of the input).')
     parser.add_argument('input', type=Path,
                         help='the recorded bag: a .mcap file or a rosbag2 directory')
     parser.add_argument('-o', '--output', type=Path,
