@@ -43,12 +43,15 @@ from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
                                    JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
-                                 REPAIR_REASONS)
+                                 no_answer_reason, REPAIR_REASONS)
 from visualization_msgs.msg import MarkerArray
 
 _ZERO3 = (0.0, 0.0, 0.0)
 #: Longest time (s) between two looks at which outputs have a subscription (lazy publishing).
 SUBSCRIPTION_POLL_PERIOD = 0.1
+#: Seconds of inputs, from the first one dropped, after which a node that answered none of them,
+#: all for one reason, logs that reason once (and, for a missing joint, the joints it saw).
+FIRST_SECOND = 1.0
 # What the input callback computes (UJointNode._work): the model's whole solution, its output
 # state alone, or no model call at all.
 _WORK_FULL, _WORK_STATE, _WORK_NONE = 'full solution', 'output state', 'input rules only'
@@ -159,6 +162,11 @@ class UJointNode(Node):
         self._last_report = time.monotonic()
         self._last_input = None
         self._last_marker = -math.inf
+        # The first second of dropped inputs (see _check_first_second).
+        self._first_drop_at = None
+        self._first_second_checked = False
+        self._first_second_layout = None
+        self._first_second_names = set()
         self._diagnostics_timer = self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()} shaft_angle={joint.shaft_angle:.6f} rad '
@@ -198,17 +206,18 @@ class UJointNode(Node):
             self.pipeline.drop(DROP_MALFORMED)
             self.get_logger().warn(f'dropped a malformed JointState: {error}',
                                    throttle_duration_sec=5.0)
+            self._check_first_second(None)
             return
         work = self._work
         if work is _WORK_NONE:
             if self.pipeline.accept_read(layout, sec, nanosec, values,
                                          self._receive_time_ns) is None:
-                self._warn_drop()
+                self._warn_drop(layout)
             return
         out = self.pipeline.process_read(layout, sec, nanosec, values, self._receive_time_ns,
                                          work is _WORK_STATE)
         if out is None:   # every input without outputs is counted as a drop
-            self._warn_drop()
+            self._warn_drop(layout)
             return
         sec, nanosec, s = out.sec, out.nanosec, out.solution
         torque = s.output_torque
@@ -232,12 +241,38 @@ class UJointNode(Node):
         if self._values['publish_markers']:
             self._publish_markers(out)
 
-    def _warn_drop(self):
+    def _warn_drop(self, layout):
+        self._check_first_second(layout)
         drops = self.pipeline.drops
         if len(drops) == 1 and DROP_WARMUP in drops:
             return   # warm-up is expected, not worth a warning
         self.get_logger().warn(f'dropping inputs, so far by reason: {dict(drops)}',
                                throttle_duration_sec=5.0)
+
+    def _check_first_second(self, layout):
+        """
+        Once the first second of inputs is all dropped for one reason, WARN once, saying why.
+
+        Called for dropped inputs only (``layout`` their cdr layout, None if malformed); the
+        joints they name are kept over that second, for the advice on ``input_joint``.
+        """
+        if self._first_second_checked:
+            return
+        now = time.monotonic()
+        if self._first_drop_at is None:
+            self._first_drop_at = now
+        if layout is not None and layout is not self._first_second_layout:
+            self._first_second_layout = layout
+            self._first_second_names.update(layout.name)
+        if now - self._first_drop_at < FIRST_SECOND:
+            return
+        self._first_second_checked = True
+        pipeline = self.pipeline
+        if pipeline.accepted or len([r for r, n in pipeline.drops.items() if n]) != 1:
+            return   # something was answered, or the reasons are several: the counts say it
+        self.get_logger().warn(no_answer_reason(
+            pipeline.drops, self._subscription.topic_name, self._values['input_joint'],
+            sorted(self._first_second_names)))
 
     def _publish_markers(self, out):
         now = time.monotonic()

@@ -263,3 +263,29 @@ class JointPipeline:
             return None
         self.accepted += 1
         return sec, nanosec, phi1, omega1, epsilon1, torque1
+
+
+def no_answer_reason(drops, topic, input_joint, names):
+    """
+    Return, as one line, why no input on ``topic`` was answered, and what would answer them.
+
+    ``drops`` the {reason: count} of the inputs (none accepted), ``input_joint`` the
+    parameter's value, ``names`` the sorted joint names the inputs held. The node logs it, and
+    ``ujoint_replay`` exits with it.
+    """
+    dropped = {reason: count for reason, count in drops.items() if count}
+    listed = ', '.join(names) if names else 'none'
+    if len(dropped) != 1:
+        counts = ', '.join(f'{reason} {count}' for reason, count in sorted(dropped.items()))
+        return (f'no input answered: the {sum(dropped.values())} messages on {topic} were '
+                f'dropped ({counts}); joints seen: {listed}')
+    (reason, count), = dropped.items()
+    head = f'no input answered: all {count} messages on {topic} were dropped as {reason}'
+    if reason == DROP_MALFORMED:
+        return f'{head}: none is a sensor_msgs/msg/JointState'
+    if reason == DROP_JOINT_MISSING and names:
+        return f'{head} (no joint {input_joint!r}); set input_joint to one of: {listed}'
+    if reason == DROP_NOT_SINGLE_JOINT:
+        return (f'{head} (input_joint is empty, and they hold several joints); set input_joint '
+                f'to one of: {listed}')
+    return f'{head}; joints seen: {listed}'

@@ -44,8 +44,8 @@ from ujoint_ros.demo import config_path
 from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, load_params_file, NODE_NAME,
                                    SPEC_BY_NAME)
-from ujoint_ros.pipeline import (DROP_JOINT_MISSING, DROP_MALFORMED, DROP_NOT_SINGLE_JOINT,
-                                 DROP_REASONS, JointPipeline, REPAIR_REASONS)
+from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, JointPipeline, no_answer_reason,
+                                 REPAIR_REASONS)
 import yaml
 
 PROG = 'ujoint_replay'
@@ -595,7 +595,8 @@ def replay(settings, warn=None):
 
     Everything that can be checked before writing is checked first: a problem there raises
     ReplayError (or BagError) and no output file is created. A pass that answers no input
-    raises ReplayError too (:func:`no_answer_reason`) and removes the output it began. ``warn``
+    raises ReplayError too (:func:`ujoint_ros.pipeline.no_answer_reason`) and removes the
+    output it began. ``warn``
     is called with one-line warnings (default: print them on stderr).
     """
     warn = warn or (lambda text: print(f'{PROG}: warning: {text}', file=sys.stderr))
@@ -650,7 +651,7 @@ def replay(settings, warn=None):
     elif not summary.accepted:
         # Nothing answered: an empty output would pass for a result. Say why, name the joints
         # the input holds, and leave no output file.
-        reason = no_answer_reason(summary, values['input_joint'],
+        reason = no_answer_reason(summary.drops, input_topic, values['input_joint'],
                                   _joint_names(input_path, input_topic))
         output_path.unlink(missing_ok=True)
         raise ReplayError(f'{input_path}: {reason}; no output written')
@@ -674,31 +675,6 @@ def _joint_names(input_path, input_topic):
                 continue
             names.update(layout.name)
     return sorted(names)
-
-
-def no_answer_reason(summary, input_joint, names):
-    """
-    Return, as one line, why no input of ``summary`` was answered, and what would answer them.
-
-    ``input_joint`` is the parameter's value, ``names`` the joints the input's messages hold.
-    """
-    dropped = {reason: count for reason, count in summary.drops.items() if count}
-    listed = ', '.join(names) if names else 'none'
-    topic = summary.input_topic
-    if len(dropped) != 1:
-        counts = _counts(collections.Counter(dropped), DROP_REASONS)
-        return (f'no input answered: the {summary.inputs} messages on {topic} were dropped '
-                f'({counts}); joints seen: {listed}')
-    (reason, count), = dropped.items()
-    head = f'no input answered: all {count} messages on {topic} were dropped as {reason}'
-    if reason == DROP_MALFORMED:
-        return f'{head}: none is a sensor_msgs/msg/JointState'
-    if reason == DROP_JOINT_MISSING and names:
-        return f'{head} (no joint {input_joint!r}); set input_joint to one of: {listed}'
-    if reason == DROP_NOT_SINGLE_JOINT:
-        return (f'{head} (input_joint is empty, and they hold several joints); set input_joint '
-                f'to one of: {listed}')
-    return f'{head}; joints seen: {listed}'
 
 
 def _progress_bar(total):
