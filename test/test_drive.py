@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState
 
 from ujoint_ros.drive import DriveNode
 from ujoint_ros.drive import measured_position
+from ujoint_ros.drive import parameter_declarations
 from ujoint_ros.drive import profile_state
 from ujoint_ros.drive import PROFILES
 from ujoint_ros.drive import ProfileSettings
@@ -358,3 +359,24 @@ def test_drive_exits_0_on_sigint_and_publishes_wrapped_encoder_counts(ros_domain
         count = math.floor(speed * t / step + 0.5) % counts
         expected = (count - counts if count >= counts // 2 else count) * step
         assert position == pytest.approx(expected, abs=1e-9)
+
+
+@pytest.mark.parametrize('installed', [False, True])
+def test_help_lists_every_parameter_and_exits_0_without_starting(installed, request):
+    """``ujoint_drive --help``: usage and each parameter with its default; no node starts."""
+    if installed:   # the entry point ros2 run starts
+        prefix = request.getfixturevalue('colcon_install')
+        command = [str(prefix / 'lib' / 'ujoint_ros' / 'ujoint_drive'), '--help']
+        env = request.getfixturevalue('colcon_install_env')
+    else:
+        command = [sys.executable, '-m', 'ujoint_ros.drive', '--help']
+        env = {**os.environ, 'PYTHONPATH': os.pathsep.join(
+            [str(REPO_ROOT), os.environ.get('PYTHONPATH', '')])}
+    completed = subprocess.run(command, env=env, cwd=REPO_ROOT, capture_output=True, text=True,
+                               stdin=subprocess.DEVNULL, timeout=60)
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    text = completed.stdout
+    assert text.startswith('usage: ros2 run ujoint_ros ujoint_drive'), text
+    for name, default, _ in parameter_declarations():
+        assert f'  {name} ({default!r}): ' in text, name
+    assert 'profile on /' not in text + completed.stderr, 'the node started'   # its log line

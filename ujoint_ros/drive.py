@@ -329,8 +329,33 @@ class DriveNode(Node):
         self._publisher.publish(message)
 
 
+def help_text():
+    """Return what ``ujoint_drive --help`` prints: how to run it, and every parameter."""
+    lines = ['usage: ros2 run ujoint_ros ujoint_drive [--help] [--ros-args -p NAME:=VALUE ...]',
+             '',
+             __doc__.strip().split('\n\n')[0].strip(),
+             f'Publishes on the relative topic {TOPIC}.',
+             '',
+             'parameters (name, default: description; range; read-only ones act at start):']
+    for name, default, descriptor in parameter_declarations():
+        limits = [f'{r.from_value:g} .. {r.to_value:g}' for r in descriptor.floating_point_range]
+        limits += [f'{r.from_value} .. {r.to_value}' for r in descriptor.integer_range]
+        if descriptor.additional_constraints:
+            limits.append(descriptor.additional_constraints)
+        extra = '; '.join(limits + (['read-only'] if descriptor.read_only else []))
+        lines.append(f'  {name} ({default!r}): {descriptor.description}'
+                     + (f' [{extra}]' if extra else ''))
+    return '\n'.join(lines)
+
+
 def main(args=None):
     """Run ``ujoint_drive`` until ``duration`` ends (exit 0) or it is shut down (exit 0)."""
+    # --help (before any --ros-args): the parameters, and no node, no publishing.
+    argv = sys.argv if args is None else args
+    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    if '--help' in own or '-h' in own:
+        print(help_text())
+        return 0
     rclpy.init(args=args)
     node = None
     try:
