@@ -380,3 +380,11 @@ def test_help_lists_every_parameter_and_exits_0_without_starting(installed, requ
     for name, default, _ in parameter_declarations():
         assert f'  {name} ({default!r}): ' in text, name
     assert 'profile on /' not in text + completed.stderr, 'the node started'   # its log line
+
+
+def test_the_readme_lists_every_parameter_of_the_drive():
+    readme = (REPO_ROOT / 'README.md').read_text()
+    start = readme.index('The simulated shaft `ujoint_drive` takes')
+    listed = readme[start:readme.index('\n\n', start)]
+    missing = [name for name, _, _ in parameter_declarations() if f'`{name}`' not in listed]
+    assert not missing, missing
