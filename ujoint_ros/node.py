@@ -40,8 +40,8 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
-from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
-                                   JOINT_PARAMETERS, NODE_NAME, SPECS)
+from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARAMETERS,
+                                   estimator_settings, JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
                                  no_answer_reason, REPAIR_REASONS)
 from visualization_msgs.msg import MarkerArray
@@ -76,7 +76,12 @@ def parameter_descriptor(spec):
     # Numbers accept integers too ("shaft_angle: 0" in YAML, "ros2 param set ... 1"); the
     # parameter callback checks every type itself.
     descriptor.dynamic_typing = numeric
-    if spec.bounds is not None and isinstance(spec.default, float):
+    if spec.open_above:
+        # A FloatingPointRange is closed, and rclpy would refuse a value outside it with its
+        # own message before the node's check could give the reason: the constraints say it.
+        descriptor.additional_constraints = (
+            f'in {bounds_text(spec)}: {spec.bounds[1]} excluded')
+    elif spec.bounds is not None and isinstance(spec.default, float):
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=float(spec.bounds[0]), to_value=float(spec.bounds[1]), step=0.0)]
     elif spec.bounds is not None and isinstance(spec.default, int):

@@ -28,6 +28,9 @@ class ParameterSpec(NamedTuple):
     read_only: bool = False
     #: inclusive numeric bounds (from, to) for FloatingPointRange / IntegerRange
     bounds: Optional[tuple] = None
+    #: the upper bound is excluded: [from, to). ROS ranges are closed, so such a parameter's
+    #: descriptor states it in its constraints instead of a FloatingPointRange
+    open_above: bool = False
     #: allowed values of a string parameter
     choices: Optional[tuple] = None
 
@@ -37,7 +40,7 @@ SPECS = (
         'shaft_angle', math.radians(30.0),
         'Bend angle a between the input and output shafts (rad), 0 <= a < pi/2; the joint '
         'locks at pi/2. May change at run time; the output angle may jump when it does.',
-        bounds=(0.0, LOCK_ANGLE)),
+        bounds=(0.0, LOCK_ANGLE), open_above=True),
     ParameterSpec(
         'yoke_phase', 0.0,
         'Yoke phase beta (rad): angle of the input-yoke pin from the normal to the plane of '
@@ -191,10 +194,17 @@ def _check_one(spec, value):
             f'{spec.name} must be of type {_type_name(spec.default)}; got {value!r}')
     if spec.bounds is not None:
         low, high = spec.bounds
-        if not low <= value <= high:
-            raise ValueError(f'{spec.name} must be in [{low}, {high}]; got {value!r}')
+        inside = low <= value < high if spec.open_above else low <= value <= high
+        if not inside:
+            raise ValueError(f'{spec.name} must be in {bounds_text(spec)}; got {value!r}')
     if spec.choices is not None and value not in spec.choices:
         raise ValueError(f'{spec.name} must be one of {list(spec.choices)}; got {value!r}')
+
+
+def bounds_text(spec):
+    """Return a spec's bounds as an interval, ``[from, to]`` or ``[from, to)``."""
+    low, high = spec.bounds
+    return f'[{low}, {high}{")" if spec.open_above else "]"}'
 
 
 def _type_name(default):
