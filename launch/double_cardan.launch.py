@@ -27,11 +27,14 @@ Both joints get the same ``shaft_angle`` and their own base and cross frames
 
 Launch arguments: ``shaft_angle`` (rad, default 0.5235987755982988, the params file's),
 ``params_file`` (default: the installed ``share/ujoint_ros/config/ujoint.yaml``),
-``with_drive`` (default ``true``), ``use_sim_time`` (default ``false``).
+``with_drive`` (default ``true``), ``drive_profile`` (the drive's ``profile``: constant, ramp,
+sine or reversal, default ``constant``), ``drive_speed`` (the drive's ``speed``, rad/s, default
+2.0), ``use_sim_time`` (default ``false``).
 
 Example::
 
     ros2 launch ujoint_ros double_cardan.launch.py shaft_angle:=0.35
+    ros2 launch ujoint_ros double_cardan.launch.py drive_profile:=sine drive_speed:=5.0
 """
 
 import math
@@ -61,6 +64,13 @@ def generate_launch_description():
         DeclareLaunchArgument(
             'with_drive', default_value='true', choices=['true', 'false'],
             description='Start ujoint_drive, the simulated input shaft'),
+        DeclareLaunchArgument(
+            'drive_profile', default_value='constant',
+            choices=['constant', 'ramp', 'sine', 'reversal'],
+            description="Speed profile of ujoint_drive (its 'profile' parameter)"),
+        DeclareLaunchArgument(
+            'drive_speed', default_value='2.0',
+            description="Mean or base input speed of ujoint_drive (rad/s, its 'speed')"),
         DeclareLaunchArgument(
             'use_sim_time', default_value='false', choices=['true', 'false'],
             description='Use the /clock topic as the clock of every node'),
@@ -107,7 +117,11 @@ def generate_launch_description():
             package='ujoint_ros',
             executable='ujoint_drive',
             name='ujoint_drive',
-            parameters=[{'use_sim_time': use_sim_time}],
+            parameters=[{
+                'use_sim_time': use_sim_time,
+                'profile': LaunchConfiguration('drive_profile'),
+                'speed': LaunchConfiguration('drive_speed'),
+            }],
             remappings=[('input_joint_states', '/front_joint/input_joint_states')],
             output='screen',
             condition=IfCondition(LaunchConfiguration('with_drive')),

@@ -13,6 +13,7 @@ import launch_check
 from launch_check import (check_double_cardan, check_launch_file, check_launch_text,
                           expand_name, remap_name)
 import pytest
+from ujoint_ros.drive import PROFILES
 import yaml
 
 LAUNCH_DIR = REPO_ROOT / 'launch'
@@ -121,7 +122,8 @@ def test_single_joint_launch_arguments_move_the_node_and_its_input():
 
 def test_double_cardan_chains_drive_front_joint_and_rear_joint():
     report = _double()
-    assert set(report.arguments) == {'shaft_angle', 'params_file', 'with_drive', 'use_sim_time'}
+    assert set(report.arguments) == {'shaft_angle', 'params_file', 'with_drive', 'drive_profile',
+                                     'drive_speed', 'use_sim_time'}
     front, rear = [node for node in report.nodes if node.executable == 'ujoint_node']
     (drive,) = [node for node in report.nodes if node.executable == 'ujoint_drive']
     assert front.fully_qualified_name == '/front_joint/ujoint'
@@ -150,6 +152,20 @@ def test_double_cardan_arguments_set_both_shaft_angles_and_the_drive():
     front, rear, drive = report.nodes
     assert front.parameters['shaft_angle'] == rear.parameters['shaft_angle'] == 0.35
     assert drive.executable == 'ujoint_drive' and not drive.enabled
+
+
+def test_double_cardan_passes_the_drive_profile_and_speed_through():
+    (drive,) = [node for node in _double().nodes if node.executable == 'ujoint_drive']
+    assert drive.parameters['profile'] == 'constant' and drive.parameters['speed'] == 2.0
+    report = _double(drive_profile='sine', drive_speed='5.5')
+    (drive,) = [node for node in report.nodes if node.executable == 'ujoint_drive']
+    assert drive.parameters['profile'] == 'sine' and drive.parameters['speed'] == 5.5
+    assert report.arguments['drive_profile'].choices == list(PROFILES)
+
+
+def test_double_cardan_drive_profile_outside_its_choices_is_reported():
+    report = check_launch_file(DOUBLE, launch_arguments={'drive_profile': 'wobble'})
+    assert any('wobble' in problem for problem in report.problems), _problems(report)
 
 
 def test_double_cardan_shaft_angle_beyond_the_lock_is_reported():

@@ -53,17 +53,21 @@ def status_values(arrays, node_name='/ujoint'):
     return found
 
 
-def drained_counts(probe, diagnostics, timeout=30.0):
-    """Wait for a /diagnostics report of a node with no input in its last period; its counts."""
-    def drained():
-        reports = status_values(diagnostics)
-        return bool(reports) and float(reports[-1]['input_rate_hz']) == 0.0 and (
-            reports[-1]['received'] != '0')
+def counts_after(probe, diagnostics, after, timeout=30.0):
+    """Wait for a /diagnostics report of /ujoint stamped after ``after`` (s, system clock)."""
+    def report():
+        for array in reversed(diagnostics):
+            if array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec <= after:
+                return None
+            found = status_values([array])
+            if found:
+                return found[-1]
+        return None
 
-    assert probe.spin_until(drained, timeout), (
-        f'no /diagnostics of /ujoint with input_rate_hz 0 after {timeout} s; last: '
+    assert probe.spin_until(lambda: report() is not None, timeout), (
+        f'no /diagnostics of /ujoint stamped after the last answer in {timeout} s; last: '
         f'{status_values(diagnostics)[-1:]}')
-    return {k: (int(v) if v.isdigit() else v) for k, v in status_values(diagnostics)[-1].items()}
+    return {k: (int(v) if v.isdigit() else v) for k, v in report().items()}
 
 
 @pytest.mark.parametrize('reliability, domain, dds_profile', [
@@ -129,7 +133,6 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
             assert flooder.process.wait(30) == 0, flooder.output()
             flood_end = time.time()
             sent = int(flooder.output().split('sent ')[1].split()[0])
-        counts = drained_counts(probe, diagnostics)
         diagnostics_during = sum(
             1 for array in diagnostics
             if flood_start <= array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec
@@ -139,25 +142,58 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
         # Recovery: a paced stream, stamped after the flood, answered one for one.
         publisher = probe.publisher(JointState, 'input_joint_states', stress.qos(reliability))
         probe.wait_for_subscribers(publisher)
+        # The node's reader accepts this new writer a moment after the writer sees the reader,
+        # longer on a busy machine; what is published before is not delivered (volatile). So
+        # sentinels, one every 0.1 s, until one is answered.
+        states = collectors['output_joint_states']
+        sentinel_stamps, encoder = set(), stress.JointStateBytes()
+        seen, deadline = len(states), time.monotonic() + 30.0
+
+        def sentinel_answered():
+            nonlocal seen
+            new, seen = states.messages(seen), len(states)
+            return any(stress.stamp_ns(m) in sentinel_stamps for m in new)
+
+        while not sentinel_answered():
+            assert time.monotonic() < deadline, 'no sentinel answered after 30 s of them'
+            stamp = T0_NS + (sent + 100 + len(sentinel_stamps)) * STEP_NS
+            sentinel_stamps.add(stamp)
+            publisher.publish(next(iter(encoder.ramp(stamp, STEP_NS, 1))))
+            probe.spin_for(0.1)
         paced = 200
         paced_t0 = T0_NS + (sent + 1000) * STEP_NS
         for data in stress.JointStateBytes().ramp(paced_t0, 2_000_000, paced):
             publisher.publish(data)
             probe.spin_for(0.002)
         paced_stamps = [paced_t0 + k * 2_000_000 for k in range(paced)]
-        states = collectors['output_joint_states']
-        # Flood outputs may still be on their way to the probe: the paced answers are the
-        # outputs stamped from paced_t0 on.
-        assert probe.spin_until(
-            lambda: states.raw and stress.stamp_ns(states.messages(len(states) - 1)[0]) == (
-                paced_stamps[-1]), 30.0), 'the last paced input was not answered after 30 s'
-        probe.spin_for(0.2)
+        # Flood outputs may still be on their way to the probe, and may come after a paced
+        # one: wait until every output topic holds the answer to the last paced input.
+        missing = set(collectors)
+        checked = dict.fromkeys(collectors, 0)
+
+        def last_paced_answered():
+            for topic in list(missing):
+                collector = collectors[topic]
+                new, checked[topic] = collector.messages(checked[topic]), len(collector)
+                if any(stress.stamp_ns(m) == paced_stamps[-1] for m in new):
+                    missing.discard(topic)
+            return not missing
+
+        assert probe.spin_until(last_paced_answered, 30.0), (
+            f'the last paced input was not answered on {sorted(missing)} after 30 s')
+        # The node has taken every input it will ever get (the flood's writer is gone, the
+        # sentinels and the paced ones came after it): a report from now on counts them all.
+        counts = counts_after(probe, diagnostics, time.time())
         code = node.interrupt()
         output = node.output()
     assert code == 0 and 'Traceback' not in output, output
     assert 'XMLPARSER' not in output, output   # how Fast DDS reports a profile it cannot read
 
     flood_stamps = {T0_NS + k * STEP_NS for k in range(sent)}
+    # Sentinel answers came before the paced ones (one writer, reliable): all are here.
+    sentinels_answered = sum(1 for m in collectors['output_joint_states'].messages(0)
+                             if stress.stamp_ns(m) in sentinel_stamps)
+    flood_accepted = counts['accepted'] - sentinels_answered - paced
     outputs_seen = {}
     for topic, collector in collectors.items():
         messages = collector.messages(0)
@@ -165,27 +201,30 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
         recovered = [stamp for stamp in stamps if stamp >= paced_t0]
         assert recovered == paced_stamps, (
             f'{topic}: {len(recovered)} of {paced} paced inputs answered after the flood')
-        messages = [m for m, stamp in zip(messages, stamps) if stamp < paced_t0]
-        stamps = [stamp for stamp in stamps if stamp < paced_t0]
+        messages = [m for m, stamp in zip(messages, stamps)
+                    if stamp < paced_t0 and stamp not in sentinel_stamps]
+        stamps = [stamp for stamp in stamps if stamp < paced_t0 and stamp not in sentinel_stamps]
         assert len(set(stamps)) == len(stamps), f'{topic}: an input answered twice'
         assert set(stamps) <= flood_stamps, f'{topic}: outputs that answer no input'
         bad = [(stress.stamp_ns(m), field) for m in messages
                for field in stress.non_finite_fields(m)]
         assert not bad, f'{topic}: non-finite outputs {bad[:5]}'
-        assert len(messages) <= counts['accepted'], topic
+        assert len(messages) <= flood_accepted, topic
         outputs_seen[topic] = len(messages)
 
-    received, lost = counts['received'], counts['qos.lost_messages']
     dropped = {k: v for k, v in counts.items() if k.startswith('dropped.') and v}
     # Every input the node received was answered: no drop of its own, no warm-up (velocity given).
     assert not dropped, dropped
-    assert counts['accepted'] == received, counts
+    assert counts['accepted'] == counts['received'], counts
+    # What the flood gave it: the counts less the sentinels it answered and the paced inputs.
+    received = counts['received'] - sentinels_answered - paced
+    lost = counts['qos.lost_messages']
     # The flood sends whole chunks of 5000 (stress.flood), so on any machine at least one.
     assert sent > 10 * paced, f'a flood of only {sent} messages'
     assert received <= sent
     # What never reached the node: lost in the DDS layer, reported as lost or not.
     print(f'\n{reliability}: sent {sent} in {FLOOD_SECONDS} s, node received {received}, '
-          f'answered {counts["accepted"]}, qos.lost_messages {lost}, not received '
+          f'answered {flood_accepted}, qos.lost_messages {lost}, not received '
           f'{sent - received}, outputs seen by the probe {outputs_seen}, '
           f'/diagnostics during the flood {diagnostics_during}, parameter get+set round '
           f'trips {len(round_trips)} (longest {max(round_trips, default=0):.2f} s), node RSS '
