@@ -10,6 +10,7 @@ while the middle shaft fluctuates; with both yokes at 0 the fluctuations add up 
 import math
 
 from dds import Probe
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from sensor_msgs.msg import JointState
 from test_node import joint_state, stamp_ns, start_node  # noqa: F401 (start_node: a fixture)
@@ -46,6 +47,7 @@ def test_double_cardan_end_shaft_turns_at_input_speed(start_node):  # noqa: F811
     with Probe(domain) as probe:
         middle = probe.collect(JointState, '/front/output_joint_states')
         end = probe.collect(JointState, '/rear/output_joint_states')
+        diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
         publisher = probe.publisher(JointState, '/front/input_joint_states')
         probe.wait_for_subscribers(publisher)
         probe.wait_for_publishers('/rear/output_joint_states')
@@ -68,6 +70,16 @@ def test_double_cardan_end_shaft_turns_at_input_speed(start_node):  # noqa: F811
         assert probe.spin_until(lambda: len(end) == len(stamps), 15.0), len(end)
         wrong_middle_speed = speeds_by_stamp(middle, stamps)
         wrong_end_speed = speeds_by_stamp(end, stamps)
+
+        # Each joint reports under its own identity (namespace and output joint), not the name
+        # of the shaft it reads, which the rear joint shares with the front one.
+        def hardware_ids():
+            return {status.name: status.hardware_id for array in diagnostics
+                    for status in array.status}
+
+        wanted = {'/front/ujoint': '/front/output_shaft', '/rear/ujoint': '/rear/end_shaft'}
+        assert probe.spin_until(lambda: wanted.items() <= hardware_ids().items(), 15.0), (
+            f'/diagnostics hardware_id after 15 s: {hardware_ids()}, wanted {wanted}')
 
     np.testing.assert_allclose(end_speed, omega, rtol=1e-6, atol=0)
     middle_ripple = (middle_speed.max() - middle_speed.min()) / omega

@@ -388,8 +388,17 @@ class UJointNode(Node):
             level=bytes([level]) if isinstance(level, int) else level,
             name=self.get_fully_qualified_name(),
             message='; '.join(problems) if problems else 'OK',
-            hardware_id=values['input_joint'] or 'ujoint',
+            hardware_id=self.hardware_id(),
             values=[KeyValue(key=k, value=v) for k, v in pairs])
+
+    def hardware_id(self):
+        """
+        Return the joint's own identity for /diagnostics: its namespace and output joint.
+
+        ``/rear_joint/output_shaft`` for the rear joint of a double Cardan shaft; the input
+        joint would name the shaft it shares with the joint before it.
+        """
+        return f'{self.get_namespace().rstrip("/")}/{self._values["output_joint"]}'
 
     def publish_diagnostics(self):
         """Publish one DiagnosticArray on /diagnostics."""
