@@ -122,14 +122,16 @@ class TopicInfo(NamedTuple):
     What a bag holds on one topic.
 
     ``offered_qos`` is the ``offered_qos_profiles`` YAML string of the channel, or None;
-    ``definition`` the text of its ``ros2msg`` schema, or None. ``BagWriter.add_topic`` takes
-    both back, to copy a topic as it was recorded.
+    ``definition`` the text of its ``ros2msg`` schema, or None; ``type_hash`` its
+    ``topic_type_hash`` (RIHS01), or None. ``BagWriter.add_topic`` takes all three back, to
+    copy a topic as it was recorded.
     """
 
     msgtype: str
     message_count: int
     offered_qos: Optional[str]
     definition: Optional[str] = None
+    type_hash: Optional[str] = None
 
 
 class BagMessage(NamedTuple):
@@ -153,6 +155,7 @@ class _ChannelInfo(NamedTuple):
     encoding: str
     offered_qos: Optional[str]
     definition: Optional[str]
+    type_hash: Optional[str] = None
 
 
 class _ChunkRef(NamedTuple):
@@ -298,7 +301,8 @@ class _McapFile:
             definition = schema.data.decode('utf-8', 'replace')
         return _ChannelInfo(channel.topic, schema.name if schema is not None else '',
                             channel.message_encoding,
-                            channel.metadata.get('offered_qos_profiles'), definition)
+                            channel.metadata.get('offered_qos_profiles'), definition,
+                            channel.metadata.get('topic_type_hash') or None)
 
     def _scan(self, footer_problem: Optional[str]) -> None:
         """
@@ -591,11 +595,12 @@ class BagReader:
                 known = topics.get(channel.topic)
                 if known is None:
                     topics[channel.topic] = TopicInfo(channel.msgtype, count, channel.offered_qos,
-                                                      channel.definition)
+                                                      channel.definition, channel.type_hash)
                 else:
                     topics[channel.topic] = known._replace(
                         message_count=known.message_count + count,
-                        offered_qos=known.offered_qos or channel.offered_qos)
+                        offered_qos=known.offered_qos or channel.offered_qos,
+                        type_hash=known.type_hash or channel.type_hash)
         self._topics = topics
 
     def _directory_files(self) -> List[Path]:
@@ -954,7 +959,8 @@ class BagWriter:
 
     def add_topic(self, topic: str, msgtype: str, qos: str = 'reliable',
                   depth: int = 100, *, definition: Optional[str] = None,
-                  offered_qos: Optional[List[dict]] = None) -> int:
+                  offered_qos: Optional[List[dict]] = None,
+                  type_hash: Optional[str] = None) -> int:
         """
         Declare ``topic`` of type ``msgtype`` (e.g. 'sensor_msgs/msg/JointState'); return its id.
 
@@ -963,7 +969,9 @@ class BagWriter:
         To copy a recorded topic as it was: ``definition`` is the ``ros2msg`` schema text to
         write instead of the installed ``.msg`` files' (``TopicInfo.definition``), and
         ``offered_qos`` the offered profiles to write instead of ``qos`` and ``depth``
-        (``yaml.safe_load(TopicInfo.offered_qos)``, a list of mappings).
+        (``yaml.safe_load(TopicInfo.offered_qos)``, a list of mappings), ``type_hash`` the
+        RIHS01 type hash to write (``TopicInfo.type_hash``; else the installed type's, or ''
+        with a ``definition``).
         """
         writer = self._require_open()
         if not isinstance(topic, str) or not topic:
@@ -984,6 +992,7 @@ class BagWriter:
                 raise ValueError(f'topic {topic} was already added as {known.msgtype} with '
                                  f'other QoS: {known.qos}')
             return known.channel_id
+        given_hash = type_hash
         if definition is not None:
             text, type_hash = definition, ''
         else:
@@ -992,6 +1001,8 @@ class BagWriter:
             except (LookupError, ValueError, OSError) as err:
                 raise BagError(self.path, f'cannot find the message definition of {msgtype}: '
                                f'{err}') from None
+        if given_hash:
+            type_hash = given_hash
         try:
             schema_id = self._schema_ids.get((msgtype, text))
             if schema_id is None:

@@ -371,7 +371,7 @@ def copy_plan(input_path, topics, outputs):
             except (LookupError, ValueError, OSError) as error:
                 raise ReplayError(f'{input_path}: cannot copy topic {topic}: no message '
                                   f'definition of {info.msgtype!r} here ({error})') from None
-        keywords = {'definition': info.definition}
+        keywords = {'definition': info.definition, 'type_hash': info.type_hash}
         try:
             profiles = yaml.safe_load(info.offered_qos) if info.offered_qos else None
         except yaml.YAMLError:
