@@ -65,8 +65,8 @@ def colcon_install(tmp_path_factory):
 
     The repository is copied (without .venv, build, install, log, .git and caches) into
     ``<ws>/src/ujoint_ros`` of a fresh workspace, so the build sees the files as they are now,
-    never writes into the repository, and ``--paths`` selects exactly this package (the venv has
-    no colcon-package-selection, so ``--packages-select`` is not available here).
+    never writes into the repository, and ``--paths`` selects exactly this package (it works
+    without colcon-package-selection too, which brings ``--packages-select``).
 
     :returns: ``Path`` of ``<ws>/install/ujoint_ros``.
     """
