@@ -1,7 +1,9 @@
 # SPDX-License-Identifier: Apache-2.0
 """
-tools/busy.py: it runs the command with the cores busy, passes on its exit status, and always
-stops its busy processes (the command ends, its time runs out, or it is sent SIGTERM).
+tools/busy.py: the command runs with the cores busy, and the busy processes always stop.
+
+Its exit status is passed on; the busy processes stop when the command ends, when their time
+runs out, or when busy.py is sent SIGTERM.
 
 No figure of the machine is checked: only which processes exist before and after.
 """

@@ -40,6 +40,7 @@ def test_demo_summary_agrees_with_the_model(tmp_path):
     # cos a / (1 - sin^2 a sin^2 theta) at the input position where it was seen. How near the
     # extremes come to cos a and 1/cos a depends on how densely the drive's timer sampled,
     # which a busy machine thins out: printed, not asserted.
+
     def closed_form_ratio(theta):
         return math.cos(alpha) / (1.0 - math.sin(alpha) ** 2 * math.sin(theta) ** 2)
 

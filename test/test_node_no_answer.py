@@ -58,7 +58,8 @@ def publish_until_warned(node, domain, names, timeout=30.0):
         probe.spin_for(0.5)
 
 
-def test_several_joints_and_input_joint_empty_warn_once_naming_the_joints(start_node):
+def test_several_joints_and_input_joint_empty_warn_once_naming_the_joints(
+        start_node):  # noqa: F811
     node = start_node(1)
     publish_until_warned(node, 1, ROBOT)
     lines = warn_lines(node)
@@ -67,7 +68,7 @@ def test_several_joints_and_input_joint_empty_warn_once_naming_the_joints(start_
     assert 'dropped as not_single_joint' in lines[0] and ADVICE in lines[0], lines[0]
 
 
-def test_a_missing_input_joint_warns_once_naming_the_joints(start_node):
+def test_a_missing_input_joint_warns_once_naming_the_joints(start_node):  # noqa: F811
     node = start_node(2, '-p', 'input_joint:=propshaft')
     publish_until_warned(node, 2, ROBOT)
     lines = warn_lines(node)
@@ -93,7 +94,7 @@ class RecordingLogger:
 
 @pytest.fixture
 def fed_node(monkeypatch):
-    """An in-process node whose first second is over at once; yield (feed, warnings)."""
+    """Yield (feed, warnings) of an in-process node whose first second is over at once."""
     monkeypatch.setattr(node_module, 'FIRST_SECOND', 0.0)
     with Probe(3) as probe:
         node = UJointNode(context=probe.context,
@@ -119,9 +120,9 @@ def test_in_process_one_reason_warns_once(fed_node):
     feed, warnings = fed_node
     feed(['left_wheel'], 5)
     said = [w for w in warnings if 'no input answered' in w]
-    assert said == ["no input answered: all 1 messages on /input_joint_states were dropped as "
+    assert said == ['no input answered: all 1 messages on /input_joint_states were dropped as '
                     "joint_missing (no joint 'propshaft_in'); set input_joint to one of: "
-                    "left_wheel"], warnings
+                    'left_wheel'], warnings
 
 
 def test_in_process_answered_inputs_first_give_no_such_warn(fed_node):
