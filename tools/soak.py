@@ -22,6 +22,10 @@ and max. It exits 1 when any message was not answered, when the node died or did
 cleanly, or when the RSS grew by more than the margin: the larger of ``--rss-margin-mb``
 (default 5 MiB) and ``--rss-margin-fraction`` (default 10 %) of the RSS after the warm-up. A
 leak of 10 bytes per message is 6 MB in 10 minutes at 1 kHz.
+
+``--max-in-flight N`` holds the publisher back while N messages await their answer: the rate
+becomes a ceiling, which a busy machine may not reach (``at most ... behind the schedule``
+says by how much), and "every message answered" then holds on any machine.
 """
 
 import argparse
@@ -191,6 +195,7 @@ class Soak:
         next_sample = start + args.interval
         next_allowed = start
         total = int(args.duration * args.rate)
+        max_in_flight = args.max_in_flight
         while sent < total:
             now = time.monotonic()
             elapsed = now - start
@@ -198,8 +203,10 @@ class Soak:
             self.max_backlog = max(self.max_backlog, due - sent)
             # After a stall of this process, catch up at CATCH_UP times the rate, never in one
             # burst: a whole stall's messages at once could overflow the node's queue (--depth),
-            # a loss that the load generator makes, not the node.
-            if sent < due and now >= next_allowed:
+            # a loss that the load generator makes, not the node. With --max-in-flight, wait
+            # for answers rather than run further ahead of a node that a busy machine slows.
+            held = bool(max_in_flight) and sent - self.answers >= max_in_flight
+            if sent < due and now >= next_allowed and not held:
                 publish(messages.make(t0_ns + sent * step_ns, sent * period))
                 sent += 1
                 next_allowed = now + period / CATCH_UP
@@ -209,10 +216,12 @@ class Soak:
             wake = start + sent * period
             if sent < due:
                 wake = max(wake, next_allowed)
+            if held:   # an answer wakes the spin; look again soon in any case
+                wake = min(wake, now + 0.01)
             spin_once(timeout_sec=max(0.0, min(wake, next_sample) - time.monotonic()))
         return sent
 
-    def drain(self, sent, timeout=10.0):
+    def drain(self, sent, timeout=30.0):
         """Spin until every message sent is answered or ``timeout`` s pass."""
         deadline = time.monotonic() + timeout
         while self.answers < sent and time.monotonic() < deadline:
@@ -278,6 +287,10 @@ def main(argv=None):
                         help="QoS depth of the input publisher and the node (the node's default "
                              'qos_depth, 1000)')
     parser.add_argument('--domain', type=int, default=86, help='ROS_DOMAIN_ID (86)')
+    parser.add_argument('--max-in-flight', type=int, default=0,
+                        help='most messages sent but not yet answered; below --depth, no input '
+                             'can be overwritten in the queue however slow the node (0: no '
+                             'bound, the rate is kept)')
     parser.add_argument('--node-executable', default=None,
                         help='the node to run (default: python -m ujoint_ros.node)')
     parser.add_argument('--params-file', type=Path, default=REPO_ROOT / 'config' / 'ujoint.yaml')
