@@ -24,6 +24,7 @@ from pathlib import Path
 import time
 
 from dds import NodeProcess, Probe, RELIABLE_DEEP, ros_env
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 from mcap.reader import make_reader
 import numpy as np
@@ -309,8 +310,13 @@ def test_live_node_reproduces_the_recorded_outputs(name, colcon_install, colcon_
     outputs = {output_topic(entry, relative) for relative in OUTPUT_TOPICS}
     inputs = [m for m in messages if m.topic not in outputs]
     executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
+    # The fixture's qos_depth (100) is less than its inputs: a node that a busy machine slows
+    # could fall behind that far and lose some. A depth above the count loses none, whatever
+    # the load, and changes no output.
     command = [str(executable), '--ros-args', '--params-file',
-               str(FIXTURES / entry['params_file']), *entry['node_arguments']]
+               str(FIXTURES / entry['params_file']), *entry['node_arguments'],
+               '-p', f'qos_depth:={max(1000, 2 * len(inputs))}']
+    node_name = (entry['namespace'] or '') + '/ujoint'
     received = []
     with NodeProcess(command, ros_env(domain, colcon_install_env),
                      log_path=tmp_path / 'node.log') as node:
@@ -326,18 +332,36 @@ def test_live_node_reproduces_the_recorded_outputs(name, colcon_install, colcon_
             assert probe.spin_until(
                 lambda: all(s.get_publisher_count() >= 1 for s in subscriptions), 15.0), (
                 "the node's outputs were not matched")
-            # Then the input, and half a second for both sides of every match to settle.
-            probe.wait_for_subscribers(publishers[entry['input_topic']])
+            # Then the input. The node's reader accepts the probe's writer a moment after the
+            # writer sees the reader (longer on a busy machine), and drops what comes before:
+            # empty JointStates (dropped as empty, which changes no state) until the node's
+            # /diagnostics has counted one received.
+            input_publisher = publishers[entry['input_topic']]
+            probe.wait_for_subscribers(input_publisher)
+            diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
+            empty = cdr.encode_joint_state(0, 0, '', [], [], [], [])
+
+            def node_received():
+                return any(status.name == node_name and any(
+                    kv.key == 'received' and kv.value != '0' for kv in status.values)
+                    for array in diagnostics for status in array.status)
+
+            deadline = time.monotonic() + 30.0
+            while not node_received():
+                assert time.monotonic() < deadline, (
+                    f'{node_name} counted no input in 30 s of empty JointStates')
+                input_publisher.publish(empty)
+                probe.spin_for(0.1)
             for message in inputs:
                 publishers[message.topic].publish(bytes(message.data))
-                # Paced, so that the node's input queue (depth 100) never fills; the probe's
-                # own queues (depth 5000) hold the outputs until it spins.
+                # Paced; the node's queue holds every input anyway, and the probe's own queues
+                # (depth 5000) hold the outputs until it spins.
                 time.sleep(0.0005)
                 probe.executor.spin_once(timeout_sec=0.0)
             # The outputs arriving show the inputs did (wait_for_all_acked would wait for
             # Fast DDS's next heartbeat, up to 3 s).
             want = len(outputs) * entry['outputs']
-            probe.spin_until(lambda: len(received) >= want, 15.0)
+            probe.spin_until(lambda: len(received) >= want, 30.0)
             probe.spin_for(0.2)
         code = node.interrupt()
         assert code == 0 and 'Traceback' not in node.output(), node.output()
