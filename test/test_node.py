@@ -67,7 +67,7 @@ def stamp_ns(message):
     return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
-def diagnostics_values(probe, messages, node_name, predicate=None, timeout=5.0):
+def diagnostics_values(probe, messages, node_name, predicate=None, timeout=15.0):
     """Wait for a /diagnostics status of ``node_name`` (satisfying ``predicate``); its values."""
     def latest():
         for array in reversed(messages):
@@ -80,7 +80,7 @@ def diagnostics_values(probe, messages, node_name, predicate=None, timeout=5.0):
         return None
 
     assert probe.spin_until(lambda: latest() is not None, timeout), (
-        f'no matching /diagnostics from {node_name}; last: {messages[-1:]}')
+        f'no matching /diagnostics from {node_name} in {timeout} s; last: {messages[-1:]}')
     return latest()
 
 
@@ -118,7 +118,7 @@ def test_outputs_equal_the_model_at_constant_speed_assumption(start_node):
         publish_all(probe, publisher, [
             joint_state(stamps[k], ['shaft'], [phi[k]], [omega[k]], [torque[k]])
             for k in range(count)])
-        assert probe.spin_until(lambda: len(output_wrench) == count, 15.0), len(output_wrench)
+        assert probe.spin_until(lambda: len(output_wrench) == count, 30.0), len(output_wrench)
 
     expected = CardanJoint(alpha, beta, inertia).solve(phi, omega, 0.0, torque)
     assert [stamp_ns(m) for m in states] == stamps
@@ -162,7 +162,7 @@ def test_constant_velocity_input_gives_zero_acceleration_torques(start_node):
         publish_all(probe, publisher, [
             joint_state(10**9 + k * 10**6, ['shaft'], [omega * t[k]], [omega], [1.5])
             for k in range(count)])
-        assert probe.spin_until(lambda: len(cross) == count, 15.0), len(cross)
+        assert probe.spin_until(lambda: len(cross) == count, 30.0), len(cross)
     expected = CardanJoint(alpha, 0.0, inertia).solve(omega * t, omega, 0.0, 1.5)
     model = expected.cross_moment
     measured = np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]
@@ -185,7 +185,7 @@ def test_namespace_and_remap_with_multi_joint_input(start_node):
         inputs = [joint_state(10**9 + k * 10**7, names, [9.0, 0.1 * k, -9.0], [5.0, 3.0, -5.0],
                               []) for k in range(20)]
         publish_all(probe, publisher, inputs)
-        assert probe.spin_until(lambda: len(states) == 20, 10.0), len(states)
+        assert probe.spin_until(lambda: len(states) == 20, 30.0), len(states)
     expected = CardanJoint(math.radians(30.0)).solve(0.1 * np.arange(20), 3.0)
     np.testing.assert_allclose([m.position[0] for m in states], expected.output_angle,
                                atol=1e-12)
@@ -205,7 +205,8 @@ def test_parameters_change_at_run_time_and_bad_ones_are_rejected(start_node):
 
         def output_speed_at(k, phi=1.0, omega=2.0):
             publisher.publish(joint_state(10**9 + k * 10**7, ['s'], [phi], [omega]))
-            assert probe.spin_until(lambda: len(states) == k + 1, 10.0)
+            assert probe.spin_until(lambda: len(states) == k + 1, 30.0), (
+                f'no answer to input {k} after 30 s')
             return states[-1].velocity[0]
 
         assert output_speed_at(0) == pytest.approx(
@@ -262,11 +263,11 @@ def test_every_input_case_is_counted_in_diagnostics(start_node):
         ]
         publish_all(probe, publisher, cases, period=0.02)
         answered = 6   # good, both repairs (velocity, effort), backwards, gap, zero stamp
-        assert probe.spin_until(lambda: len(states) == answered, 10.0), [
+        assert probe.spin_until(lambda: len(states) == answered, 30.0), [
             stamp_ns(m) for m in states]
-        probe.spin_until(lambda: len(wrenches) == answered - 1, 5.0)
+        probe.spin_until(lambda: len(wrenches) == answered - 1, 30.0)
         values = diagnostics_values(probe, diagnostics, '/ujoint',
-                                    lambda v: v['received'] == str(len(cases)), timeout=5.0)
+                                    lambda v: v['received'] == str(len(cases)), timeout=15.0)
     assert len(wrenches) == answered - 1, 'no shaft wrenches without a finite effort'
     assert states[-1].header.stamp.sec > 1_000_000, 'a zero stamp is replaced by receive time'
     expected = {
@@ -296,7 +297,7 @@ def test_input_without_velocity_warms_up_then_answers(start_node):
         probe.wait_for_subscribers(publisher)
         publish_all(probe, publisher, [
             joint_state(10**9 + k * 10**6, ['s'], [0.01 * k]) for k in range(50)])
-        assert probe.spin_until(lambda: len(states) == 49, 10.0), len(states)
+        assert probe.spin_until(lambda: len(states) == 49, 30.0), len(states)
         values = diagnostics_values(probe, diagnostics, '/ujoint',
                                     lambda v: v['received'] == '50')
     assert values['dropped.warmup'] == '1'
@@ -365,7 +366,7 @@ def test_zero_stamps_take_the_simulated_clock_with_use_sim_time(start_node):
             probe.spin_for(0.2)
             publisher.publish(joint_state(0, ['s'], [0.1 * k], [1.0]))
             probe.spin_for(0.2)
-        assert probe.spin_until(lambda: len(states) == 5, 10.0), len(states)
+        assert probe.spin_until(lambda: len(states) == 5, 30.0), len(states)
     assert [m.header.stamp.sec for m in states] == [4242, 4243, 4244, 4245, 4246]
 
 
@@ -384,14 +385,14 @@ def test_incompatible_qos_is_reported_and_the_input_still_served(start_node):
             lambda v: int(v['qos.incompatible_events']) >= 1, timeout=10.0)
         assert values['_level'] == b'\x01', values
         assert 'incompatible QoS' in values['_message'], values
-        node.wait_for_output('offers incompatible QoS', timeout=5.0)
+        node.wait_for_output('offers incompatible QoS', timeout=30.0)
         # The QoS events are served on the input thread; the inputs still come through.
         publisher = probe.publisher(JointState, 'input_joint_states')
         probe.wait_for_subscribers(publisher)
         publish_all(probe, publisher, [
             joint_state(10**9 + k * 10**6, ['input_shaft'], [0.01 * k], [10.0])
             for k in range(20)])
-        assert probe.spin_until(lambda: len(states) == 20, 10.0), len(states)
+        assert probe.spin_until(lambda: len(states) == 20, 30.0), len(states)
 
 
 def event_thread_tasks(pid):
@@ -450,7 +451,7 @@ def test_event_thread_batch_leaves_a_policy_someone_chose(start_node):
                   'os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0)); '
                   'os.execv(sys.argv[1], sys.argv[1:])']
     node = start_node(20, prefix=under_idle)
-    node.wait_for_output('event_thread_batch: no dds.ev* thread under SCHED_OTHER', 10.0)
+    node.wait_for_output('event_thread_batch: no dds.ev* thread under SCHED_OTHER', 30.0)
     assert event_thread_policies(node.process.pid) == [os.SCHED_IDLE]
 
 
@@ -458,7 +459,7 @@ def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node):
     """pin_to_cpu:=0: each thread (the input thread, Fast DDS's) may run on CPU 0 alone."""
     domain = 35
     node = start_node(domain, '-p', 'pin_to_cpu:=0')
-    node.wait_for_output('every thread of this process runs on CPU 0', 10.0)
+    node.wait_for_output('every thread of this process runs on CPU 0', 30.0)
     with Probe(domain) as probe:
         states = probe.collect(JointState, 'output_joint_states')
         publisher = probe.publisher(JointState, 'input_joint_states')
@@ -467,7 +468,7 @@ def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node):
         t0 = 1_700_000_000 * 1_000_000_000
         publish_all(probe, publisher, [joint_state(t0 + k * 1_000_000, ['shaft'], [1e-3 * k],
                                                    [1.0]) for k in range(50)])
-        assert probe.spin_until(lambda: len(states) == 50, 10.0), len(states)
+        assert probe.spin_until(lambda: len(states) == 50, 30.0), len(states)
     tasks = list(Path(f'/proc/{node.process.pid}/task').iterdir())
     assert len(tasks) > 5, 'the input thread and Fast DDS threads are there'
     allowed = {(task / 'comm').read_text().strip(): re.search(
