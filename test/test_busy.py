@@ -46,6 +46,7 @@ def test_the_command_runs_beside_the_busy_processes_and_its_status_is_returned(s
          sys.executable, '-c', SIBLINGS, str(status)],
         capture_output=True, text=True, timeout=120)
     assert completed.returncode == status, completed.stderr
+    assert 'Traceback' not in completed.stderr, completed.stderr
     busy = [int(pid) for pid in completed.stdout.split()]
     assert len(busy) == 2, completed.stdout
     assert all(gone(pid) for pid in busy), busy

@@ -24,6 +24,11 @@ import time
 
 def spin(deadline):
     """Burn CPU until ``deadline`` (``time.monotonic()`` s) or until the parent is gone."""
+    # Forked with the parent's handlers: SIGTERM (stop_busy) must just end this process, and
+    # a Ctrl-C in the terminal is the parent's to handle.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent = os.getppid()
     while time.monotonic() < deadline:
         for _ in range(100_000):
