@@ -446,13 +446,19 @@ def test_the_fast_dds_profile_and_the_batch_policy_leave_the_outputs_whole(
 
 
 def test_event_thread_batch_leaves_a_policy_someone_chose(start_node):
-    """Started under SCHED_IDLE (as ``chrt --idle 0`` starts it), the event thread keeps it."""
-    under_idle = [sys.executable, '-c', 'import os, sys; '
-                  'os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0)); '
-                  'os.execv(sys.argv[1], sys.argv[1:])']
-    node = start_node(20, prefix=under_idle)
+    """
+    Started under SCHED_BATCH (as ``chrt --batch 0`` starts it), the node finds nothing to do.
+
+    Not SCHED_IDLE, which the node leaves alone too (test_event_thread_batch.py, on threads
+    named as Fast DDS names them): a SCHED_IDLE node gets no CPU at all beside busy processes,
+    and would not start on a loaded machine.
+    """
+    under_batch = [sys.executable, '-c', 'import os, sys; '
+                   'os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0)); '
+                   'os.execv(sys.argv[1], sys.argv[1:])']
+    node = start_node(20, prefix=under_batch)
     node.wait_for_output('event_thread_batch: no dds.ev* thread under SCHED_OTHER', 30.0)
-    assert event_thread_policies(node.process.pid) == [os.SCHED_IDLE]
+    assert event_thread_policies(node.process.pid) == [os.SCHED_BATCH]
 
 
 def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node):
