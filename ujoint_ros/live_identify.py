@@ -185,7 +185,8 @@ class ReplayIdentification:
         self.geometry = (values['shaft_angle'], values['yoke_phase'])
         self.tolerance = values['identify_drift_tolerance']
         self.status_name = status_name
-        self.hardware_id = values['input_joint'] or 'ujoint'
+        # As the node's: the joint's namespace and output joint (UJointNode.hardware_id).
+        self.hardware_id = f"{status_name.rsplit('/', 1)[0]}/{values['output_joint']}"
         self._next_fit_ns = None
 
     def record_read(self, layout, sec, nanosec, values, log_time):

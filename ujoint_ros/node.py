@@ -46,16 +46,19 @@ from ujoint_ros import cdr, topics
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.live_identify import closest_yoke_phase, diagnostics_pairs, LiveIdentifier
 from ujoint_ros.os_tuning import check_cpu, tune_process
-from ujoint_ros.parameters import (check_parameters, ESTIMATOR_PARAMETERS, estimator_settings,
-                                   JOINT_PARAMETERS, NODE_NAME, SPECS)
+from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARAMETERS,
+                                   estimator_settings, JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
-                                 REPAIR_REASONS)
+                                 no_answer_reason, REPAIR_REASONS)
 from ujoint_ros.urdf_joints import CrossJointState, is_cross_joint_states, joint_names
 from visualization_msgs.msg import MarkerArray
 
 _ZERO3 = (0.0, 0.0, 0.0)
 #: Longest time (s) between two looks at which outputs have a subscription (lazy publishing).
 SUBSCRIPTION_POLL_PERIOD = 0.1
+#: Seconds of inputs, from the first one dropped, after which a node that answered none of them,
+#: all for one reason, logs that reason once (and, for a missing joint, the joints it saw).
+FIRST_SECOND = 1.0
 # What the input callback computes (UJointNode._work): the model's whole solution, its output
 # state alone, or no model call at all.
 _WORK_FULL, _WORK_STATE, _WORK_NONE = 'full solution', 'output state', 'input rules only'
@@ -80,7 +83,12 @@ def parameter_descriptor(spec):
     # Numbers accept integers too ("shaft_angle: 0" in YAML, "ros2 param set ... 1"); the
     # parameter callback checks every type itself.
     descriptor.dynamic_typing = numeric
-    if spec.bounds is not None and isinstance(spec.default, float):
+    if spec.open_above:
+        # A FloatingPointRange is closed, and rclpy would refuse a value outside it with its
+        # own message before the node's check could give the reason: the constraints say it.
+        descriptor.additional_constraints = (
+            f'in {bounds_text(spec)}: {spec.bounds[1]} excluded')
+    elif spec.bounds is not None and isinstance(spec.default, float):
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=float(spec.bounds[0]), to_value=float(spec.bounds[1]), step=0.0)]
     elif spec.bounds is not None and isinstance(spec.default, int):
@@ -179,6 +187,11 @@ class UJointNode(Node):
         self._last_report = time.monotonic()
         self._last_input = None
         self._last_marker = -math.inf
+        # The first second of dropped inputs (see _check_first_second).
+        self._first_drop_at = None
+        self._first_second_checked = False
+        self._first_second_layout = None
+        self._first_second_names = set()
         self._diagnostics_timer = self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()} shaft_angle={joint.shaft_angle:.6f} rad '
@@ -228,6 +241,7 @@ class UJointNode(Node):
             self.pipeline.drop(DROP_MALFORMED)
             self.get_logger().warn(f'dropped a malformed JointState: {layout}',
                                    throttle_duration_sec=5.0)
+            self._check_first_second(None)
             return
         if self.identifier is not None:   # appends one sample; the fit runs on the executor
             self.identifier.record_read(layout, sec, nanosec, values)
@@ -235,12 +249,12 @@ class UJointNode(Node):
         if work is _WORK_NONE:
             if self.pipeline.accept_read(layout, sec, nanosec, values,
                                          self._receive_time_ns) is None:
-                self._warn_drop()
+                self._warn_drop(layout)
             return
         out = self.pipeline.process_read(layout, sec, nanosec, values, self._receive_time_ns,
                                          work is _WORK_STATE)
         if out is None:   # every input without outputs is counted as a drop
-            self._warn_drop()
+            self._warn_drop(layout)
             return
         sec, nanosec, s = out.sec, out.nanosec, out.solution
         torque = s.output_torque
@@ -271,12 +285,38 @@ class UJointNode(Node):
         if self._values['publish_markers']:
             self._publish_markers(out)
 
-    def _warn_drop(self):
+    def _warn_drop(self, layout):
+        self._check_first_second(layout)
         drops = self.pipeline.drops
         if len(drops) == 1 and DROP_WARMUP in drops:
             return   # warm-up is expected, not worth a warning
         self.get_logger().warn(f'dropping inputs, so far by reason: {dict(drops)}',
                                throttle_duration_sec=5.0)
+
+    def _check_first_second(self, layout):
+        """
+        Once the first second of inputs is all dropped for one reason, WARN once, saying why.
+
+        Called for dropped inputs only (``layout`` their cdr layout, None if malformed); the
+        joints they name are kept over that second, for the advice on ``input_joint``.
+        """
+        if self._first_second_checked:
+            return
+        now = time.monotonic()
+        if self._first_drop_at is None:
+            self._first_drop_at = now
+        if layout is not None and layout is not self._first_second_layout:
+            self._first_second_layout = layout
+            self._first_second_names.update(layout.name)
+        if now - self._first_drop_at < FIRST_SECOND:
+            return
+        self._first_second_checked = True
+        pipeline = self.pipeline
+        if pipeline.accepted or len([r for r, n in pipeline.drops.items() if n]) != 1:
+            return   # something was answered, or the reasons are several: the counts say it
+        self.get_logger().warn(no_answer_reason(
+            pipeline.drops, self._subscription.topic_name, self._values['input_joint'],
+            sorted(self._first_second_names)))
 
     def _publish_markers(self, out):
         now = time.monotonic()
@@ -401,8 +441,17 @@ class UJointNode(Node):
             level=bytes([level]) if isinstance(level, int) else level,
             name=self.get_fully_qualified_name(),
             message='; '.join(problems) if problems else 'OK',
-            hardware_id=values['input_joint'] or 'ujoint',
+            hardware_id=self.hardware_id(),
             values=[KeyValue(key=k, value=v) for k, v in pairs])
+
+    def hardware_id(self):
+        """
+        Return the joint's own identity for /diagnostics: its namespace and output joint.
+
+        ``/rear_joint/output_shaft`` for the rear joint of a double Cardan shaft; the input
+        joint would name the shaft it shares with the joint before it.
+        """
+        return f'{self.get_namespace().rstrip("/")}/{self._values["output_joint"]}'
 
     # -- identification ------------------------------------------------------------------------
 

@@ -21,6 +21,10 @@ A damaged input (truncated, a corrupt chunk) keeps what came before the damage: 
 every input read up to there are written, the output file is finished as a valid MCAP, and the
 command exits with 1 after a one-line message naming the file and the problem.
 
+An input of which no message is answered (every one dropped: a joint that is not there, or
+messages that are no JointState) is no result: the command exits with 1 after one line that
+says why and names the joints the input holds, and leaves no output file.
+
 :func:`replay_file` is one log's replay as a function returning a plain dict; many logs at
 once (``ujoint_replay LOG [LOG ...] -j N``) run it in worker processes, see
 :mod:`ujoint_ros.replay_many` and ``doc/replay.md``.
@@ -45,7 +49,8 @@ from ujoint_ros.live_identify import ReplayIdentification
 from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, config_path, load_params_file, NODE_NAME,
                                    SPEC_BY_NAME)
-from ujoint_ros.pipeline import DROP_MALFORMED, DROP_REASONS, JointPipeline, REPAIR_REASONS
+from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, JointPipeline, no_answer_reason,
+                                 REPAIR_REASONS)
 from ujoint_ros.topics import OUTPUT_NAMES
 from ujoint_ros.urdf_joints import CrossJointState, joint_names
 import yaml
@@ -418,7 +423,7 @@ def copy_plan(input_path, topics, outputs):
             except (LookupError, ValueError, OSError) as error:
                 raise ReplayError(f'{input_path}: cannot copy topic {topic}: no message '
                                   f'definition of {info.msgtype!r} here ({error})') from None
-        keywords = {'definition': info.definition}
+        keywords = {'definition': info.definition, 'type_hash': info.type_hash}
         try:
             profiles = yaml.safe_load(info.offered_qos) if info.offered_qos else None
         except yaml.YAMLError:
@@ -678,9 +683,11 @@ def replay(settings, warn=None, stop=None):
     Run one replay; return its :class:`ReplaySummary` (``error`` set if it ended early).
 
     Everything that can be checked before writing is checked first: a problem there raises
-    ReplayError (or BagError) and no output file is created. ``warn`` is called with one-line
-    warnings (default: print them on stderr). ``stop``, if given, is asked between blocks of
-    messages whether to end as an interruption does (the output then holds what was read).
+    ReplayError (or BagError) and no output file is created. A pass that answers no input
+    raises ReplayError too (:func:`ujoint_ros.pipeline.no_answer_reason`) and removes the
+    output it began. ``warn`` is called with one-line warnings (default: print them on
+    stderr). ``stop``, if given, is asked between blocks of messages whether to end as an
+    interruption does (the output then holds what was read).
     """
     warn = warn or (lambda text: print(f'{PROG}: warning: {text}', file=sys.stderr))
     params_file = Path(settings.params_file) if settings.params_file else config_path()
@@ -732,6 +739,13 @@ def replay(settings, warn=None, stop=None):
         summary.error = INTERRUPTED
     elif error is not None:
         summary.error = str(error)
+    elif not summary.accepted:
+        # Nothing answered: an empty output would pass for a result. Say why, name the joints
+        # the input holds, and leave no output file.
+        reason = no_answer_reason(summary.drops, input_topic, values['input_joint'],
+                                  _joint_names(input_path, input_topic, settings.max_chunk_size))
+        output_path.unlink(missing_ok=True)
+        raise ReplayError(f'{input_path}: {reason}; no output written')
     return summary
 
 
@@ -781,6 +795,25 @@ def failed_summary(settings, reason, elapsed=0.0, status='failed'):
     }
 
 
+#: Input messages read, at most, for the joint names an unanswered input holds.
+_NAMES_SCAN_LIMIT = 100_000
+
+
+def _joint_names(input_path, input_topic, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
+    """Return the sorted joint names of the first messages of ``input_topic`` that decode."""
+    names = set()
+    with BagReader(input_path, max_chunk_size) as bag:
+        for count, message in enumerate(bag.messages([input_topic])):
+            if count >= _NAMES_SCAN_LIMIT:
+                break
+            try:
+                layout = cdr.read_joint_state(message.data)[0]
+            except cdr.CdrError:
+                continue
+            names.update(layout.name)
+    return sorted(names)
+
+
 def _progress_bar(total):
     from tqdm import tqdm   # only a run that draws it pays the import
     return tqdm(total=total, unit='msg', unit_scale=True, file=sys.stderr, desc=PROG,
@@ -811,7 +844,9 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog=PROG,
         description='Compute offline, from a recorded bag, the outputs ujoint_node would have '
-                    'published for its JointState input, and write them to a new MCAP bag.')
+                    'published for its JointState input, and write them to a new MCAP bag. '
+                    'Exit 1, with one line saying why and no output file, if no input is '
+                    'answered (for one, input_joint names no joint of the input).')
     parser.add_argument('input', type=Path, nargs='+', metavar='LOG',
                         help='the recorded bags: .mcap files, rosbag2 directories, or folders '
                              'holding them (each .mcap and rosbag2 directory directly in it, '
