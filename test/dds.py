@@ -10,6 +10,7 @@ import os
 import threading
 import time
 
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
@@ -149,3 +150,33 @@ class Probe:
 def _named(name, value):
     from rcl_interfaces.msg import Parameter as ParameterMsg
     return ParameterMsg(name=name, value=value)
+
+
+def torques(messages):
+    """Return the torques of WrenchStamped ``messages`` as an (n, 3) array."""
+    return np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]
+                     for m in messages])
+
+
+def assert_outputs_equal(expected, states, orientations, wrenches, torque_tolerance):
+    """
+    Check received outputs against the model's ``expected`` JointSolution, message by message.
+
+    ``states`` (JointState) and ``orientations`` (QuaternionStamped) to 1e-9; ``wrenches`` maps
+    a JointSolution field (``cross_moment``, ``input_shaft_moment``, ...) to its WrenchStamped
+    messages, compared with the output torques to ``torque_tolerance`` of each field's largest
+    magnitude.
+    """
+    np.testing.assert_allclose([m.position[0] for m in states], expected.output_angle,
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose([m.velocity[0] for m in states], expected.output_speed,
+                               rtol=0, atol=1e-9)
+    quaternion = np.array([[m.quaternion.x, m.quaternion.y, m.quaternion.z, m.quaternion.w]
+                           for m in orientations])
+    np.testing.assert_allclose(quaternion, expected.cross_quaternion, rtol=0, atol=1e-9)
+    pairs = [(np.array([m.effort[0] for m in states]), expected.output_torque)]
+    pairs += [(torques(messages), getattr(expected, field))
+              for field, messages in wrenches.items()]
+    for measured, model in pairs:
+        np.testing.assert_allclose(measured, model, rtol=0,
+                                   atol=torque_tolerance * np.abs(model).max())

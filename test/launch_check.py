@@ -70,10 +70,11 @@ class NodeStart:
 
 @dataclass
 class Report:
-    """A launch file's arguments (name -> value), its Nodes, and the problems found."""
+    """A launch file's arguments (name -> value; their choices), its Nodes, and its problems."""
 
     filename: str
     arguments: dict = field(default_factory=dict)
+    choices: dict = field(default_factory=dict)   # name -> the declared choices, if any
     nodes: list = field(default_factory=list)
     problems: list = field(default_factory=list)
 
@@ -136,6 +137,7 @@ def check_launch_text(text, filename, launch_arguments=None):
         for action in [a for a in entities if type(a).__name__ == 'DeclareLaunchArgument']:
             name, choices = action.args[0], action.kwargs.get('choices')
             report.arguments[name] = given.pop(name, action.kwargs.get('default_value'))
+            report.choices[name] = choices
             if choices and _text(report, report.arguments[name]) not in choices:
                 report.problem(f'launch argument {name}: {report.arguments[name]!r} is not '
                                f'one of {choices}')

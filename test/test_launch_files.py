@@ -165,7 +165,9 @@ def test_double_cardan_passes_the_drive_profile_and_speed_through():
     report = _double(drive_profile='sine', drive_speed='5.5')
     (drive,) = [node for node in report.nodes if node.executable == 'ujoint_drive']
     assert drive.parameters['profile'] == 'sine' and drive.parameters['speed'] == 5.5
-    assert report.arguments['drive_profile'].choices == list(PROFILES)
+    assert report.choices['drive_profile'] == list(PROFILES)
+    refused = check_launch_file(DOUBLE, launch_arguments={'drive_profile': 'square'})
+    assert any("'square' is not one of" in problem for problem in refused.problems)
 
 
 def test_double_cardan_drive_profile_outside_its_choices_is_reported():

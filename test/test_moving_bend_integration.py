@@ -10,7 +10,7 @@ fed the bend; the fixture ``moving_bend_25deg`` against the pin geometry of
 
 import math
 
-from dds import Probe
+from dds import assert_outputs_equal, Probe
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 import numpy as np
@@ -191,22 +191,8 @@ def test_live_node_with_a_moving_bend_outputs_the_model(start_node):  # noqa: F8
         shaft_angle_acceleration=0.0)
     assert [m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
             for m in states] == stamps
-    np.testing.assert_allclose([m.position[0] for m in states], expected.output_angle,
-                               rtol=0, atol=1e-9)
-    np.testing.assert_allclose([m.velocity[0] for m in states], expected.output_speed,
-                               rtol=0, atol=1e-9)
-    quaternion = np.array([[m.quaternion.x, m.quaternion.y, m.quaternion.z, m.quaternion.w]
-                           for m in orientations])
-    np.testing.assert_allclose(quaternion, expected.cross_quaternion, rtol=0, atol=1e-9)
-
-    def torques(messages):
-        return np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]
-                         for m in messages])
-
-    for measured, model in ((np.array([m.effort[0] for m in states]), expected.output_torque),
-                            (torques(cross), expected.cross_moment),
-                            (torques(output_wrench), expected.output_shaft_moment)):
-        np.testing.assert_allclose(measured, model, rtol=0, atol=1e-9 * np.abs(model).max())
+    assert_outputs_equal(expected, states, orientations,
+                         {'cross_moment': cross, 'output_shaft_moment': output_wrench}, 1e-9)
     # The bend's terms are in them: the fixed-angle formulas at alpha(t) differ.
     frozen = CardanJoint(0.4, 0.0, inertia).solve(phi, omega, 0.0, torque, shaft_angle=alpha)
     assert np.abs(frozen.output_speed - expected.output_speed).max() > 1e-2

@@ -14,7 +14,8 @@ import re
 import sys
 import time
 
-from dds import assert_start_refused, NodeProcess, Probe, ros_env, run_to_exit
+from dds import (assert_outputs_equal, assert_start_refused, NodeProcess, Probe, ros_env,
+                 run_to_exit)
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 import numpy as np
@@ -125,23 +126,9 @@ def test_outputs_equal_the_model_at_constant_speed_assumption(start_node):
     assert all(m.name == ['out'] for m in states)
     assert all(m.header.frame_id == 'b' for m in orientations + input_wrench + output_wrench)
     assert all(m.header.frame_id == 'c' for m in cross)
-    np.testing.assert_allclose([m.position[0] for m in states], expected.output_angle,
-                               rtol=0, atol=1e-9)
-    np.testing.assert_allclose([m.velocity[0] for m in states], expected.output_speed,
-                               rtol=0, atol=1e-9)
-    quaternion = np.array([[m.quaternion.x, m.quaternion.y, m.quaternion.z, m.quaternion.w]
-                           for m in orientations])
-    np.testing.assert_allclose(quaternion, expected.cross_quaternion, rtol=0, atol=1e-9)
-
-    def torques(messages):
-        return np.array([[m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z]
-                         for m in messages])
-
-    for measured, model in ((np.array([m.effort[0] for m in states]), expected.output_torque),
-                            (torques(cross), expected.cross_moment),
-                            (torques(input_wrench), expected.input_shaft_moment),
-                            (torques(output_wrench), expected.output_shaft_moment)):
-        np.testing.assert_allclose(measured, model, rtol=0, atol=1e-6 * np.abs(model).max())
+    assert_outputs_equal(expected, states, orientations,
+                         {'cross_moment': cross, 'input_shaft_moment': input_wrench,
+                          'output_shaft_moment': output_wrench}, 1e-6)
     forces = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
                        for m in cross + input_wrench + output_wrench])
     assert not forces.any(), 'the joint applies pure couples: forces are zero'

@@ -32,11 +32,14 @@ from ujoint_ros.topics import OUTPUT_NAMES
 
 FIXTURES = Path(__file__).resolve().parent / 'fixtures'
 PARAMS = FIXTURES / 'constant_speed_30deg.yaml'
-GOOD = ('constant_speed_30deg', 'reversal_40deg', 'encoder_4096cpr', 'multi_joint_remap')
+GOOD = ('constant_speed_30deg', 'reversal_40deg', 'encoder_4096cpr')
+#: A log none of whose inputs the default parameters answer (input_joint '' and three joints):
+#: it fails alone with the reason, and its row keeps the counts of what was dropped.
+UNANSWERED = 'multi_joint_remap'
 REPO = Path(__file__).resolve().parents[1]
 
 
-def copy_logs(folder, names=GOOD, bad=True):
+def copy_logs(folder, names=GOOD + (UNANSWERED,), bad=True):
     """Copy fixtures into ``folder``; with ``bad`` also a truncated copy and a non-MCAP file."""
     folder.mkdir(parents=True, exist_ok=True)
     for name in names:
@@ -76,8 +79,8 @@ def test_many_logs_each_give_what_they_give_alone_and_a_bad_one_fails_alone(tmp_
     assert code == 1, stderr
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # given back
     rows = {Path(row['input']).stem: row for row in json.loads((tmp_path / 's.json').read_text())}
-    assert sorted(rows) == sorted(GOOD + ('cut', 'notes'))
-    for name in ('cut', 'notes'):
+    assert sorted(rows) == sorted(GOOD + (UNANSWERED, 'cut', 'notes'))
+    for name in ('cut', 'notes', UNANSWERED):
         assert rows[name]['status'] == 'failed'
         assert str(logs / f'{name}.mcap') in rows[name]['error']
         assert '\n' not in rows[name]['error']
@@ -85,7 +88,7 @@ def test_many_logs_each_give_what_they_give_alone_and_a_bad_one_fails_alone(tmp_
         assert not (out / f'{name}_ujoint.mcap').exists()
     # stderr: one line per failed log, and the exit status says so.
     assert sorted(line.split(': ')[1] for line in stderr.splitlines()) == sorted(
-        str(logs / f'{name}.mcap') for name in ('cut', 'notes'))
+        str(logs / f'{name}.mcap') for name in ('cut', 'notes', UNANSWERED))
     for name in GOOD:
         row = rows[name]
         assert row['status'] == 'ok' and row['error'] is None
@@ -98,13 +101,14 @@ def test_many_logs_each_give_what_they_give_alone_and_a_bad_one_fails_alone(tmp_
             assert row['messages'] == bag.topics()[row['input_topic']].message_count
         assert row['outputs'] == len(messages(out / f'{name}_ujoint.mcap'))
         assert f'{name}.mcap' in stdout
-    assert rows['multi_joint_remap']['answered'] == 0   # input_joint '' and three joints
-    assert rows['multi_joint_remap']['drops'] == {'not_single_joint': 160}
+    assert rows[UNANSWERED]['answered'] == 0   # input_joint '' and three joints
+    assert rows[UNANSWERED]['drops'] == {'not_single_joint': 160}
+    assert 'set input_joint to one of:' in rows[UNANSWERED]['error']
     assert rows['encoder_4096cpr']['drops'] == {'warmup': 1}   # positions only: warm-up
 
 
 def test_summary_csv_has_one_row_per_log_with_reasons_as_columns(tmp_path, capsys):
-    logs = copy_logs(tmp_path / 'logs', names=GOOD[2:])
+    logs = copy_logs(tmp_path / 'logs', names=(GOOD[2], UNANSWERED))
     code, _, stderr = run_main(capsys, *sorted(logs.iterdir()), '-j', 1, '--quiet',
                                '--params-file', PARAMS, '--summary', tmp_path / 's.csv')
     assert code == 1, stderr
@@ -200,7 +204,7 @@ def test_replay_file_on_a_dask_cluster_equals_the_sequential_replays(tmp_path):
         clustered = client.gather(futures)
     assert [without_times(row) for row in clustered] == [
         without_times(row) for row in sequential]
-    assert [row['status'] for row in clustered].count('failed') == 2
+    assert [row['status'] for row in clustered].count('failed') == 3   # cut, notes, unanswered
     for log, row in zip(logs, sequential):
         if row['status'] == 'ok':
             assert messages(tmp_path / 'dask' / log.name) == messages(tmp_path / 'seq' / log.name)

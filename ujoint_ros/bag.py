@@ -812,6 +812,15 @@ def chunk_size_argument(text: str) -> int:
     return int(match.group(1)) << {'': 0, 'k': 10, 'm': 20, 'g': 30}[match.group(2).lower()]
 
 
+def add_max_chunk_size_option(parser, what='log'):
+    """Add ``--max-chunk-size`` to an argparse ``parser`` of a command that reads a ``what``."""
+    parser.add_argument('--max-chunk-size', type=chunk_size_argument, metavar='SIZE',
+                        default=DEFAULT_MAX_CHUNK_SIZE,
+                        help=f'largest uncompressed chunk of the {what} to read, bytes or with '
+                             f'K, M, G (default: {DEFAULT_MAX_CHUNK_SIZE >> 20}M); larger ones '
+                             'are refused')
+
+
 class BagReader:
     """
     Read a bag: a bare ``.mcap`` file, or a rosbag2 directory with ``metadata.yaml``.

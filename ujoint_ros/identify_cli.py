@@ -33,7 +33,8 @@ import time
 import numpy as np
 
 from ujoint_ros import cdr
-from ujoint_ros.bag import BagError, BagReader, chunk_size_argument, DEFAULT_MAX_CHUNK_SIZE
+from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader,
+                            DEFAULT_MAX_CHUNK_SIZE)
 from ujoint_ros.identify import identify, IdentifyError, output_angle, wrap
 
 PROG = 'ujoint_identify'
@@ -215,10 +216,7 @@ def build_parser():
     parser.add_argument('-o', '--output', type=Path,
                         help='write shaft_angle and yoke_phase to this parameters YAML')
     parser.add_argument('--plot', type=Path, help='draw the fit into this image (png, svg)')
-    parser.add_argument('--max-chunk-size', type=chunk_size_argument, metavar='SIZE',
-                        default=DEFAULT_MAX_CHUNK_SIZE,
-                        help='largest uncompressed chunk of the log to read, bytes or with K, '
-                        'M, G (default: 64M); larger ones are refused')
+    add_max_chunk_size_option(parser, 'log')
     return parser
 
 

@@ -39,7 +39,8 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from ujoint_ros import cdr
-from ujoint_ros.bag import BagError, BagReader, chunk_size_argument, DEFAULT_MAX_CHUNK_SIZE
+from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader,
+                            DEFAULT_MAX_CHUNK_SIZE)
 from ujoint_ros.parameters import load_params_file
 from ujoint_ros.topics import OUTPUT_NAMES
 
@@ -496,10 +497,7 @@ def build_parser():
                         'with (default: <bag>.yaml beside a .mcap, if there is one)')
     parser.add_argument('--shaft-angle', type=float, metavar='RAD',
                         help='shaft angle a (rad) when the bag has no recorded parameters')
-    parser.add_argument('--max-chunk-size', type=chunk_size_argument, metavar='SIZE',
-                        default=DEFAULT_MAX_CHUNK_SIZE,
-                        help='largest uncompressed chunk of the bag to read, bytes or with K, '
-                        'M, G (default: 64M); larger ones are refused')
+    add_max_chunk_size_option(parser, 'bag')
     return parser
 
 

@@ -43,7 +43,7 @@ from typing import NamedTuple, Optional
 
 import numpy as np
 from ujoint_ros import cdr, replay_many
-from ujoint_ros.bag import (BagError, BagReader, BagWriter, chunk_size_argument,
+from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader, BagWriter,
                             DEFAULT_CHUNK_SIZE, DEFAULT_MAX_CHUNK_SIZE, message_definition)
 from ujoint_ros.live_identify import ReplayIdentification
 from ujoint_ros.model import empty_solution, JointSolution
@@ -76,6 +76,14 @@ _NAMESPACE_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
 class ReplayError(Exception):
     """A problem that stops the replay before any output is written; one line, naming a file."""
+
+
+class NoAnswerError(ReplayError):
+    """No input of the log was answered; ``summary`` (:class:`ReplaySummary`) says what came."""
+
+    def __init__(self, message, summary):
+        super().__init__(message)
+        self.summary = summary
 
 
 class OutputTopics(NamedTuple):
@@ -745,7 +753,7 @@ def replay(settings, warn=None, stop=None):
         reason = no_answer_reason(summary.drops, input_topic, values['input_joint'],
                                   _joint_names(input_path, input_topic, settings.max_chunk_size))
         output_path.unlink(missing_ok=True)
-        raise ReplayError(f'{input_path}: {reason}; no output written')
+        raise NoAnswerError(f'{input_path}: {reason}; no output written', summary)
     return summary
 
 
@@ -777,6 +785,9 @@ def replay_file(input_path, output_path=None, params=None, *, input_topic=None, 
     warnings = []
     try:
         summary = replay(settings, warn=warnings.append, stop=stop).as_dict()
+    except NoAnswerError as error:   # a row with what was read and dropped, and no output
+        summary = error.summary.as_dict()
+        summary.update(status='failed', error=_one_line(error), outputs=0, copied=0)
     except (ReplayError, BagError, ValueError) as error:
         summary = failed_summary(settings, _one_line(error), time.monotonic() - started)
     summary['warnings'] = warnings
@@ -882,10 +893,7 @@ def build_parser():
                         help='replace the output if it exists (never the input)')
     parser.add_argument('--quiet', action='store_true',
                         help='print neither the progress bar nor the summary')
-    parser.add_argument('--max-chunk-size', type=chunk_size_argument, metavar='SIZE',
-                        default=DEFAULT_MAX_CHUNK_SIZE,
-                        help='largest uncompressed chunk of the input to read, bytes or with '
-                             'K, M, G (default: 64M); larger ones are refused')
+    add_max_chunk_size_option(parser, 'input')
     return parser
 
 
