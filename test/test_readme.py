@@ -2,12 +2,14 @@
 """The README documents what the package declares: parameters, executables, topics."""
 
 from pathlib import Path
+import re
 
 from conftest import console_scripts
 import pytest
 from ujoint_ros.parameters import markdown_table, SPECS
 
-README = (Path(__file__).resolve().parent.parent / 'README.md').read_text()
+REPO_ROOT = Path(__file__).resolve().parent.parent
+README = (REPO_ROOT / 'README.md').read_text()
 
 
 @pytest.mark.parametrize('name', [spec.name for spec in SPECS])
@@ -36,3 +38,35 @@ def test_readme_gives_the_two_commands():
     assert 'make demo' in README and 'make test' in README
     ci = (Path(__file__).resolve().parent.parent / '.ci' / 'run').read_text()
     assert 'make test' in ci
+
+
+def test_readme_is_at_most_250_lines():
+    """The README stays a document a newcomer reads in minutes; details go to doc/ (issue 22)."""
+    lines = README.count('\n') + (not README.endswith('\n'))
+    assert lines <= 250, \
+        f'README.md has {lines} lines; move details to doc/ or benchmarks/NOTES.md'
+
+
+def _relative_link_targets(text):
+    """Return the relative targets of the Markdown links and images in ``text``, anchors cut."""
+    targets = re.findall(r'\]\(([^)\s]+)(?:\s+"[^"]*")?\)', text)
+    return [target.split('#')[0] for target in targets
+            if not re.match(r'[a-z][a-z0-9+.-]*:', target) and not target.startswith('#')]
+
+
+@pytest.mark.parametrize('page', ['README.md'] + sorted(
+    str(path.relative_to(REPO_ROOT)) for path in (REPO_ROOT / 'doc').glob('*.md')))
+def test_every_relative_link_points_to_a_file_that_exists(page):
+    """A link of README.md or doc/*.md that names a missing file is a dead end for a reader."""
+    path = REPO_ROOT / page
+    targets = _relative_link_targets(path.read_text())
+    if page == 'README.md':
+        assert targets, 'found no relative link in README.md: is the pattern right?'
+    missing = [target for target in targets if not (path.parent / target).exists()]
+    assert not missing, f'{page} links to files that do not exist: {missing}'
+
+
+def test_the_link_pattern_finds_links_and_skips_urls_and_anchors():
+    text = ('[a](doc/model.md) ![b](doc/x.png) [c](https://example.com/y.md) [d](#top) '
+            '[e](doc/tuning.md#threads) [f](mailto:a@b.c)')
+    assert _relative_link_targets(text) == ['doc/model.md', 'doc/x.png', 'doc/tuning.md']
