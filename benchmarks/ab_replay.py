@@ -7,7 +7,9 @@ inputs with velocity and effort (``run.write_bag``, once, into a temporary folde
 ``python -m ujoint_ros.replay`` from each tree (its own ``PYTHONPATH``) in alternating order
 (A then B, then B then A, ...) and prints the median process wall times and the median of the
 per-pair throughput ratios after / before. ``git archive COMMIT | tar -x -C /tmp/before``
-makes a tree of an earlier commit.
+makes a tree of an earlier commit. ``--after-arg=--compression --after-arg=none`` passes
+arguments to the after tree's replay alone (for an option the before tree lacks: outputs
+compressed by default since issue 23, uncompressed before).
 """
 
 import argparse
@@ -29,6 +31,8 @@ def main(argv=None):
     parser.add_argument('before')
     parser.add_argument('after')
     parser.add_argument('--pairs', type=int, default=5)
+    parser.add_argument('--after-arg', action='append', default=[], metavar='ARG',
+                        help="an argument of the after tree's replay alone (repeatable)")
     args = parser.parse_args(argv)
     trees = [str(Path(tree).resolve()) for tree in (args.before, args.after)]
     with tempfile.TemporaryDirectory(prefix='ujoint_ab_replay_') as folder:
@@ -42,7 +46,8 @@ def main(argv=None):
                 output = Path(folder) / f'output_{side}.mcap'
                 start = time.perf_counter()
                 subprocess.run([sys.executable, '-m', 'ujoint_ros.replay', str(bag), '-o',
-                                str(output), '--force'], cwd=trees[side],
+                                str(output), '--force'] + (args.after_arg if side else []),
+                               cwd=trees[side],
                                env=dict(os.environ, PYTHONPATH=trees[side]), check=True,
                                capture_output=True)
                 times[side].append(time.perf_counter() - start)

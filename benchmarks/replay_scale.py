@@ -73,17 +73,27 @@ def bench_jobs(args, directory):
     for k in range(args.logs):
         write_bag(logs / f'log{k}.mcap', args.messages)
     runs = {1: [], 2: []}
+    cpu = {1: [], 2: []}
+    loads = []   # the 1-minute load average after each run: how busy the machine was
     for _ in range(args.repeats):
         for jobs, times in runs.items():
             out = directory / f'out{jobs}'
             out.mkdir(exist_ok=True)
-            times.append(timed(replay_command(logs, '--output-dir', out, '-j', jobs))[0])
+            wall, cpu_s = timed(replay_command(logs, '--output-dir', out, '-j', jobs))
+            times.append(wall)
+            cpu[jobs].append(cpu_s)
+            loads.append(os.getloadavg()[0])
     one, two = (statistics.median(runs[j]) for j in (1, 2))
     total = args.logs * args.messages
     print(f'{args.logs} logs of {args.messages} messages, {args.repeats} rounds, '
           f'{os.cpu_count()} CPUs')
-    print(f'-j 1: {one:.2f} s ({total / one:,.0f} msg/s); runs {runs[1]}')
-    print(f'-j 2: {two:.2f} s ({total / two:,.0f} msg/s); runs {runs[2]}')
+    for jobs, wall in ((1, one), (2, two)):
+        # CPU s / wall s: the cores the run kept busy (2.0 is all of this machine's).
+        print(f'-j {jobs}: {wall:.2f} s ({total / wall:,.0f} msg/s), CPU '
+              f'{statistics.median(cpu[jobs]):.2f} s, cores busy '
+              f'{statistics.median(c / w for c, w in zip(cpu[jobs], runs[jobs])):.2f}; '
+              f'runs {[round(w, 2) for w in runs[jobs]]}')
+    print(f'1-minute load average after each run: {[round(x, 2) for x in loads]}')
     print(f'throughput of -j 2 against -j 1: {one / two:.2f} x')
 
 

@@ -45,7 +45,6 @@ import numpy as np
 from ujoint_ros import cdr, replay_many
 from ujoint_ros.bag import (BagError, BagReader, BagWriter, chunk_size_argument,
                             DEFAULT_CHUNK_SIZE, DEFAULT_MAX_CHUNK_SIZE, message_definition)
-from ujoint_ros.live_identify import ReplayIdentification
 from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, config_path, load_params_file, NODE_NAME,
                                    SPEC_BY_NAME)
@@ -479,6 +478,9 @@ class _Replayer:
         # identify_output_joint: what the node reports of it, on /diagnostics (live_identify).
         self.identification = summary.identification = None
         if values['identify_output_joint']:
+            # Imported here: live_identify imports scipy.optimize, 1.0-1.4 s of every replay's
+            # start-up (a fifth of a 100k-message replay) that a replay without it never uses.
+            from ujoint_ros.live_identify import ReplayIdentification
             status_name = topics.state.rsplit('/', 1)[0] + '/' + NODE_NAME
             self.identification = summary.identification = ReplayIdentification(
                 values, status_name)
