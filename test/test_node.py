@@ -11,6 +11,7 @@ import math
 import os
 from pathlib import Path
 import re
+import signal
 import sys
 import time
 
@@ -480,3 +481,23 @@ def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node):
     allowed = {(task / 'comm').read_text().strip(): re.search(
         r'Cpus_allowed_list:\s*(\S+)', (task / 'status').read_text()).group(1) for task in tasks}
     assert set(allowed.values()) == {'0'}, allowed
+
+
+def test_sigterm_stops_the_node_as_sigint_does(start_node):
+    """SIGTERM (what launch sends after SIGINT) ends a serving node with exit 0, no traceback."""
+    domain = 36
+    node = start_node(domain)
+    with Probe(domain) as probe:
+        states = probe.collect(JointState, 'output_joint_states')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        probe.wait_for_publishers('/output_joint_states')
+        t0 = 1_700_000_000 * 1_000_000_000
+        publish_all(probe, publisher, [joint_state(t0 + k * 1_000_000, ['shaft'], [1e-3 * k],
+                                                   [1.0]) for k in range(20)])
+        assert probe.spin_until(lambda: len(states) == 20, 30.0), len(states)
+        node.process.send_signal(signal.SIGTERM)
+        code = node.process.wait(30.0)
+    output = node.output()
+    assert code == 0, f'exit code {code} after SIGTERM:\n{output}'
+    assert 'Traceback' not in output, output

@@ -172,17 +172,19 @@ def _nothing():
     """Do nothing: the guard condition that wakes the executor needs no callback of its own."""
 
 
-def spin(executor, input_thread):
+def spin(executor, input_thread, stop_requested=lambda: False):
     """
-    Start ``input_thread``, spin ``executor`` until shutdown or the thread's end, stop it.
+    Start ``input_thread``, spin ``executor`` until a stop, a shutdown or the thread's end.
 
-    The executor waits for its node's work (timers, parameter requests) with no polling: a
-    shutdown (Ctrl-C) wakes it, and so does the thread's end. If the thread died of an
-    exception, it is raised here.
+    Then stop the thread and join it. The executor waits for its node's work (timers, parameter
+    requests) with no polling: a shutdown wakes it, and so does the thread's end; whoever makes
+    ``stop_requested()`` true must wake it too (:class:`ujoint_ros.stop_signals.StopSignals`
+    does, through a guard condition of the node). If the thread died of an exception, it is
+    raised here.
     """
     input_thread.start()
     try:
-        while executor.context.ok() and input_thread.is_alive():
+        while executor.context.ok() and input_thread.is_alive() and not stop_requested():
             executor.spin_once(timeout_sec=SPIN_BACKSTOP)
     finally:
         input_thread.stop()

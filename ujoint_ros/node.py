@@ -41,6 +41,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr, topics
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
@@ -50,6 +51,7 @@ from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARA
                                    estimator_settings, JOINT_PARAMETERS, NODE_NAME, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
                                  no_answer_reason, REPAIR_REASONS)
+from ujoint_ros.stop_signals import StopSignals
 from ujoint_ros.urdf_joints import CrossJointState, is_cross_joint_states, joint_names
 from visualization_msgs.msg import MarkerArray
 
@@ -504,17 +506,22 @@ class UJointNode(Node):
         self._pub_diagnostics.publish(array)
 
 
-def spin(node):
+def spin(node, stop_requested=lambda: False):
     """
-    Serve ``node`` until shutdown: its input thread takes the inputs, an executor the rest.
+    Serve ``node`` until a stop or a shutdown: its input thread takes inputs, an executor the rest.
 
     A ``SingleThreadedExecutor`` waits for parameter requests and the diagnostics timer (see
     :func:`ujoint_ros.input_thread.spin`); the input thread also takes the input's QoS events.
-    If the input thread dies of an exception, it is raised here.
+    When ``stop_requested()`` is true (the executor woken), the input thread is stopped and
+    joined and the executor shut down before this returns. If the input thread dies of an
+    exception, it is raised here.
     """
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    spin_with_input_thread(executor, node.input)
+    try:
+        spin_with_input_thread(executor, node.input, stop_requested)
+    finally:
+        executor.shutdown()   # its guard conditions go now, on this thread, not in a __del__
 
 
 def _check_cpu(cpu):
@@ -525,29 +532,46 @@ def _check_cpu(cpu):
 
 
 def main(args=None):
-    """Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with."""
+    """
+    Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with.
+
+    SIGINT and SIGTERM stop it in order, exit 0: the input thread stopped and joined, then the
+    node destroyed, then the context shut down (:mod:`ujoint_ros.stop_signals` says why rclpy's
+    own signal handlers are not installed).
+    """
+    stop = StopSignals()
     try:
-        rclpy.init(args=args)
-    except RuntimeError as error:   # rclpy's RCLError: a params file that rcl cannot parse
-        print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
-        return 1
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except RuntimeError as error:   # rclpy's RCLError: a params file that rcl cannot parse
+            print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
+            return 1
+        return _run(stop)
+    finally:
+        stop.close()
+
+
+def _run(stop):
     node = None
     code = 0
     try:
         node = UJointNode()
+        stop.wake(node)
         try:
             tune_process(node.get_logger(), node.get_parameter('pin_to_cpu').value,
                          node.get_parameter('event_thread_batch').value)
         except ValueError as error:   # a CPU taken away since the node checked it
             raise StartupError(str(error)) from None
-        spin(node)
+        spin(node, lambda: stop.requested)
     except StartupError as error:
         rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')
         code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
         pass
     finally:
+        stop.unwake()
         if node is not None:
+            node.input.stop()   # already stopped by spin(), unless start-up failed after it
             node.destroy_node()
         rclpy.try_shutdown()
     return code

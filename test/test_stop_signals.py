@@ -1,0 +1,71 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+ujoint_ros.stop_signals in-process over real DDS: a stop signal is a flag and a wake-up.
+
+SIGINT must neither raise KeyboardInterrupt (which lands at any bytecode of the main thread)
+nor shut the context down (rclpy's handler does that from a thread of its own); it must wake an
+executor asleep in ``rcl_wait`` at once. A second signal forces the stop, and closing restores
+the handlers that were there before.
+"""
+
+import os
+import signal
+import threading
+import time
+
+from dds import Probe
+import pytest
+from ujoint_ros.stop_signals import StopSignals
+
+DOMAIN = 171
+
+
+def _interrupt_later(seconds, signum=signal.SIGINT):
+    timer = threading.Timer(seconds, os.kill, (os.getpid(), signum))
+    timer.start()
+    return timer
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_wakes_the_executor_and_only_sets_the_flag(signum):
+    probe = Probe(DOMAIN)
+    stop = StopSignals()
+    try:
+        stop.wake(probe.node)
+        assert signal.getsignal(signum) == stop._on_signal   # else the kill below ends pytest
+        assert not stop.requested
+        started = time.monotonic()
+        timer = _interrupt_later(0.5, signum)
+        # Each spin_once sleeps up to 60 s unless something wakes it: only the signal can.
+        while not stop.requested and time.monotonic() - started < 120.0:
+            probe.executor.spin_once(timeout_sec=60.0)
+        timer.join()
+        waited = time.monotonic() - started
+        assert stop.requested, 'no stop requested 120 s after the signal'
+        # The 30 s is a generous wait, not a figure: without the wake-up it would take 60 s.
+        assert waited < 30.0, f'the executor woke {waited:.0f} s after the signal: by timeout?'
+        assert probe.context.ok(), 'the signal shut the context down'
+    finally:
+        stop.close()
+        probe.close()
+
+
+def test_a_second_signal_raises_keyboard_interrupt():
+    stop = StopSignals()
+    try:
+        signal.raise_signal(signal.SIGINT)
+        assert stop.requested
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+    finally:
+        stop.close()
+
+
+def test_close_restores_the_handlers_and_the_wakeup_fd():
+    before = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopSignals()
+    stop.close()
+    stop.close()   # idempotent
+    assert {signum: signal.getsignal(signum) for signum in before} == before
+    previous_fd = signal.set_wakeup_fd(-1)
+    assert previous_fd == -1, f'wake-up fd {previous_fd} left set'

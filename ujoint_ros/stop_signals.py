@@ -1,0 +1,105 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+SIGINT and SIGTERM as a request to stop, which the node's main thread then carries out in order.
+
+Why not rclpy's own handlers (what ``rclpy.init`` installs by default): on a signal, rclpy 7.1
+(Jazzy) shuts every context down from a C++ thread of its own, at whatever moment that thread
+runs, while the main thread gets a KeyboardInterrupt at whatever bytecode it is on. So the
+context went invalid while the input thread was inside a wait, a take or a raw publish, while a
+timer callback published (an ``RCLError: publisher's context is invalid`` traceback, exit 1),
+and while the main thread destroyed the node; under load, with both cores busy, the node then
+also ended with SIGSEGV or SIGABRT instead of exit 0 (``tools/shutdown_crash.py`` reproduces it;
+the counts are in benchmarks/NOTES.md).
+
+With :class:`StopSignals`, a signal only sets a flag and wakes the executor through a guard
+condition of the node (a thread reads the bytes that Python's C-level handler writes to
+``signal.set_wakeup_fd``: the main thread, asleep in ``rcl_wait``, would not run a Python
+handler before its next wake-up). The main thread then leaves its spin loop, stops and joins the
+input thread, destroys the node and only then shuts the context down. A second signal raises
+KeyboardInterrupt, as a second Ctrl-C forces a program that is slow to stop.
+"""
+
+import os
+import signal
+import threading
+
+#: The signals that ask the node to stop.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopSignals:
+    """
+    Turn :data:`STOP_SIGNALS` into :attr:`requested`, and wake a node's executor when one comes.
+
+    Create it on the main thread, before ``rclpy.init(..., signal_handler_options=NO)``; then
+    :meth:`wake` a node once it exists (its executor wakes at each signal), :meth:`unwake`
+    before the node is destroyed, and :meth:`close` at the end, which restores the handlers.
+    """
+
+    def __init__(self, signums=STOP_SIGNALS):
+        self._signums = frozenset(int(s) for s in signums)
+        self._requested = threading.Event()
+        self._handled = 0
+        self._lock = threading.Lock()
+        self._guard = None
+        self._read_fd, self._write_fd = os.pipe()
+        os.set_blocking(self._write_fd, False)   # the C-level handler must never block
+        self._previous_wakeup_fd = signal.set_wakeup_fd(self._write_fd,
+                                                        warn_on_full_buffer=False)
+        self._previous = {signum: signal.signal(signum, self._on_signal)
+                          for signum in self._signums}
+        self._watcher = threading.Thread(target=self._watch, name='stop signals', daemon=True)
+        self._watcher.start()
+
+    @property
+    def requested(self):
+        """Whether a stop signal has arrived."""
+        return self._requested.is_set()
+
+    def wake(self, node):
+        """Wake ``node``'s executor at each stop signal (and now, if one has come already)."""
+        with self._lock:
+            self._guard = node.create_guard_condition(_nothing)
+            if self._requested.is_set():
+                self._guard.trigger()
+
+    def unwake(self):
+        """Stop waking the node (call it before the node, and its guard condition, go)."""
+        with self._lock:
+            self._guard = None
+
+    def close(self):
+        """Restore the previous handlers and wake-up fd; end the watcher thread. Idempotent."""
+        if self._watcher is None:
+            return
+        self.unwake()
+        signal.set_wakeup_fd(self._previous_wakeup_fd)
+        for signum, previous in self._previous.items():
+            signal.signal(signum, previous)
+        os.close(self._write_fd)   # the watcher reads end-of-file and ends
+        self._watcher.join()
+        self._watcher = None
+        os.close(self._read_fd)
+
+    def _on_signal(self, signum, frame):
+        # Python runs this on the main thread, between two bytecodes.
+        self._handled += 1
+        self._requested.set()
+        if self._handled > 1:
+            raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    def _watch(self):
+        while True:
+            data = os.read(self._read_fd, 64)   # a byte per signal, its number
+            if not data:
+                return
+            if self._signums.isdisjoint(data):
+                continue
+            self._requested.set()
+            with self._lock:
+                if self._guard is not None:
+                    self._guard.trigger()
+
+
+def _nothing():
+    """Do nothing: the executor only has to wake and look at the flag."""
