@@ -449,20 +449,26 @@ def test_event_thread_batch_leaves_a_policy_someone_chose(start_node):
     assert event_thread_policies(node.process.pid) == [os.SCHED_BATCH]
 
 
+def serve_inputs(probe, count):
+    """Publish ``count`` single-joint inputs 1 ms apart and wait until each is answered."""
+    states = probe.collect(JointState, 'output_joint_states')
+    publisher = probe.publisher(JointState, 'input_joint_states')
+    probe.wait_for_subscribers(publisher)
+    probe.wait_for_publishers('/output_joint_states')
+    t0 = 1_700_000_000 * 1_000_000_000
+    publish_all(probe, publisher, [joint_state(t0 + k * 1_000_000, ['shaft'], [1e-3 * k], [1.0])
+                                   for k in range(count)])
+    assert probe.spin_until(lambda: len(states) == count, 30.0), \
+        f'{len(states)} of {count} inputs answered on output_joint_states in 30 s'
+
+
 def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node):
     """pin_to_cpu:=0: each thread (the input thread, Fast DDS's) may run on CPU 0 alone."""
     domain = 35
     node = start_node(domain, '-p', 'pin_to_cpu:=0')
     node.wait_for_output('every thread of this process runs on CPU 0', 30.0)
     with Probe(domain) as probe:
-        states = probe.collect(JointState, 'output_joint_states')
-        publisher = probe.publisher(JointState, 'input_joint_states')
-        probe.wait_for_subscribers(publisher)
-        probe.wait_for_publishers('/output_joint_states')
-        t0 = 1_700_000_000 * 1_000_000_000
-        publish_all(probe, publisher, [joint_state(t0 + k * 1_000_000, ['shaft'], [1e-3 * k],
-                                                   [1.0]) for k in range(50)])
-        assert probe.spin_until(lambda: len(states) == 50, 30.0), len(states)
+        serve_inputs(probe, 50)
     tasks = list(Path(f'/proc/{node.process.pid}/task').iterdir())
     assert len(tasks) > 5, 'the input thread and Fast DDS threads are there'
     allowed = {(task / 'comm').read_text().strip(): re.search(
@@ -475,14 +481,7 @@ def test_sigterm_stops_the_node_as_sigint_does(start_node):
     domain = 36
     node = start_node(domain)
     with Probe(domain) as probe:
-        states = probe.collect(JointState, 'output_joint_states')
-        publisher = probe.publisher(JointState, 'input_joint_states')
-        probe.wait_for_subscribers(publisher)
-        probe.wait_for_publishers('/output_joint_states')
-        t0 = 1_700_000_000 * 1_000_000_000
-        publish_all(probe, publisher, [joint_state(t0 + k * 1_000_000, ['shaft'], [1e-3 * k],
-                                                   [1.0]) for k in range(20)])
-        assert probe.spin_until(lambda: len(states) == 20, 30.0), len(states)
+        serve_inputs(probe, 20)
         node.process.send_signal(signal.SIGTERM)
         code = node.process.wait(30.0)
     output = node.output()
