@@ -5,6 +5,7 @@ import ast
 import os
 from pathlib import Path
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -12,6 +13,12 @@ import time
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+
+# A shell that starts the suite in the background (`make test &`, some CI runners) hands it
+# SIGINT ignored, and every child inherits that: the tests that stop a child with SIGINT (as
+# Ctrl-C does) would test nothing. The suite runs with Python's own SIGINT handler, which a
+# child gets back as the default on exec.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 PACKAGE_NAME = 'ujoint_ros'
 
 # Left out of the workspace copy at the repository's top level: the Python environment, colcon's

@@ -41,12 +41,16 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
+from ujoint_ros.input_thread import SPIN_BACKSTOP
+from ujoint_ros.stop_signals import StopSignals
 
 #: The speed profiles :func:`profile_state` knows.
 PROFILES = ('constant', 'ramp', 'sine', 'reversal')
@@ -356,22 +360,32 @@ def main(args=None):
     if '--help' in own or '-h' in own:
         print(help_text())
         return 0
-    rclpy.init(args=args)
+    # SIGINT and SIGTERM only ask to stop; the context is shut down last, after the node (rclpy's
+    # own handlers shut it down under a running timer: ujoint_ros.stop_signals says why).
+    stop = StopSignals()
     node = None
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = DriveNode()
-        rclpy.spin_until_future_complete(node, node.finished)
-        node.wait_until_delivered()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        stop.wake(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop.requested and not node.finished.done():
+            executor.spin_once(timeout_sec=SPIN_BACKSTOP)
+        if node.finished.done():
+            node.wait_until_delivered()
+    except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
         pass
     except ParameterException as error:
         # A bad --ros-args -p value: say which, without a traceback.
         print(f'ujoint_drive: {error}', file=sys.stderr, flush=True)
         return 2
     finally:
+        stop.unwake()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        stop.close()
     return 0
 
 
