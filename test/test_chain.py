@@ -8,6 +8,7 @@ while the middle shaft fluctuates; with both yokes at 0 the fluctuations add up 
 """
 
 import math
+import time
 
 from dds import Probe
 from diagnostic_msgs.msg import DiagnosticArray
@@ -29,10 +30,43 @@ def drive_one_turn(probe, publisher, start_ns, omega=5.0, count=400):
     return stamps
 
 
+def prime_the_chain(probe, publisher, end, start_ns, omega=5.0, timeout=30.0):
+    """
+    Publish the turn's samples from before ``start_ns`` until the chain's end answers one.
+
+    A reader accepts a writer a moment after the writer has seen it (longer on a busy machine)
+    and what is published before is lost. The probe can wait for its own writer, but not for
+    the front node's writer to the rear node: on a loaded machine the rear node lost the first
+    26 to 100 of the 400 samples (tests in a loop with four busy processes on two cores). These
+    samples, stamped before the test's and on the same constant-speed turn, fall on that gap.
+    """
+    deadline = time.monotonic() + timeout
+    stamp = start_ns - 10**8   # 1e5 ns apart and 0.05 s of spinning: 30 s stay before start_ns
+    while not end:
+        assert time.monotonic() < deadline, (
+            f'the rear node answered none of the samples published for {timeout:.0f} s')
+        t = (stamp - start_ns) * 1e-9
+        publisher.publish(joint_state(stamp, ['input_shaft'], [omega * t], [omega], [1.0]))
+        probe.spin_for(0.05)
+        stamp += 10**5
+
+
+def answered(messages, stamps):
+    """Return how many of ``stamps`` the ``messages`` answer (each counted once)."""
+    return len({stamp_ns(m) for m in messages}.intersection(stamps))
+
+
 def speeds_by_stamp(messages, stamps):
     """Return the velocities of ``messages`` in the order of ``stamps``."""
     by_stamp = {stamp_ns(m): m.velocity[0] for m in messages}
     return np.array([by_stamp[s] for s in stamps])
+
+
+def wait_for_the_turn(probe, middle, end, stamps, timeout=30.0):
+    """Spin until the rear node has answered every one of ``stamps``; else say what came."""
+    assert probe.spin_until(lambda: answered(end, stamps) == len(stamps), timeout), (
+        f'after {timeout:.0f} s the rear node had answered {answered(end, stamps)} and the '
+        f'front node {answered(middle, stamps)} of {len(stamps)} samples')
 
 
 def test_double_cardan_end_shaft_turns_at_input_speed(start_node):  # noqa: F811
@@ -51,13 +85,10 @@ def test_double_cardan_end_shaft_turns_at_input_speed(start_node):  # noqa: F811
         publisher = probe.publisher(JointState, '/front/input_joint_states')
         probe.wait_for_subscribers(publisher)
         probe.wait_for_publishers('/rear/output_joint_states')
-        # The rear node must be subscribed to the front one's output before the first sample.
-        assert probe.spin_until(
-            lambda: probe.node.count_subscribers('/front/output_joint_states') >= 2, 15.0)
-        probe.spin_for(0.5)
+        prime_the_chain(probe, publisher, end, 10**9, omega)
 
         stamps = drive_one_turn(probe, publisher, 10**9, omega)
-        assert probe.spin_until(lambda: len(end) == len(stamps), 15.0), len(end)
+        wait_for_the_turn(probe, middle, end, stamps)
         middle_speed = speeds_by_stamp(middle, stamps)
         end_speed = speeds_by_stamp(end, stamps)
         assert {tuple(m.name) for m in end} == {('end_shaft',)}
@@ -67,7 +98,7 @@ def test_double_cardan_end_shaft_turns_at_input_speed(start_node):  # noqa: F811
         end.clear()
         middle.clear()
         stamps = drive_one_turn(probe, publisher, 2 * 10**9, omega)
-        assert probe.spin_until(lambda: len(end) == len(stamps), 15.0), len(end)
+        wait_for_the_turn(probe, middle, end, stamps)
         wrong_middle_speed = speeds_by_stamp(middle, stamps)
         wrong_end_speed = speeds_by_stamp(end, stamps)
 
