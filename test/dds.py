@@ -101,6 +101,25 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
         return predicate()
 
+    def publish_until(self, publish, answered, what, timeout=30.0, period=0.05):
+        """
+        Call ``publish(k)``, k = 0, 1, ..., every ``period`` s until ``answered()``; return k.
+
+        Why: a reader accepts a writer a moment after the writer has seen it (longer on a busy
+        machine), and what is published before is lost. The probe's graph shows that a node
+        subscribes, not that another node's writer (or the node's writer to the probe) has
+        matched it yet; what a test publishes this way, before its own input, falls on that gap.
+        """
+        deadline = time.monotonic() + timeout
+        k = 0
+        while not answered():
+            assert time.monotonic() < deadline, (
+                f'no answer in {timeout:.0f} s of {k} messages: waited for {what}')
+            publish(k)
+            k += 1
+            self.spin_for(period)
+        return k
+
     def wait_for_subscribers(self, publisher, count=1, timeout=15.0):
         """Wait until ``publisher`` is matched with ``count`` subscriptions."""
         ok = self.spin_until(lambda: publisher.get_subscription_count() >= count, timeout)

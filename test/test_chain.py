@@ -8,7 +8,6 @@ while the middle shaft fluctuates; with both yokes at 0 the fluctuations add up 
 """
 
 import math
-import time
 
 from dds import Probe
 from diagnostic_msgs.msg import DiagnosticArray
@@ -30,25 +29,19 @@ def drive_one_turn(probe, publisher, start_ns, omega=5.0, count=400):
     return stamps
 
 
-def prime_the_chain(probe, publisher, end, start_ns, omega=5.0, timeout=30.0):
+def prime_the_chain(probe, publisher, end, start_ns, omega=5.0):
     """
     Publish the turn's samples from before ``start_ns`` until the chain's end answers one.
 
-    A reader accepts a writer a moment after the writer has seen it (longer on a busy machine)
-    and what is published before is lost. The probe can wait for its own writer, but not for
-    the front node's writer to the rear node: on a loaded machine the rear node lost the first
-    26 to 100 of the 400 samples (tests in a loop with four busy processes on two cores). These
-    samples, stamped before the test's and on the same constant-speed turn, fall on that gap.
+    Under load the rear node lost the first 26 to 100 of the 400 samples (4 in 8 tries with four
+    busy processes on two cores): the front node's writer had not matched it yet.
     """
-    deadline = time.monotonic() + timeout
-    stamp = start_ns - 10**8   # 1e5 ns apart and 0.05 s of spinning: 30 s stay before start_ns
-    while not end:
-        assert time.monotonic() < deadline, (
-            f'the rear node answered none of the samples published for {timeout:.0f} s')
+    def publish(k):   # 1e5 ns apart: the 600 of 30 s stay before start_ns
+        stamp = start_ns - 10**8 + k * 10**5
         t = (stamp - start_ns) * 1e-9
         publisher.publish(joint_state(stamp, ['input_shaft'], [omega * t], [omega], [1.0]))
-        probe.spin_for(0.05)
-        stamp += 10**5
+
+    probe.publish_until(publish, lambda: end, 'the rear node to answer')
 
 
 def answered(messages, stamps):

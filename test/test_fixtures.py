@@ -351,12 +351,9 @@ def test_live_node_reproduces_the_recorded_outputs(name, colcon_install, colcon_
                     kv.key == 'received' and kv.value != '0' for kv in status.values)
                     for array in diagnostics for status in array.status)
 
-            deadline = time.monotonic() + 30.0
-            while not node_received():
-                assert time.monotonic() < deadline, (
-                    f'{node_name} counted no input in 30 s of empty JointStates')
-                input_publisher.publish(empty)
-                probe.spin_for(0.1)
+            probe.publish_until(lambda k: input_publisher.publish(empty), node_received,
+                                f'{node_name} to count one of the empty JointStates',
+                                period=0.1)
             for message in inputs:
                 publishers[message.topic].publish(bytes(message.data))
                 # Paced; the node's queue holds every input anyway, and the probe's own queues

@@ -26,19 +26,43 @@ from ujoint_ros.urdf_joints import joint_names
 SHARED = ('-r', 'input_joint_states:=/joint_states', '-r', 'cross_joint_states:=/joint_states')
 
 
-def publish_run(probe, publisher, names, count, start_ns, omega=6.0, period=0.002):
+def input_state(stamp, t, names, omega=6.0):
+    """Return the angle and a JointState of the joint ``names[0]`` (others at 0) at ``t`` s."""
+    phi = omega * t + 0.8 * math.sin(3.0 * t)
+    speed = omega + 2.4 * math.cos(3.0 * t)
+    zeros = [0.0] * (len(names) - 1)
+    return phi, joint_state(stamp, names, [phi] + zeros, [speed] + zeros)
+
+
+def publish_run(probe, publisher, names, count, start_ns, period=0.002):
     """Publish ``count`` inputs of the joint ``names[0]`` (others at 0) at a varying speed."""
     stamps, angles = [], []
     for k in range(count):
-        t = k * period
-        phi = omega * t + 0.8 * math.sin(3.0 * t)
-        speed = omega + 2.4 * math.cos(3.0 * t)
         stamps.append(start_ns + k * int(period * 1e9))
+        phi, message = input_state(stamps[-1], k * period, names)
         angles.append(phi)
-        publisher.publish(joint_state(stamps[-1], names, [phi] + [0.0] * (len(names) - 1),
-                                      [speed] + [0.0] * (len(names) - 1)))
+        publisher.publish(message)
         probe.spin_for(period)
     return stamps, angles
+
+
+def settled_counts(probe, diagnostics, node_name, keys, since, timeout=30.0):
+    """
+    Return ``keys`` of ``node_name``'s /diagnostics once two successive ones agree on them.
+
+    Only statuses in ``diagnostics[since:]`` count: those published after what came before.
+    """
+    def statuses():
+        return [{kv.key: kv.value for kv in status.values} for array in diagnostics[since:]
+                for status in array.status if status.name == node_name]
+
+    def agreeing():
+        last = statuses()[-2:]
+        return len(last) == 2 and all(last[0][key] == last[1][key] for key in keys)
+
+    assert probe.spin_until(agreeing, timeout), (
+        f'/diagnostics of {node_name} did not settle on {keys} in {timeout} s: {statuses()[-2:]}')
+    return {key: int(statuses()[-1][key]) for key in keys}
 
 
 def by_stamp_and_names(messages):
@@ -140,26 +164,38 @@ def test_a_double_cardan_urdf_turns_its_end_shaft_with_the_input_when_both_nodes
         diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
         publisher = probe.publisher(JointState, '/joint_states')
         probe.wait_for_subscribers(publisher, count=2)   # the front node and the probe
-        assert probe.spin_until(
-            lambda: probe.node.count_subscribers('/front/output_joint_states') >= 1
-            and probe.node.count_publishers('/joint_states') >= 3, 15.0), (
-            'waited for the rear node on /front/output_joint_states and both nodes on '
-            '/joint_states')
-        probe.spin_for(0.5)
-        stamps, angles = publish_run(probe, publisher, ['front_input_shaft_joint'], count,
-                                     10**9)
+        start_ns = 10**9
 
-        def complete():
+        def complete(stamps):
             table = by_stamp_and_names(joint_states)
             return sum(len(table.get(stamp, ())) == 5 for stamp in stamps)
 
-        assert probe.spin_until(lambda: complete() == count, 20.0), (
+        # Until the input and both cross_joint_states come back at one stamp, every writer on
+        # the way (probe to front, front to rear, both to the probe) has matched its reader: a
+        # late match lost the first 20 of 300 in a loaded run. The samples, 1e5 ns apart, stay
+        # before the test's; the front's counts of them are taken once they have settled.
+        def publish_early(k):
+            stamp = start_ns - 10**8 + k * 10**5
+            _, message = input_state(stamp, (stamp - start_ns) * 1e-9,
+                                     ['front_input_shaft_joint'])
+            publisher.publish(message)
+
+        probe.publish_until(
+            publish_early, lambda: complete(by_stamp_and_names(joint_states)) > 0,
+            "the input and both nodes' cross_joint_states at one stamp")
+        keys = ('accepted', 'ignored.cross_joint_states')
+        before = settled_counts(probe, diagnostics, '/front/ujoint', keys, len(diagnostics))
+        stamps, angles = publish_run(probe, publisher, ['front_input_shaft_joint'], count,
+                                     start_ns)
+
+        assert probe.spin_until(lambda: complete(stamps) == count, 30.0), (
             f'waited for the input and both cross_joint_states at {count} stamps; '
-            f'{complete()} complete')
+            f'{complete(stamps)} complete')
         front = diagnostics_values(
             probe, diagnostics, '/front/ujoint',
-            lambda v: v['accepted'] == str(count)
-            and int(v['ignored.cross_joint_states']) == 2 * count, 10.0)
+            lambda v: int(v['accepted']) == before['accepted'] + count
+            and int(v['ignored.cross_joint_states'])
+            == before['ignored.cross_joint_states'] + 2 * count, 15.0)
     assert front['_message'] == 'OK', front
 
     positions = by_stamp_and_names(joint_states)
