@@ -16,7 +16,7 @@ import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 from test_identify import drive_input, encoders, true_output
-from ujoint_ros import cdr, replay
+from ujoint_ros import cdr, replay, replay_engine
 from ujoint_ros.bag import BagWriter
 from ujoint_ros.identify_cli import main
 import yaml
@@ -99,7 +99,7 @@ def test_one_topic_log_is_identified_and_written_as_node_parameters(tmp_path, ca
     values = document['/**']['ros__parameters']
     assert abs(math.degrees(values['shaft_angle']) - 25.0) < 0.05
     # The replay takes the file as it is: no unknown key, the joint it describes.
-    loaded, (joint, _), ignored = replay.load_parameters(params)
+    loaded, (joint, _), ignored = replay_engine.load_parameters(params)
     assert ignored == []
     assert joint.shaft_angle == values['shaft_angle']
     assert joint.yoke_phase == values['yoke_phase']

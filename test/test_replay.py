@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.typesys import get_typestore, Stores
-from ujoint_ros import cdr, replay
+from ujoint_ros import cdr, replay, replay_engine
 from ujoint_ros.bag import BagWriter
 from ujoint_ros.parameters import check_parameters, config_path, load_params_file
 from ujoint_ros.pipeline import DROP_MALFORMED, JointPipeline
@@ -464,7 +464,7 @@ def test_replay_streams_in_blocks_with_the_same_result(tmp_path, capsys, monkeyp
                                               [m] if k % 7 else []), t + 1000)
                 for k, (t, p, m) in enumerate(zip(stamps, phi, torque))]
     bag = write_bag(tmp_path / 'run.mcap', messages, chunk_size=4096)
-    monkeypatch.setattr(replay, 'BLOCK_SIZE', 97)
+    monkeypatch.setattr(replay_engine, 'BLOCK_SIZE', 97)
     out = tmp_path / 'out.mcap'
     code, _, stderr = run_replay(capsys, bag, '-o', out)
     assert code == 0, stderr
@@ -559,8 +559,9 @@ def test_namespace_qualifies_the_outputs_and_selects_its_parameters(tmp_path, ca
     for topic in topics:
         profiles = yaml.safe_load(channels[topic][0].metadata['offered_qos_profiles'])
         assert (profiles[0]['reliability'], profiles[0]['depth']) == ('reliable', 250)
-    assert replay.normalize_namespace('/rear/') == replay.normalize_namespace('rear') == '/rear'
-    assert replay.output_topics('/a/b').cross_wrench == '/a/b/cross_wrench'
+    normalize = replay_engine.normalize_namespace
+    assert normalize('/rear/') == normalize('rear') == '/rear'
+    assert replay_engine.output_topics('/a/b').cross_wrench == '/a/b/cross_wrench'
 
 
 @pytest.mark.parametrize('namespace', ['1rear', 'rear axle', 'a//b', 'a/-b'])
@@ -681,9 +682,9 @@ def test_quiet_prints_nothing_and_help_exits_zero(tmp_path, capsys):
 
 def test_progress_bar_goes_to_stderr_when_asked(tmp_path, capsys, monkeypatch):
     bag = single_joint_bag(tmp_path / 'run.mcap', 3000, np.random.default_rng(24))
-    monkeypatch.setattr(replay, 'PROGRESS_STEP', 500)
+    monkeypatch.setattr(replay_engine, 'PROGRESS_STEP', 500)
     monkeypatch.setenv('TQDM_MININTERVAL', '0')   # draw every update, however fast
-    summary = replay.replay(replay.ReplaySettings(input_path=bag, progress=True))
+    summary = replay_engine.replay(replay_engine.ReplaySettings(input_path=bag, progress=True))
     captured = capsys.readouterr()
     assert captured.out == ''
     assert 'ujoint_replay' in captured.err and '3.00k/3.00k' in captured.err

@@ -2,7 +2,7 @@
 """
 ``ujoint_replay LOG [LOG ...]``: many logs at once, in worker processes, one summary row each.
 
-Each log is one call of :func:`ujoint_ros.replay.replay_file` in a
+Each log is one call of :func:`ujoint_ros.replay_engine.replay_file` in a
 ``concurrent.futures.ProcessPoolExecutor`` worker (``-j N`` of them; one log never spans
 workers), so what a log gives is what a replay of it alone gives. A log that fails (unreadable,
 truncated, no input topic) fails alone: its row holds its one-line reason, the others go on,
@@ -13,31 +13,17 @@ status is 130.
 """
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
-import csv
-import json
-import math
 import multiprocessing
 import os
 from pathlib import Path
 import re
 import signal
 
-from ujoint_ros.pipeline import DROP_REASONS, REPAIR_REASONS
+from ujoint_ros.replay_engine import (default_output_path, failed_summary, OUTPUT_SUFFIX,
+                                      replay_file, ReplaySettings)
 
-#: An output this command wrote; a folder scan skips these, so that a second run over the same
-#: folder does not take the first run's outputs for logs.
-OUTPUT_SUFFIX = '_ujoint.mcap'
+#: The ``error`` of a log that an interruption left unstarted.
 NOT_STARTED = 'interrupted before it started'
-PEAKS = ('input_torque', 'output_torque', 'cross_moment', 'input_shaft_moment',
-         'output_shaft_moment')
-#: Columns of the --summary CSV, in order; the drops and repairs get one column per reason.
-CSV_COLUMNS = (
-    ['input', 'output', 'status', 'error', 'input_topic', 'messages', 'inputs', 'answered',
-     'outputs', 'copied', 'dropped']
-    + [f'drop_{reason}' for reason in DROP_REASONS]
-    + ['repaired'] + [f'repair_{reason}' for reason in REPAIR_REASONS]
-    + ['ratio_min', 'ratio_max', 'cos_a', 'inv_cos_a', 'shaft_angle']
-    + [f'peak_{name}' for name in PEAKS] + ['elapsed'])
 
 
 def is_rosbag2_directory(path):
@@ -101,7 +87,6 @@ def output_paths(logs, output_dir):
 
     Raises ValueError if two logs would write the same file.
     """
-    from ujoint_ros.replay import default_output_path
     outputs = []
     for log in logs:
         beside = default_output_path(log)
@@ -147,7 +132,6 @@ def replay_one(job):
 
     Returns the :func:`replay_file` dict; one that a SIGINT stopped says 'interrupted'.
     """
-    from ujoint_ros.replay import failed_summary, replay_file, ReplaySettings
     log, output, options = job
     if _Stop.requested:
         return failed_summary(ReplaySettings(Path(log), Path(output)), NOT_STARTED,
@@ -205,7 +189,6 @@ def replay_many(logs, outputs, options, jobs):
                             rows[k] = _row_of(future, work[k])
         finally:
             signal.signal(signal.SIGINT, previous)
-    from ujoint_ros.replay import failed_summary, ReplaySettings
     for k, row in enumerate(rows):
         if row is None:
             log, output, _ = work[k]
@@ -216,97 +199,9 @@ def replay_many(logs, outputs, options, jobs):
 
 def _row_of(future, job):
     """Return the row of a finished future; a worker that died gives a failed row."""
-    from ujoint_ros.replay import failed_summary, ReplaySettings
     try:
         return future.result()
     except Exception as error:  # noqa: B902 - a dead worker (BrokenProcessPool) or a bug
         log, output, _ = job
         reason = ' '.join(f'{log}: the worker failed: {type(error).__name__}: {error}'.split())
         return failed_summary(ReplaySettings(Path(log), Path(output)), reason)
-
-
-# -- the summary ----------------------------------------------------------------------------
-
-def _reasons(counts):
-    total = sum(counts.values())
-    if not total:
-        return '0'
-    return f'{total} (' + ', '.join(f'{reason} {n}' for reason, n in counts.items()) + ')'
-
-
-def _number(value, spec):
-    return '-' if value is None else format(value, spec)
-
-
-def table(rows):
-    """Return the summary table as text: a header line, then one line per log."""
-    header = ('log', 'status', 'messages', 'answered', 'dropped', 'repaired',
-              'w2/w1 min', 'cos a', 'w2/w1 max', '1/cos a', 'peak |T1|', 'peak |T2|',
-              'time s')
-    lines = [header]
-    for row in rows:
-        peaks = row['peaks']
-        lines.append((
-            Path(row['input']).name, row['status'], str(row['messages']), str(row['answered']),
-            _reasons(row['drops']), _reasons(row['repairs']),
-            _number(row['ratio_min'], '.6f'), _number(row['cos_a'], '.6f'),
-            _number(row['ratio_max'], '.6f'), _number(row['inv_cos_a'], '.6f'),
-            _number(peaks.get('input_torque'), '.4g'), _number(peaks.get('output_torque'), '.4g'),
-            f'{row["elapsed"]:.2f}'))
-    widths = [max(len(line[k]) for line in lines) for k in range(len(header))]
-    text = ['  '.join(cell.ljust(width) for cell, width in zip(line, widths)).rstrip()
-            for line in lines]
-    for row in rows:
-        if row['error']:
-            text.append(f'{Path(row["input"]).name}: {row["error"]}')
-    done = sum(row['status'] == 'ok' for row in rows)
-    total = sum(row['messages'] for row in rows)
-    text.append(f'{done} of {len(rows)} logs replayed without a problem; {total} messages read')
-    return '\n'.join(text)
-
-
-def csv_row(row):
-    """Return one row of the --summary CSV as {column: value}."""
-    flat = {name: row.get(name) for name in CSV_COLUMNS if name in row}
-    flat['dropped'] = sum(row['drops'].values())
-    flat['repaired'] = sum(row['repairs'].values())
-    for reason in DROP_REASONS:
-        flat[f'drop_{reason}'] = row['drops'].get(reason, 0)
-    for reason in REPAIR_REASONS:
-        flat[f'repair_{reason}'] = row['repairs'].get(reason, 0)
-    for name in PEAKS:
-        flat[f'peak_{name}'] = row['peaks'].get(name)
-    return {name: ('' if flat.get(name) is None else flat[name]) for name in CSV_COLUMNS}
-
-
-def write_summary(path, rows):
-    """Write the rows to ``path``: CSV for ``.csv``, JSON (a list of the dicts) for ``.json``."""
-    path = Path(path)
-    if path.suffix.lower() == '.csv':
-        with open(path, 'w', newline='') as stream:
-            writer = csv.DictWriter(stream, fieldnames=CSV_COLUMNS)
-            writer.writeheader()
-            writer.writerows(csv_row(row) for row in rows)
-    else:
-        with open(path, 'w') as stream:
-            json.dump([_finite(row) for row in rows], stream, indent=1)
-            stream.write('\n')
-
-
-def _finite(value):
-    """Return ``value`` with non-finite floats as None, which JSON has no number for."""
-    if isinstance(value, dict):
-        return {key: _finite(item) for key, item in value.items()}
-    if isinstance(value, list):
-        return [_finite(item) for item in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def summary_format(path):
-    """Return 'csv' or 'json' for a --summary path, or raise ValueError."""
-    suffix = Path(path).suffix.lower()
-    if suffix not in ('.csv', '.json'):
-        raise ValueError(f'--summary {path}: the file name must end in .csv or .json')
-    return suffix[1:]

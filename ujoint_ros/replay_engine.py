@@ -1,0 +1,701 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+The replay engine: one recorded log in, the joint's outputs for it out, as the live node would.
+
+What it offers (the command line ``ujoint_replay`` is :mod:`ujoint_ros.replay`, many logs at once
+:mod:`ujoint_ros.replay_many`; both build on this and nothing here imports them):
+
+- :func:`replay_file` ``(input_path, output_path=None, params=None, **options)``: replay one log
+  into one ``.mcap`` given a parameters file; return the summary as a plain, picklable dict
+  (never raises for a bad log; Dask's ``client.map(replay_file, paths)`` runs a fleet).
+- :func:`replay` ``(settings, warn=None, stop=None)``: the same from a :class:`ReplaySettings`,
+  returning the :class:`ujoint_ros.replay_summary.ReplaySummary` and raising
+  :class:`ReplayError` (a problem found before anything is written) or
+  :class:`NoAnswerError` (no input answered; no output left).
+- :func:`load_parameters`, :func:`choose_input_topic`, :func:`output_topics`,
+  :func:`normalize_namespace`, :func:`default_output_path`, :func:`check_output_path`: the
+  set-up steps, each usable alone.
+
+What a replay does: it reads the input shaft's sensor_msgs/JointState from a bag that ``ros2
+bag record`` wrote (a bare ``.mcap``, a rosbag2 directory or an sqlite3 ``.db3``) and writes,
+into a new ``.mcap``, what the live ``ujoint_node`` would have published for it:
+``output_joint_states``, ``cross_orientation``, ``cross_wrench``, ``cross_joint_states`` and,
+for inputs with an effort, ``input_shaft_wrench`` and ``output_shaft_wrench`` (not markers nor
+diagnostics), under the node's namespace, with its frames and QoS. Every output carries the
+input's header stamp (its log time for a zero stamp, as the node uses its receive time) and the
+input's log time.
+
+The numbers are the node's: the same parameters file (``load_params_file`` and
+``check_parameters``), the same input rules and estimator (:class:`JointPipeline`, message by
+message, in log-time order). Only the model runs differently: vectorized over blocks of inputs
+(``CardanJoint.solve`` on arrays), which differs from the node's float path by rounding alone.
+Outputs are encoded in bulk (``encode_many``) and written in log-time order, block by block, so
+memory stays bounded on long bags.
+
+A damaged input (truncated, a corrupt chunk) keeps what came before the damage: the outputs of
+every input read up to there are written, the output file is finished as a valid MCAP, and the
+summary's ``error`` names the file and the problem.
+
+An input of which no message is answered (every one dropped: a joint that is not there, or
+messages that are no JointState) is no result: :class:`NoAnswerError` says why and names the
+joints the input holds, and no output file is left.
+"""
+
+import collections
+import gc
+import os
+from pathlib import Path
+import re
+import sys
+import time
+from typing import NamedTuple, Optional
+
+import numpy as np
+from ujoint_ros import cdr
+from ujoint_ros.bag import (BagError, BagReader, BagWriter, DEFAULT_CHUNK_SIZE,
+                            DEFAULT_MAX_CHUNK_SIZE, message_definition)
+from ujoint_ros.model import empty_solution, JointSolution
+from ujoint_ros.parameters import (check_parameters, config_path, load_params_file, NODE_NAME,
+                                   SPEC_BY_NAME)
+from ujoint_ros.pipeline import DROP_MALFORMED, JointPipeline, no_answer_reason
+from ujoint_ros.replay_summary import INTERRUPTED, PROG, ReplaySummary
+from ujoint_ros.topics import OUTPUT_NAMES
+from ujoint_ros.urdf_joints import CrossJointState, joint_names
+import yaml
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+QUATERNION_STAMPED = 'geometry_msgs/msg/QuaternionStamped'
+WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
+#: Input topics tried, in order, when the bag has several JointState topics.
+PREFERRED_INPUT_TOPICS = ('/input_joint_states', '/joint_states')
+#: Inputs per block of the vectorized model: large enough that numpy's per-call cost vanishes,
+#: small enough that a block's messages take tens of MB at most.
+BLOCK_SIZE = 50_000
+#: Messages read between two updates of the progress bar.
+PROGRESS_STEP = 8192
+#: Output chunk compressions, the default first (the mcap library's and Foxglove's default).
+COMPRESSIONS = ('zstd', 'lz4', 'none')
+
+#: What every output file's name ends in (``<input stem>_ujoint.mcap``).
+OUTPUT_SUFFIX = '_ujoint.mcap'
+
+_NAMESPACE_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+
+
+class ReplayError(Exception):
+    """A problem that stops the replay before any output is written; one line, naming a file."""
+
+
+class NoAnswerError(ReplayError):
+    """No input of the log was answered; ``summary`` (a ``ReplaySummary``) says what came."""
+
+    def __init__(self, message, summary):
+        super().__init__(message)
+        self.summary = summary
+
+
+class OutputTopics(NamedTuple):
+    """Fully qualified names of the node's outputs under one namespace."""
+
+    state: str
+    orientation: str
+    cross_wrench: str
+    input_wrench: str
+    output_wrench: str
+    cross_states: str
+
+
+def output_topics(namespace=''):
+    """Return the :class:`OutputTopics` the node publishes under ``namespace`` ('' = root)."""
+    prefix = namespace.rstrip('/')
+    # OutputTopics' fields follow topics.OUTPUTS, in its order.
+    return OutputTopics(*(f'{prefix}/{name}' for name in OUTPUT_NAMES))
+
+
+def normalize_namespace(namespace):
+    """
+    Return ``namespace`` as a ROS 2 absolute namespace ('' for the root), or raise ValueError.
+
+    'rear', '/rear' and '/rear/' all give '/rear'; each token must be a valid ROS name token
+    (letters, digits, underscores, not starting with a digit).
+    """
+    text = namespace.strip()
+    if text in ('', '/'):
+        return ''
+    tokens = text.strip('/').split('/')
+    for token in tokens:
+        if not _NAMESPACE_TOKEN.fullmatch(token):
+            raise ValueError(
+                f'invalid namespace {namespace!r}: {token!r} is not a ROS name token (letters, '
+                'digits and underscores, not starting with a digit; no empty tokens)')
+    return '/' + '/'.join(tokens)
+
+
+def default_output_path(input_path):
+    """Return ``<input stem>_ujoint.mcap`` beside the input (a file or a rosbag2 directory)."""
+    path = Path(input_path)
+    resolved = path.resolve()
+    stem = resolved.name if path.is_dir() else path.stem
+    return resolved.parent / f'{stem}{OUTPUT_SUFFIX}'
+
+
+class ReplaySettings(NamedTuple):
+    """What one replay is asked to do (the command line, parsed)."""
+
+    input_path: Path
+    output_path: Optional[Path] = None
+    params_file: Optional[Path] = None
+    input_topic: Optional[str] = None
+    namespace: str = ''
+    copy_input: bool = False
+    force: bool = False
+    progress: bool = False
+    #: chunk compression of the output ('zstd', 'lz4' or 'none') and its chunk size (bytes)
+    compression: str = 'zstd'
+    chunk_size: int = DEFAULT_CHUNK_SIZE
+    max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE
+
+
+# -- set-up: parameters, input, output ---------------------------------------------------------
+
+def load_parameters(params_file, namespace=''):
+    """
+    Return the node's parameter values from ``params_file`` and the (joint, settings) they give.
+
+    Raises ReplayError naming the file. Keys the node does not declare are left out, as the node
+    ignores them; they are returned as the third item so the caller can warn.
+    """
+    try:
+        values = load_params_file(params_file, NODE_NAME, namespace)
+    except ValueError as error:
+        raise ReplayError(str(error)) from None
+    ignored = sorted(name for name in values if name not in SPEC_BY_NAME)
+    values = {name: value for name, value in values.items() if name in SPEC_BY_NAME}
+    try:
+        joint, settings = check_parameters(values)
+    except ValueError as error:
+        raise ReplayError(f'{params_file}: {error}') from None
+    return values, (joint, settings), ignored
+
+
+def choose_input_topic(bag_path, topics, requested=None):
+    """
+    Return the input topic of a bag whose ``topics`` are its :class:`TopicInfo` by name.
+
+    ``requested`` if given (it must be a JointState topic of the bag), else the bag's only
+    JointState topic, else /input_joint_states, else /joint_states. Raises ReplayError naming
+    the bag otherwise.
+    """
+    joint_state_topics = sorted(name for name, info in topics.items()
+                                if info.msgtype == JOINT_STATE)
+    if requested is not None:
+        topic = requested if requested.startswith('/') else '/' + requested
+        info = topics.get(topic)
+        if info is None:
+            have = ', '.join(f'{name} ({topics[name].msgtype})' for name in sorted(topics))
+            raise ReplayError(f'{bag_path}: no topic {topic} in the bag (it has: '
+                              f'{have or "no topics"})')
+        if info.msgtype != JOINT_STATE:
+            held = info.msgtype or 'messages of unknown type'
+            raise ReplayError(f'{bag_path}: topic {topic} holds {held}, not {JOINT_STATE}')
+        return topic
+    if len(joint_state_topics) == 1:
+        return joint_state_topics[0]
+    for topic in PREFERRED_INPUT_TOPICS:
+        if topic in joint_state_topics:
+            return topic
+    if joint_state_topics:
+        listed = ', '.join(joint_state_topics)
+        raise ReplayError(f'{bag_path}: several JointState topics ({listed}); choose one with '
+                          '--input-topic')
+    raise ReplayError(f'{bag_path}: no {JOINT_STATE} topic in the bag (it has: '
+                      f'{", ".join(sorted(topics)) or "no topics"}); name one with '
+                      '--input-topic')
+
+
+def input_files(input_path):
+    """Return the resolved paths of the input: the file, or the directory and its files."""
+    path = Path(input_path).resolve()
+    if path.is_dir():
+        return [path] + sorted(child.resolve() for child in path.iterdir() if child.is_file())
+    return [path]
+
+
+def check_output_path(output_path, input_path, force):
+    """
+    Raise ReplayError unless ``output_path`` can be written.
+
+    Never the input (a file, or any file of a rosbag2 directory; resolved paths and hard links
+    compared), even with ``force``; an existing file only with ``force``.
+    """
+    output = Path(output_path)
+    resolved = output.resolve()
+    for existing in input_files(input_path):
+        same = resolved == existing
+        if not same and output.exists():
+            try:
+                same = os.path.samefile(output, existing)
+            except OSError:
+                same = False
+        if same:
+            raise ReplayError(f'{output}: is the input ({existing}); refusing to overwrite it, '
+                              'even with --force; choose another output with -o')
+    if output.is_dir():
+        raise ReplayError(f'{output}: is a directory; the output is a single .mcap file')
+    if (output.exists() or output.is_symlink()) and not force:
+        raise ReplayError(f'{output}: already exists; pass --force to replace it')
+    if not resolved.parent.is_dir():
+        raise ReplayError(f'{output}: cannot create it: no directory {resolved.parent}')
+
+
+def offered_qos(profile_yaml):
+    """
+    Return (reliability, depth) of a channel's ``offered_qos_profiles`` YAML, or None.
+
+    Older rosbag2 metadata stores the reliability as a number (1 reliable, 2 best effort);
+    an unset or zero depth (keep-all) becomes 1, the least BagWriter records.
+    """
+    if not profile_yaml:
+        return None
+    try:
+        profiles = yaml.safe_load(profile_yaml)
+    except yaml.YAMLError:
+        return None
+    if not isinstance(profiles, list) or not profiles or not isinstance(profiles[0], dict):
+        return None
+    profile = profiles[0]
+    reliability = profile.get('reliability')
+    reliability = 'best_effort' if reliability in ('best_effort', 2) else 'reliable'
+    depth = profile.get('depth')
+    if isinstance(depth, bool) or not isinstance(depth, int) or depth < 1:
+        depth = 1
+    return reliability, depth
+
+
+def copy_plan(input_path, topics, outputs):
+    """
+    Return [(topic, msgtype, add_topic keywords)] to copy every topic of the input as it is.
+
+    Each topic keeps its own schema text and offered QoS profiles. Raises ReplayError for a
+    topic that the outputs would share, or that has no schema text and whose message definition
+    BagWriter cannot find either.
+    """
+    clashes = sorted(set(topics) & set(outputs))
+    if clashes:
+        raise ReplayError(
+            f'{input_path}: the bag already has {", ".join(clashes)}, where the replay writes; '
+            'with --copy-input, pass --namespace to put the outputs elsewhere')
+    plan = []
+    for topic, info in topics.items():
+        if info.definition is None:
+            try:
+                message_definition(info.msgtype)
+            except (LookupError, ValueError, OSError) as error:
+                raise ReplayError(f'{input_path}: cannot copy topic {topic}: no message '
+                                  f'definition of {info.msgtype!r} here ({error})') from None
+        keywords = {'definition': info.definition, 'type_hash': info.type_hash}
+        try:
+            profiles = yaml.safe_load(info.offered_qos) if info.offered_qos else None
+        except yaml.YAMLError:
+            profiles = None
+        if isinstance(profiles, list) and all(isinstance(p, dict) for p in profiles):
+            keywords['offered_qos'] = profiles
+        plan.append((topic, info.msgtype, keywords))
+    return plan
+
+
+# -- the replay itself -------------------------------------------------------------------------
+
+class _Replayer:
+    """One pass over the input: the pipeline message by message, the model per block."""
+
+    def __init__(self, writer, summary, joint, settings, values, input_topic, copy_topics):
+        self.writer = writer
+        self.summary = summary
+        self.joint = joint
+        self.input_topic = input_topic
+        # The pipeline applies every input rule and runs the estimator as in the node; accept()
+        # leaves the model to the replay, which solves a block of accepted inputs at once.
+        self.pipeline = JointPipeline(joint, settings, values['input_joint'],
+                                      values['shaft_angle_joint'])
+        # The model's outputs, kept from block to block (out=): taking 10 MB fresh for each
+        # block of 50,000 inputs costs the model time (benchmarks/NOTES.md).
+        self._solution_arrays = None
+        qos, depth = values['qos_reliability'], values['qos_depth']
+        topics = summary.topics
+        self.channel_state = writer.add_topic(topics.state, JOINT_STATE, qos, depth)
+        self.channel_orientation = writer.add_topic(topics.orientation, QUATERNION_STAMPED,
+                                                    qos, depth)
+        self.channel_cross = writer.add_topic(topics.cross_wrench, WRENCH_STAMPED, qos, depth)
+        self.channel_input = writer.add_topic(topics.input_wrench, WRENCH_STAMPED, qos, depth)
+        self.channel_output = writer.add_topic(topics.output_wrench, WRENCH_STAMPED, qos, depth)
+        self.channel_cross_states = writer.add_topic(topics.cross_states, JOINT_STATE, qos, depth)
+        self.channel_topics = {
+            self.channel_state: topics.state, self.channel_orientation: topics.orientation,
+            self.channel_cross: topics.cross_wrench, self.channel_input: topics.input_wrench,
+            self.channel_output: topics.output_wrench,
+            self.channel_cross_states: topics.cross_states}
+        self.encode_state = cdr.JointStateEncoder('', values['output_joint']).encode_many
+        self.encode_orientation = cdr.QuaternionStampedEncoder(values['base_frame']).encode_many
+        self.encode_cross = cdr.WrenchStampedEncoder(values['cross_frame']).encode_many
+        self.encode_base = cdr.WrenchStampedEncoder(values['base_frame']).encode_many
+        self.encode_cross_states = cdr.JointStatesEncoder(
+            '', joint_names(values['urdf_prefix'])).encode_many
+        self.cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
+        # Copied topics keep their names; their channels come from the same writer.
+        self.copy_channels = {topic: writer.add_topic(topic, msgtype, **keywords)
+                              for topic, msgtype, keywords in copy_topics}
+        self.copy = bool(copy_topics)
+        # identify_output_joint: what the node reports of it, on /diagnostics (live_identify).
+        self.identification = summary.identification = None
+        if values['identify_output_joint']:
+            # Imported here: live_identify imports scipy.optimize, 1.0-1.4 s of every replay's
+            # start-up (a fifth of a 100k-message replay) that a replay without it never uses.
+            from ujoint_ros.live_identify import ReplayIdentification
+            status_name = topics.state.rsplit('/', 1)[0] + '/' + NODE_NAME
+            self.identification = summary.identification = ReplayIdentification(
+                values, status_name)
+            self.channel_diagnostics = writer.add_topic(
+                '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', 10)
+
+    def run(self, messages, progress=None, stop=None):
+        """
+        Replay ``messages`` (BagMessage, log-time order); return what ended them early, or None.
+
+        That is the BagError of a damaged input, or a KeyboardInterrupt (also when ``stop``, a
+        callable asked every PROGRESS_STEP messages, returns true). Everything read before
+        it is answered and written; it is returned, not raised, so that the caller reports it
+        after finishing the output.
+        """
+        summary = self.summary
+        pipeline = self.pipeline
+        process = pipeline.accept_read
+        read_message = cdr.read_joint_state
+        malformed = cdr.CdrError
+        input_topic = self.input_topic
+        copy = self.copy
+        rows, positions, log_times, copied = [], [], [], []
+        append_row, append_position, append_log = rows.append, positions.append, log_times.append
+        append_copied = copied.append
+        index = 0
+        read = 0
+        next_progress = 1 if stop is not None else PROGRESS_STEP   # a stop asked at once
+        error = None
+        try:
+            for message in messages:
+                if message.topic == input_topic:
+                    summary.inputs += 1
+                    try:
+                        layout, sec, nanosec, values = read_message(message.data)
+                    except malformed:
+                        pipeline.drop(DROP_MALFORMED)
+                    else:
+                        if self.identification is not None:
+                            self._identify(layout, sec, nanosec, values, message.log_time)
+                        out = process(layout, sec, nanosec, values, message.log_time)
+                        if out is not None:
+                            append_row(out)
+                            append_position(index)
+                            append_log(message.log_time)
+                if copy:
+                    append_copied(message)
+                index += 1
+                if index >= BLOCK_SIZE:
+                    read += index
+                    summary.read = read
+                    self._flush(rows, positions, log_times, copied)
+                    rows.clear()
+                    positions.clear()
+                    log_times.clear()
+                    copied.clear()
+                    index = 0
+                if read + index >= next_progress:
+                    next_progress += PROGRESS_STEP
+                    if progress is not None:
+                        progress.update(read + index - progress.n)
+                    if stop is not None and stop():
+                        error = KeyboardInterrupt()
+                        break
+        except BagError as bag_error:
+            error = bag_error
+        except KeyboardInterrupt:
+            error = KeyboardInterrupt()
+        read += index
+        summary.read = read
+        self._flush(rows, positions, log_times, copied)
+        if progress is not None:
+            progress.update(read - progress.n)
+        return error
+
+    def _identify(self, layout, sec, nanosec, values, log_time):
+        due = self.identification.record_read(layout, sec, nanosec, values, log_time)
+        if due is not None:
+            self.writer.write(self.channel_diagnostics, due[1], due[0])
+
+    def _flush(self, rows, positions, log_times, copied):
+        """Solve, encode and write one block, in log-time order; update the counts."""
+        summary = self.summary
+        pipeline = self.pipeline
+        summary.accepted = pipeline.accepted
+        summary.drops = collections.Counter(pipeline.drops)
+        summary.repairs = collections.Counter(pipeline.repairs)
+        # Pieces: (datas, order keys, channel ids, log times, publish times), one per output
+        # topic (two for the JointState: with and without effort) and one for copied messages.
+        pieces = []
+        if rows:
+            pieces.extend(self._solve_block(rows, positions, log_times))
+        if copied:
+            pieces.append(self._copied_piece(copied))
+        if not pieces:
+            return
+        datas, channels, logs, publishes = [], [], [], []
+        for piece_datas, _, piece_channels, piece_logs, piece_publishes in pieces:
+            datas.extend(piece_datas)
+            channels.extend(piece_channels)
+            logs.extend(piece_logs)
+            publishes.extend(piece_publishes)
+        # Keys are 8 * (the input's place in the block) + (0 for the input itself, 1..6 for
+        # its outputs in the node's publishing order): sorted, every message follows the input
+        # it answers, and the log times come out in the reader's (log-time) order.
+        order = np.argsort(np.concatenate([piece[1] for piece in pieces]), kind='stable')
+        order = order.tolist()
+        self.writer.write_many([channels[k] for k in order], [datas[k] for k in order],
+                               [logs[k] for k in order], [publishes[k] for k in order])
+        counts = collections.Counter(channels)
+        for channel, topic in self.channel_topics.items():
+            summary.written[topic] += counts.get(channel, 0)
+        for topic, channel in self.copy_channels.items():
+            summary.written[topic] += counts.get(channel, 0)
+        summary.copied += len(copied)
+
+    def _solve_block(self, rows, positions, log_times):
+        """Return the output pieces of one block of accepted inputs (see :meth:`_flush`)."""
+        count = len(rows)
+        sec, nanosec, phi1, omega1, epsilon1, torque1, _, bends = zip(*rows)
+        phi1 = np.array(phi1, dtype=np.float64)
+        sec = np.array(sec, dtype=np.int64)
+        nanosec = np.array(nanosec, dtype=np.int64)
+        has_torque = np.fromiter((t is not None for t in torque1), dtype=bool, count=count)
+        torque = np.fromiter((0.0 if t is None else t for t in torque1), dtype=np.float64,
+                             count=count)
+        omega1 = np.array(omega1, dtype=np.float64)
+        if self._solution_arrays is None or len(self._solution_arrays.output_angle) < count:
+            self._solution_arrays = empty_solution(max(count, BLOCK_SIZE))
+        # A moving bend (shaft_angle_joint): every row has its (alpha, rate, acceleration).
+        bend = {} if bends[0] is None else dict(zip(
+            ('shaft_angle', 'shaft_angle_rate', 'shaft_angle_acceleration'),
+            np.array(bends, dtype=np.float64).T))
+        solution = self.joint.solve(phi1, omega1,
+                                    np.array(epsilon1, dtype=np.float64), torque, check=False,
+                                    out=JointSolution(*(v[:count] for v in self._solution_arrays)),
+                                    **bend)
+        self.summary.add_solutions(omega1, torque, has_torque, solution)
+        keys = np.array(positions, dtype=np.int64) * 8
+        angle, speed = solution.output_angle, solution.output_speed
+        zeros = np.zeros(count)
+        every = slice(None)
+
+        def piece(datas, sub_order, channel, taken=every):
+            if taken is every:
+                times = log_times
+            else:
+                times = [log_times[k] for k in taken.tolist()]
+            return datas, keys[taken] + sub_order, [channel] * len(times), times, times
+
+        # Rows with an input torque get an effort and the two shaft wrenches, as in the node.
+        if has_torque.all():
+            torque_rows, plain_rows = every, None
+        elif not has_torque.any():
+            torque_rows, plain_rows = None, every
+        else:
+            torque_rows, plain_rows = np.flatnonzero(has_torque), np.flatnonzero(~has_torque)
+        pieces = []
+        if torque_rows is not None:
+            w = torque_rows
+            pieces.append(piece(self.encode_state(sec[w], nanosec[w], angle[w], speed[w],
+                                                  solution.output_torque[w]),
+                                1, self.channel_state, w))
+        if plain_rows is not None:
+            o = plain_rows
+            pieces.append(piece(self.encode_state(sec[o], nanosec[o], angle[o], speed[o]),
+                                1, self.channel_state, o))
+        pieces.append(piece(self.encode_orientation(sec, nanosec,
+                                                    *solution.cross_quaternion.T),
+                            2, self.channel_orientation))
+        pieces.append(piece(self.encode_cross(sec, nanosec, zeros, zeros, zeros,
+                                              *solution.cross_moment.T),
+                            3, self.channel_cross))
+        if torque_rows is not None:
+            w = torque_rows
+            z = zeros[w]
+            pieces.append(piece(self.encode_base(sec[w], nanosec[w], z, z, z,
+                                                 *solution.input_shaft_moment[w].T),
+                                4, self.channel_input, w))
+            pieces.append(piece(self.encode_base(sec[w], nanosec[w], z, z, z,
+                                                 *solution.output_shaft_moment[w].T),
+                                5, self.channel_output, w))
+        position, velocity = self.cross_joints.of(phi1, solution, bend.get('shaft_angle'),
+                                                  bend.get('shaft_angle_rate', 0.0))
+        pieces.append(piece(self.encode_cross_states(sec, nanosec, np.stack(position, axis=-1),
+                                                     np.stack(velocity, axis=-1)),
+                            6, self.channel_cross_states))
+        return pieces
+
+    def _copied_piece(self, copied):
+        """Return the piece of one block's copied input messages (see :meth:`_flush`)."""
+        channels = self.copy_channels
+        return ([message.data for message in copied],
+                np.arange(len(copied), dtype=np.int64) * 8,
+                [channels[message.topic] for message in copied],
+                [message.log_time for message in copied],
+                [message.publish_time for message in copied])
+
+
+def replay(settings, warn=None, stop=None):
+    """
+    Run one replay; return its :class:`ReplaySummary` (``error`` set if it ended early).
+
+    Everything that can be checked before writing is checked first: a problem there raises
+    ReplayError (or BagError) and no output file is created. A pass that answers no input
+    raises ReplayError too (:func:`ujoint_ros.pipeline.no_answer_reason`) and removes the
+    output it began. ``warn`` is called with one-line warnings (default: print them on
+    stderr). ``stop``, if given, is asked between blocks of messages whether to end as an
+    interruption does (the output then holds what was read).
+    """
+    warn = warn or (lambda text: print(f'{PROG}: warning: {text}', file=sys.stderr))
+    params_file = Path(settings.params_file) if settings.params_file else config_path()
+    namespace = settings.namespace
+    values, (joint, estimator), ignored = load_parameters(params_file, namespace)
+    if ignored:
+        warn(f'{params_file}: ignoring parameters the node does not declare: '
+             f'{", ".join(ignored)}')
+    input_path = Path(settings.input_path)
+    output_path = Path(settings.output_path or default_output_path(input_path))
+    topics_out = output_topics(namespace)
+    with BagReader(input_path, settings.max_chunk_size) as bag:
+        topics = bag.topics()
+        if not any(info.message_count for info in topics.values()):
+            # A bag cut off before its first chunk holds no message that can be trusted: say so
+            # rather than call it empty.
+            for _ in bag.messages():
+                break
+            raise ReplayError(f'{input_path}: the bag holds no messages')
+        input_topic = choose_input_topic(input_path, topics, settings.input_topic)
+        if not topics[input_topic].message_count:
+            raise ReplayError(f'{input_path}: topic {input_topic} holds no messages')
+        copy_topics = copy_plan(input_path, topics, topics_out) if settings.copy_input else []
+        check_output_path(output_path, input_path, settings.force)
+        selected = None if settings.copy_input else [input_topic]
+        total = sum(info.message_count for name, info in topics.items()
+                    if selected is None or name in selected)
+        messages = bag.messages(selected)
+        summary = ReplaySummary(input_path, output_path, input_topic, topics_out, joint)
+        started = time.monotonic()
+        progress = _progress_bar(total) if settings.progress else None
+        gc_was_enabled = gc.isenabled()
+        # The pass creates millions of short-lived objects and no reference cycles: the cyclic
+        # collector would only rescan the block held in memory, again and again.
+        gc.disable()
+        try:
+            with BagWriter(output_path, compression=settings.compression,
+                           chunk_size=settings.chunk_size, overwrite=settings.force) as writer:
+                replayer = _Replayer(writer, summary, joint, estimator, values, input_topic,
+                                     copy_topics)
+                error = replayer.run(messages, progress, stop)
+        finally:
+            if gc_was_enabled:
+                gc.enable()
+            if progress is not None:
+                progress.close()
+            summary.elapsed = time.monotonic() - started
+    if isinstance(error, KeyboardInterrupt):
+        summary.error = INTERRUPTED
+    elif error is not None:
+        summary.error = str(error)
+    elif not summary.accepted:
+        # Nothing answered: an empty output would pass for a result. Say why, name the joints
+        # the input holds, and leave no output file.
+        reason = no_answer_reason(summary.drops, input_topic, values['input_joint'],
+                                  _joint_names(input_path, input_topic, settings.max_chunk_size))
+        output_path.unlink(missing_ok=True)
+        raise NoAnswerError(f'{input_path}: {reason}; no output written', summary)
+    return summary
+
+
+def replay_file(input_path, output_path=None, params=None, *, input_topic=None, namespace='',
+                copy_input=False, force=False, compression='zstd',
+                chunk_size=DEFAULT_CHUNK_SIZE, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE, stop=None):
+    """
+    Replay one log; return its summary as a plain dict (:meth:`ReplaySummary.as_dict`).
+
+    ``input_path`` is a ``.mcap`` file or a rosbag2 directory; ``output_path`` the ``.mcap`` to
+    write (default: ``<input stem>_ujoint.mcap`` beside the input); ``params`` a
+    ``ros__parameters`` YAML file of the node (default: the package's ``config/ujoint.yaml``).
+    The keywords are the command line's options; ``stop``: see :func:`replay`.
+
+    Never raises for a bad log: a log that cannot be replayed gives a dict with ``status``
+    'failed', ``error`` its one-line reason (naming the file) and no output; a damaged one
+    gives 'damaged' with the outputs of what came before the damage. The value pickles, so the
+    function can run in worker processes or on a cluster (Dask's ``client.map(replay_file,
+    paths)``), one log per call. Warnings (parameters the node does not declare) are in its
+    ``warnings`` list instead of on stderr.
+    """
+    settings = ReplaySettings(
+        input_path=Path(input_path),
+        output_path=Path(output_path) if output_path is not None else None,
+        params_file=Path(params) if params is not None else None, input_topic=input_topic,
+        namespace=normalize_namespace(namespace), copy_input=copy_input, force=force,
+        compression=compression, chunk_size=chunk_size, max_chunk_size=max_chunk_size)
+    started = time.monotonic()
+    warnings = []
+    try:
+        summary = replay(settings, warn=warnings.append, stop=stop).as_dict()
+    except NoAnswerError as error:   # a row with what was read and dropped, and no output
+        summary = error.summary.as_dict()
+        summary.update(status='failed', error=one_line(error), outputs=0, copied=0)
+    except (ReplayError, BagError, ValueError) as error:
+        summary = failed_summary(settings, one_line(error), time.monotonic() - started)
+    summary['warnings'] = warnings
+    return summary
+
+
+def failed_summary(settings, reason, elapsed=0.0, status='failed'):
+    """Return the :func:`replay_file` dict of a log that gave no output, for ``reason``."""
+    output = settings.output_path or default_output_path(settings.input_path)
+    return {
+        'input': str(settings.input_path), 'output': str(output), 'input_topic': None,
+        'status': status, 'error': reason, 'messages': 0, 'inputs': 0, 'answered': 0,
+        'outputs': 0, 'copied': 0, 'drops': {}, 'repairs': {}, 'ratio_min': None,
+        'ratio_max': None, 'cos_a': None, 'inv_cos_a': None, 'shaft_angle': None,
+        'peaks': {}, 'elapsed': elapsed,
+    }
+
+
+#: Input messages read, at most, for the joint names an unanswered input holds.
+_NAMES_SCAN_LIMIT = 100_000
+
+
+def _joint_names(input_path, input_topic, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
+    """Return the sorted joint names of the first messages of ``input_topic`` that decode."""
+    names = set()
+    with BagReader(input_path, max_chunk_size) as bag:
+        for count, message in enumerate(bag.messages([input_topic])):
+            if count >= _NAMES_SCAN_LIMIT:
+                break
+            try:
+                layout = cdr.read_joint_state(message.data)[0]
+            except cdr.CdrError:
+                continue
+            names.update(layout.name)
+    return sorted(names)
+
+
+def _progress_bar(total):
+    from tqdm import tqdm   # only a run that draws it pays the import
+    return tqdm(total=total, unit='msg', unit_scale=True, file=sys.stderr, desc=PROG,
+                dynamic_ncols=True, leave=False)
+
+
+def one_line(error):
+    """Return an error message on one line (YAML errors, for one, span several)."""
+    return ' '.join(str(error).split())
