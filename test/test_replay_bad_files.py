@@ -21,8 +21,8 @@ import pytest
 from test_replay import (assert_outputs_match, default_values, joint_state, OUTPUTS,
                          read_with_anyreader, read_with_mcap, reference, run_replay,
                          single_joint_bag, T0, write_bag)
-from ujoint_ros import bag as bag_module, replay
-from ujoint_ros.bag import BagReader, BagWriter
+from ujoint_ros import replay
+from ujoint_ros.bag import BagReader, BagWriter, mcap_reader, reader as bag_reader
 import yaml
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -197,7 +197,7 @@ def test_unreadable_path(tmp_path, capsys, monkeypatch):
     if os.geteuid() != 0:
         bag.chmod(0)
     else:
-        # root reads any file whatever its mode: make bag.py's open fail as it would.
+        # root reads any file whatever its mode: make the bag package's open fail as it would.
         real_open = open
 
         def refusing_open(file, *args, **kwargs):
@@ -205,7 +205,8 @@ def test_unreadable_path(tmp_path, capsys, monkeypatch):
                 raise PermissionError(13, 'Permission denied', str(file))
             return real_open(file, *args, **kwargs)
 
-        monkeypatch.setattr(bag_module, 'open', refusing_open, raising=False)
+        for module in (bag_reader, mcap_reader):
+            monkeypatch.setattr(module, 'open', refusing_open, raising=False)
     try:
         code, _, stderr = run_replay(capsys, bag)
     finally:

@@ -1,0 +1,29 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Command-line options shared by the commands that read logs (replay, plot, identify)."""
+
+import argparse
+import re
+
+from ujoint_ros.bag.storage import DEFAULT_MAX_CHUNK_SIZE
+
+
+def chunk_size_argument(text: str) -> int:
+    """
+    Parse a size for ``--max-chunk-size``: bytes, or a number with K, M or G (KiB, MiB, GiB).
+
+    Raises ``argparse.ArgumentTypeError`` (a usage error on a command line) with the reason.
+    """
+    match = re.fullmatch(r'\s*(\d+)\s*([kKmMgG]?)i?[bB]?\s*', text)
+    if match is None or int(match.group(1)) < 1:
+        raise argparse.ArgumentTypeError(f'expected a positive size such as 268435456, 256M '
+                                         f'or 1G, got {text!r}')
+    return int(match.group(1)) << {'': 0, 'k': 10, 'm': 20, 'g': 30}[match.group(2).lower()]
+
+
+def add_max_chunk_size_option(parser: argparse.ArgumentParser, what: str = 'log') -> None:
+    """Add ``--max-chunk-size`` to an argparse ``parser`` of a command that reads a ``what``."""
+    parser.add_argument('--max-chunk-size', type=chunk_size_argument, metavar='SIZE',
+                        default=DEFAULT_MAX_CHUNK_SIZE,
+                        help=f'largest uncompressed chunk of the {what} to read, bytes or with '
+                             f'K, M, G (default: {DEFAULT_MAX_CHUNK_SIZE >> 20}M); larger ones '
+                             'are refused')
