@@ -273,6 +273,29 @@ class Driveline:
         return Driveline(self.points, self.shaft_frames[0][:, 0], phasing, self.frame,
                          self.shaft_inertia, self.cross_inertia, self.source)
 
+    def yoke_phases_with(self, phasing):
+        """
+        Return each joint's yoke phase beta_i (rad) with other phasings, vectorized.
+
+        ``phasing`` shape ``(..., joints - 1)`` (rad); returns shape ``(..., joints)``: what
+        :meth:`with_phasing` would give in :attr:`yoke_phases`, for many phasings at once (the
+        bends do not change). A straight joint keeps its bend-plane normal.
+        """
+        phasing = np.asarray(phasing, dtype=float)
+        pin = np.broadcast_to(self.shaft_frames[0][:, 0], phasing.shape[:-1] + (3,))
+        phases = []
+        for i in range(len(self.joints)):
+            u = self.axes[i]
+            if i > 0:
+                c, s = np.cos(phasing[..., i - 1])[..., None], np.sin(phasing[..., i - 1])[..., None]
+                # Rodrigues about u, the pin being normal to u.
+                pin = first_pin * c + np.cross(u, first_pin) * s
+            x1 = self.joint_frames[i][:, 0]
+            phases.append(np.arctan2(np.cross(x1, pin) @ u, pin @ x1))
+            first_pin = np.cross(pin, self.axes[i + 1])
+            first_pin /= np.linalg.norm(first_pin, axis=-1, keepdims=True)
+        return np.stack(phases, axis=-1)
+
     def plane_rotations(self):
         """
         Return, per intermediate shaft, the rotation (rad) between its two bend planes.

@@ -1,0 +1,204 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+``ujoint_driveline_node``: a whole driveline of Cardan joints on live ROS 2 topics.
+
+From the input shaft's ``input_joint_states`` (sensor_msgs/JointState), in one callback and no
+DDS hop per joint: every shaft's angle, speed, acceleration and torque, each cross's
+orientation, roll and moment (topics in :mod:`ujoint_ros.driveline_outputs`). The input rules,
+the estimator and the QoS are ``ujoint_node``'s (:mod:`ujoint_ros.pipeline`); the geometry
+comes from the ``driveline_file`` (:mod:`ujoint_ros.driveline`). Inputs are taken on a thread
+of their own (:mod:`ujoint_ros.input_thread`), as ``ujoint_node`` does; the executor serves the
+parameters and ``/diagnostics`` (1 Hz).
+"""
+
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped, QuaternionStamped, WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from ujoint_ros import cdr
+from ujoint_ros.driveline_outputs import DrivelineOutputs
+from ujoint_ros.driveline_parameters import (DRIVELINE_PARAMETERS, driveline_of,
+                                             INPUT_JOINT_STATES, NODE_NAME, SPEC_BY_NAME, SPECS)
+from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
+from ujoint_ros.node import parameter_descriptor, qos_profile
+from ujoint_ros.parameters import _check_one
+from ujoint_ros.pipeline import DROP_MALFORMED
+from ujoint_ros.stop_signals import StopSignals
+
+_TYPES = {'sensor_msgs/msg/JointState': JointState,
+          'geometry_msgs/msg/QuaternionStamped': QuaternionStamped,
+          'geometry_msgs/msg/WrenchStamped': WrenchStamped,
+          'geometry_msgs/msg/AccelStamped': AccelStamped}
+
+
+class StartupError(Exception):
+    """A parameter or driveline file the node cannot run with."""
+
+
+class DrivelineNode(Node):
+    """The live driveline node; see the module docstring."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        for spec in SPECS:
+            try:
+                self.declare_parameter(spec.name, spec.default, parameter_descriptor(spec))
+            except ParameterException as error:
+                raise StartupError(f'parameter {spec.name}: {error}') from None
+        self._values = {spec.name: self.get_parameter(spec.name).value for spec in SPECS}
+        try:
+            self.outputs = DrivelineOutputs(self._values)
+        except ValueError as error:
+            raise StartupError(str(error)) from None
+        self.add_on_set_parameters_callback(self._check_parameter_change)
+        qos = qos_profile(self._values['qos_reliability'], self._values['qos_depth'])
+        self._publishers_in_order = [self.create_publisher(_TYPES[msgtype], name, qos)
+                                     for name, msgtype in self.outputs.topics]
+        self._publish = [publisher.handle.publish_raw for publisher in self._publishers_in_order]
+        self.received = 0
+        self._last_input = None
+        self.input = InputThread(self, JointState, INPUT_JOINT_STATES, self._on_input, qos,
+                                 raw=True, keep_in_use=[p.handle for p in
+                                                        self._publishers_in_order])
+        self._pub_diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(1.0, self.publish_diagnostics)
+        line = self.outputs.driveline
+        self.get_logger().info(
+            f'ready: {self.get_fully_qualified_name()} driveline {line.source}, '
+            f'{len(line.joints)} joints in frame {line.frame}; ' + '; '.join(line.describe()))
+
+    def _on_input(self, data):
+        self.received += 1
+        self._last_input = time.monotonic()
+        try:
+            layout, sec, nanosec, values = cdr.read_joint_state(data)
+        except cdr.CdrError as error:
+            self.outputs.pipeline.drop(DROP_MALFORMED)
+            self.get_logger().warn(f'dropped a malformed JointState: {error}',
+                                   throttle_duration_sec=5.0)
+            return
+        out = self.outputs.process_read(layout, sec, nanosec, values, self._receive_time_ns)
+        if out is None:
+            drops = self.outputs.pipeline.drops
+            if set(drops) != {'warmup'}:
+                self.get_logger().warn(f'dropping inputs, so far by reason: {dict(drops)}',
+                                       throttle_duration_sec=5.0)
+            return
+        for publish, message in zip(self._publish, out):
+            publish(message)
+
+    def _receive_time_ns(self):
+        return self.get_clock().now().nanoseconds
+
+    def _check_parameter_change(self, changed):
+        values = dict(self._values)
+        for parameter in changed:
+            spec = SPEC_BY_NAME.get(parameter.name)
+            if spec is None:
+                continue   # use_sim_time and the like: rclpy's own
+            if spec.read_only:
+                return SetParametersResult(successful=False,
+                                           reason=f'{parameter.name} is read-only')
+            try:
+                _check_one(spec, parameter.value)
+            except ValueError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+            values[parameter.name] = parameter.value
+        if any(p.name in DRIVELINE_PARAMETERS for p in changed):
+            try:
+                driveline = driveline_of(values)
+            except ValueError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+            with self.input.lock:
+                self.outputs.set_driveline(driveline)
+        self._values = values
+        return SetParametersResult(successful=True)
+
+    def diagnostics_status(self):
+        """Return the node's DiagnosticStatus: counts by reason, input age, the geometry."""
+        pipeline = self.outputs.pipeline
+        age = None if self._last_input is None else time.monotonic() - self._last_input
+        stale = age is None or age > self._values['stale_timeout']
+        pairs = [('received', str(self.received)), ('accepted', str(pipeline.accepted)),
+                 ('last_input_age_s', 'never' if age is None else f'{age:.3f}')]
+        pairs += [(f'dropped.{k}', str(v)) for k, v in sorted(pipeline.drops.items())]
+        pairs += [(f'repaired.{k}', str(v)) for k, v in sorted(pipeline.repairs.items())]
+        line = self.outputs.driveline
+        for i, (a, b) in enumerate(zip(line.bends, line.yoke_phases)):
+            pairs += [(f'joint_{i + 1}.shaft_angle_rad', f'{a:.9f}'),
+                      (f'joint_{i + 1}.yoke_phase_rad', f'{b:.9f}')]
+        return DiagnosticStatus(
+            level=DiagnosticStatus.WARN if stale else DiagnosticStatus.OK,
+            name=self.get_fully_qualified_name(), hardware_id=line.frame,
+            message='no recent input' if stale else 'running',
+            values=[KeyValue(key=k, value=v) for k, v in pairs])
+
+    def publish_diagnostics(self):
+        """Publish one DiagnosticArray on /diagnostics."""
+        with self.input.lock:
+            status = self.diagnostics_status()
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._pub_diagnostics.publish(array)
+
+
+def help_text():
+    """Return what ``--help`` prints: usage, topics, every parameter with its default."""
+    lines = ['usage: ros2 run ujoint_ros ujoint_driveline_node [--help] '
+             '[--ros-args -p driveline_file:=FILE -p NAME:=VALUE ...]', '',
+             __doc__.strip().split('\n\n')[1].strip(), '',
+             'parameters (name (default): description; read-only ones act at start):']
+    for spec in SPECS:
+        extra = ' [read-only]' if spec.read_only else ''
+        lines.append(f'  {spec.name} ({spec.default!r}): {spec.description}{extra}')
+    return '\n'.join(lines)
+
+
+def main(args=None):
+    """Run ``ujoint_driveline_node``; exit 1 with a message for a bad parameter or file."""
+    argv = sys.argv if args is None else args
+    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    if '--help' in own or '-h' in own:
+        print(help_text())
+        return 0
+    stop = StopSignals()
+    node = None
+    code = 0
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = DrivelineNode()
+        stop.wake(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        try:
+            spin_with_input_thread(executor, node.input, lambda: stop.requested)
+        finally:
+            executor.shutdown()
+    except StartupError as error:
+        rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')
+        code = 1
+    except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
+        pass
+    except RuntimeError as error:   # rcl cannot parse the arguments or a params file
+        print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
+        code = 1
+    finally:
+        stop.unwake()
+        if node is not None:
+            node.input.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+        stop.close()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
