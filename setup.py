@@ -34,6 +34,8 @@ setup(
             'ujoint_plot = ujoint_ros.plot:main',
             'ujoint_demo = ujoint_ros.demo:main',
             'ujoint_identify = ujoint_ros.identify_cli:main',
+            'ujoint_driveline_node = ujoint_ros.driveline_node:main',
+            'ujoint_driveline = ujoint_ros.driveline_cli:main',
         ],
     },
 )
