@@ -109,7 +109,7 @@ def test_the_shaft_joints_turn_by_the_published_angles():
     out = outputs.process_read(*cdr.read_joint_state(message), 0)
     shafts = cdr.decode_joint_state(out[0])
     assert shafts.effort and len(shafts.effort) == 4
-    zero = {name: 0.0 for name in robot.actuated_joint_names}
+    zero = dict.fromkeys(robot.actuated_joint_names, 0.0)
     robot.update_cfg(zero)
     rest = [robot.get_transform(f'shaft_{k + 1}', 'base_link')[:3, :3] for k in range(4)]
     robot.update_cfg(dict(zip(shafts.name, shafts.position)))

@@ -82,7 +82,7 @@ class DrivelineSolution(NamedTuple):
 
 
 class DrivelineError(ValueError):
-    """A driveline description that cannot be used; the message names the file when there is one."""
+    """A driveline that cannot be used; the message names its file when there is one."""
 
 
 def _unit(vector, what):
@@ -282,12 +282,13 @@ class Driveline:
         bends do not change). A straight joint keeps its bend-plane normal.
         """
         phasing = np.asarray(phasing, dtype=float)
-        pin = np.broadcast_to(self.shaft_frames[0][:, 0], phasing.shape[:-1] + (3,))
+        pin = first_pin = np.broadcast_to(self.shaft_frames[0][:, 0], phasing.shape[:-1] + (3,))
         phases = []
         for i in range(len(self.joints)):
             u = self.axes[i]
             if i > 0:
-                c, s = np.cos(phasing[..., i - 1])[..., None], np.sin(phasing[..., i - 1])[..., None]
+                turn = phasing[..., i - 1, None]
+                c, s = np.cos(turn), np.sin(turn)
                 # Rodrigues about u, the pin being normal to u.
                 pin = first_pin * c + np.cross(u, first_pin) * s
             x1 = self.joint_frames[i][:, 0]

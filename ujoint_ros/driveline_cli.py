@@ -165,7 +165,7 @@ def check_lines(line, speed, limits, best=None):
                    f'{verdict(math.degrees(a), limits.min_angle, above=True)}')
     for k in range(1, len(line.joints)):
         difference = abs(math.degrees(line.bends[k] - line.bends[k - 1]))
-        out.append(f'shaft {k + 1}: its ends\' angles differ by {difference:.4f} deg (limit '
+        out.append(f"shaft {k + 1}: its ends' angles differ by {difference:.4f} deg (limit "
                    f'{limits.max_angle_difference:g} deg): '
                    f'{verdict(difference, limits.max_angle_difference)}')
     out.append(f'end shaft speed ratio over one input turn: min {ratio.min():.6f}, max '
@@ -322,7 +322,7 @@ def parser():
                        help='largest intermediate shaft acceleration (rad/s^2, default '
                        '%(default)s)')
     check.add_argument('--quiet', action='store_true', help='no progress bar')
-    replay = commands.add_parser('replay', help='run a log through the driveline node\'s '
+    replay = commands.add_parser('replay', help="run a log through the driveline node's "
                                  'input rules and chain, into an MCAP')
     replay.add_argument('log', help='MCAP file, rosbag2 directory or .db3')
     replay.add_argument('-o', '--output', required=True, help='MCAP to write')

@@ -25,7 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr
 from ujoint_ros.driveline_outputs import DrivelineOutputs
-from ujoint_ros.driveline_parameters import (DRIVELINE_PARAMETERS, driveline_of,
+from ujoint_ros.driveline_parameters import (driveline_of, DRIVELINE_PARAMETERS,
                                              INPUT_JOINT_STATES, NODE_NAME, SPEC_BY_NAME, SPECS)
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.node import parameter_descriptor, qos_profile

@@ -27,8 +27,8 @@ shaft k = 1..n+1 (shaft 1 the input):
 """
 
 from ujoint_ros import cdr
-from ujoint_ros.driveline_parameters import (check_parameters, CROSS_JOINT_STATES,
-                                             cross_joint_name, cross_link_name,
+from ujoint_ros.driveline_parameters import (check_parameters, cross_joint_name,
+                                             CROSS_JOINT_STATES, cross_link_name,
                                              DRIVELINE_JOINT_STATES, joint_topic,
                                              shaft_joint_name, shaft_link_name)
 from ujoint_ros.pipeline import JointPipeline
