@@ -134,22 +134,14 @@ def check_parameters(values):
 
 
 def load_params_file(path, node_name=NODE_NAME, namespace=''):
-    """Read a ``ros__parameters`` YAML as ROS does for this node; the defaults fill the rest."""
-    try:
-        with open(path, encoding='utf-8') as stream:
-            document = yaml.safe_load(stream)
-    except (OSError, yaml.YAMLError) as error:
-        raise ValueError(f'{path}: cannot read parameters file: {error}') from None
-    if not isinstance(document, dict):
-        raise ValueError(f'{path}: a parameters file maps node names to ros__parameters')
-    full_name = namespace.rstrip('/') + '/' + node_name
-    wanted = {'/**', node_name, full_name, full_name.lstrip('/')}
+    """
+    Read a ``ros__parameters`` YAML as ROS does for this node; the defaults fill the rest.
+
+    The sections and their order are :func:`ujoint_ros.parameters.load_params_file`'s; what
+    this node does not declare (``ujoint_node``'s other parameters) is left out. Raises
+    ValueError naming the file for a file that is not such YAML.
+    """
     values = defaults()
-    for key, section in document.items():
-        if key in wanted:
-            if not isinstance(section, dict) or 'ros__parameters' not in section:
-                raise ValueError(f'{path}: section {key!r} has no ros__parameters')
-            values.update({k: v for k, v in parameters.flatten_parameters(
-                section['ros__parameters']).items() if k in SPEC_BY_NAME or k == 'use_sim_time'})
-    values.pop('use_sim_time', None)
+    read = parameters.load_params_file(path, node_name, namespace)
+    values.update((name, value) for name, value in read.items() if name in SPEC_BY_NAME)
     return values
