@@ -10,6 +10,7 @@ shaft's inertia, its torque), written out here, to 1e-12.
 import subprocess
 
 from dds import assert_start_refused, NodeProcess, Probe, ros_env, run_to_exit
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, QuaternionStamped
 import numpy as np
 import pytest
@@ -168,3 +169,38 @@ def test_help_prints_every_parameter_and_starts_no_node(colcon_install, colcon_i
                  'estimator_bandwidth'):
         assert f'  {name} (' in completed.stdout
     assert 'ready:' not in completed.stdout + completed.stderr
+
+
+def test_bad_inputs_are_counted_in_diagnostics_and_the_node_goes_on(start_driveline):
+    start_driveline(64, '-p', 'input_joint:=motor')
+    with Probe(64) as probe:
+        diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
+        shafts = probe.collect(JointState, 'driveline_joint_states')
+        publisher = probe.publisher(JointState, 'input_joint_states')
+        probe.wait_for_subscribers(publisher)
+        stamps = iter(range(1, 10**6))
+
+        def good(k):
+            publisher.publish(joint_state(10**9 * next(stamps), ['motor'], [0.1 * k], [1.0], []))
+
+        probe.publish_until(good, lambda: len(shafts) > 0, 'a first answer')
+        for k in range(5):
+            publisher.publish(joint_state(10**9 * next(stamps), ['wheel'], [0.0], [1.0], []))
+            publisher.publish(joint_state(10**9 * next(stamps), ['motor'], [float('nan')],
+                                          [1.0], []))
+            probe.spin_for(0.02)
+        answered = len(shafts)
+        good(99)
+
+        def counted():
+            for array in diagnostics:
+                for status in array.status:
+                    values = {kv.key: kv.value for kv in status.values}
+                    if (status.name == '/ujoint_driveline'
+                            and values.get('dropped.joint_missing') == '5'
+                            and values.get('dropped.non_finite_position') == '5'):
+                        return True
+            return False
+
+        assert probe.spin_until(lambda: counted() and len(shafts) > answered, 15.0), (
+            diagnostics[-1:])
