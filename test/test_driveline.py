@@ -24,14 +24,18 @@ def bend_plane_normals(points):
     return [np.cross(u, v) / np.linalg.norm(np.cross(u, v)) for u, v in zip(axes, axes[1:])]
 
 
-@pytest.mark.parametrize('seed', range(8))
-def test_every_shaft_angle_equals_the_pin_computation_on_random_nonplanar_drivelines(seed):
+def random_pair(seed):
+    """Return (rng, Driveline, PinChain) of one random non-planar three-joint driveline."""
     rng = np.random.default_rng(seed)
     points, yoke, phasing = random_driveline(rng)
-    normals = bend_plane_normals(points)
+    return rng, Driveline(points, yoke, phasing), PinChain(points, yoke, phasing)
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_every_shaft_angle_equals_the_pin_computation_on_random_nonplanar_drivelines(seed):
+    rng, line, reference = random_pair(seed)
+    normals = bend_plane_normals(line.points)
     assert abs(np.dot(normals[0], normals[1])) < 0.999, 'the draw is not non-planar'
-    line = Driveline(points, yoke, phasing)
-    reference = PinChain(points, yoke, phasing)
     for phi1 in rng.uniform(-7.0, 7.0, 4):
         expected = reference.angles(phi1)
         got = line.solve(float(phi1), 1.0).angle
@@ -40,10 +44,7 @@ def test_every_shaft_angle_equals_the_pin_computation_on_random_nonplanar_drivel
 
 @pytest.mark.parametrize('seed', range(4))
 def test_each_cross_holds_the_two_pins_of_the_pin_computation(seed):
-    rng = np.random.default_rng(100 + seed)
-    points, yoke, phasing = random_driveline(rng)
-    line = Driveline(points, yoke, phasing)
-    reference = PinChain(points, yoke, phasing)
+    rng, line, reference = random_pair(100 + seed)
     phi1 = float(rng.uniform(-4.0, 4.0))
     s = line.solve(phi1, 1.0)
     pins = reference.cross_pins(reference.angles(phi1))
@@ -57,10 +58,7 @@ def test_each_cross_holds_the_two_pins_of_the_pin_computation(seed):
 
 @pytest.mark.parametrize('seed', range(3))
 def test_shaft_speeds_and_accelerations_are_the_pin_computations_derivatives(seed):
-    rng = np.random.default_rng(200 + seed)
-    points, yoke, phasing = random_driveline(rng)
-    line = Driveline(points, yoke, phasing)
-    reference = PinChain(points, yoke, phasing)
+    rng, line, reference = random_pair(200 + seed)
     phi1, h = float(rng.uniform(-3.0, 3.0)), 1e-4
     before, at, after = (reference.angles(phi1 + d) for d in (-h, 0.0, h))
     omega1 = 2.5
