@@ -129,6 +129,23 @@ class OutputState(NamedTuple):
     output_torque: object
 
 
+class InputState(NamedTuple):
+    """
+    The input shaft's state that gives a wanted output state (:meth:`CardanJoint.solve_input`).
+
+    Floats, or arrays of the inputs' broadcast shape.
+    """
+
+    #: input shaft angle phi1 (rad), about +x3, zero at output zero, unwrapped as phi2 is
+    input_angle: object
+    #: input shaft speed omega1 (rad/s)
+    input_speed: object
+    #: input shaft acceleration epsilon1 (rad/s^2)
+    input_acceleration: object
+    #: input torque T1 (N*m): the input shaft's on the joint about +x3, or None without torque2
+    input_torque: object
+
+
 def validate_shaft_angle(shaft_angle):
     """Raise ValueError unless every shaft angle is finite and in [0, pi/2) rad."""
     a = np.asarray(shaft_angle, dtype=float)
@@ -311,6 +328,81 @@ class CardanJoint:
             _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
         return _solve(math, self._moved(math, alpha), self.inertia, phi1, omega1, epsilon1,
                       torque1, _tuple, True, (rate, acceleration))
+
+    def solve_input(self, phi2, omega2, epsilon2=0.0, torque2=None, *, shaft_angle=None,
+                    shaft_angle_rate=None, shaft_angle_acceleration=None):
+        """
+        Return the input shaft's state that gives this output state: the inverse of :meth:`solve`.
+
+        ``phi2`` output angle (rad), ``omega2`` speed (rad/s), ``epsilon2`` acceleration
+        (rad/s^2), optionally ``torque2`` (N*m, the joint's torque on the output shaft about
+        ``+d``); a moving bend's ``shaft_angle``, ``shaft_angle_rate`` and
+        ``shaft_angle_acceleration`` as :meth:`solve` takes them (the output angle relative to
+        the housing, the same zero). Floats give floats, arrays broadcast.
+
+        With ``theta = phi1 + beta`` and ``psi(theta) = theta + k(theta)`` (``tan psi = cos a
+        tan theta``), :meth:`solve` gives ``phi2 = psi(theta) - psi(beta)``. So
+        ``x = phi2 + beta + k(beta)`` is ``psi(theta)``, and ``theta = x + kinv(x)`` with
+        ``kinv(x) = atan2(sin x cos x (1 - cos a), cos a cos^2 x + sin^2 x)`` (``tan theta =
+        tan x / cos a``), bounded and periodic: an unwrapped ``phi2`` gives an unwrapped
+        ``phi1``, zero at zero. Then ``omega1 = (omega2 - psi_a alpha-dot) / f`` and
+        ``epsilon1 = (epsilon2 - f' omega1^2 - 2 f_a omega1 alpha-dot - psi_aa alpha-dot^2 -
+        psi_a alpha-double-dot) / f``, the terms of :meth:`solve` (``psi_a`` and the rest are
+        zero at a fixed bend). ``T2`` is affine in ``T1`` with slope ``1 / f`` (at a fixed bend
+        the power balance ``T2 = (T1 - J epsilon1 - J' omega1^2 / 2) / f``; at a moving one
+        ``-MB.d``, whose ``T1`` terms sum to ``T1 / f`` too), so ``T1 = f (T2 - T2|T1=0)``,
+        ``T2|T1=0`` the output torque :meth:`solve` gives with no input torque. Raises
+        ValueError for a value that is not finite, or a bend outside [0, pi/2).
+        """
+        moving = not (shaft_angle is None and shaft_angle_rate is None
+                      and shaft_angle_acceleration is None)
+        alpha, rate, acceleration = self._bend(shaft_angle, shaft_angle_rate,
+                                               shaft_angle_acceleration, True)
+        _check_finite(phi2=phi2, omega2=omega2, epsilon2=epsilon2, torque2=torque2)
+        scalar = _all_floats(phi2, omega2, epsilon2, torque2, alpha, rate, acceleration)
+        xp = math if scalar else np
+        if not scalar:
+            phi2, omega2, epsilon2, alpha, rate, acceleration = (
+                np.asarray(v, dtype=float)
+                for v in (phi2, omega2, epsilon2, alpha, rate, acceleration))
+        beta, k_beta = self.yoke_phase, self._geometry.k_beta
+        ca, sa = xp.cos(alpha), xp.sin(alpha)
+        x = phi2 + beta + k_beta
+        sx, cx = xp.sin(x), xp.cos(x)
+        theta = x + xp.atan2(sx * cx * (1.0 - ca), ca * cx * cx + sx * sx)
+        phi1 = theta - beta
+        s, c = xp.sin(theta), xp.cos(theta)
+        sa2 = sa * sa
+        den = 1.0 - sa2 * s * s
+        f = ca / den
+        df = ca * sa2 * 2.0 * s * c / (den * den)
+        psi_a = -sa * s * c / den
+        omega1 = (omega2 - psi_a * rate) / f
+        bend_terms = 0.0
+        if moving:
+            den2 = den * den
+            f_a = sa * (ca * ca * s * s - c * c) / den2
+            psi_aa = -s * c * ca * (1.0 + sa2 * s * s) / den2
+            bend_terms = (2.0 * f_a * omega1 * rate + psi_aa * rate * rate
+                          + psi_a * acceleration)
+        epsilon1 = (epsilon2 - df * omega1 * omega1 - bend_terms) / f
+        if not scalar:
+            shape = _broadcast_shape(phi2, omega2, epsilon2, torque2, alpha, rate,
+                                     acceleration)
+            phi1, omega1, epsilon1, f = (np.broadcast_to(v, shape).copy()
+                                         for v in (phi1, omega1, epsilon1, f))
+        torque1 = None
+        if torque2 is not None:
+            bend = dict(shaft_angle=alpha, shaft_angle_rate=rate,
+                        shaft_angle_acceleration=acceleration) if moving else {}
+            if scalar:
+                unloaded = self.output_state(phi1, omega1, epsilon1, 0.0, False,
+                                             **bend).output_torque
+            else:
+                unloaded = self.solve(phi1, omega1, epsilon1, np.zeros_like(phi1), False,
+                                      **bend).output_torque
+            torque1 = f * (torque2 - unloaded)
+        return _new_tuple(InputState, (phi1, omega1, epsilon1, torque1))
 
     def _bend(self, alpha, rate, acceleration, check):
         """Return a moving bend's (alpha, alpha-dot, alpha-double-dot), defaults filled in."""
