@@ -34,6 +34,7 @@ setup(
             'ujoint_plot = ujoint_ros.plot:main',
             'ujoint_demo = ujoint_ros.demo:main',
             'ujoint_identify = ujoint_ros.identify_cli:main',
+            'ujoint_command = ujoint_ros.command_node:main',
         ],
     },
 )

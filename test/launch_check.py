@@ -21,7 +21,8 @@ import types
 from unittest import mock
 
 from conftest import console_scripts, PACKAGE_NAME, REPO_ROOT
-from ujoint_ros import drive, topics
+from ujoint_ros import command_node, drive, topics
+from ujoint_ros.command_parameters import check_command_parameters, COMMAND_SPECS
 from ujoint_ros.parameters import check_parameters, flatten_parameters, SPEC_BY_NAME
 import yaml
 
@@ -29,11 +30,20 @@ PREFIX = '<install-prefix>'   # FindPackageShare('p') is <prefix>/share/p
 _TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*\Z')
 #: Per executable: its declared parameters {name: default}, its topics, its JointState in, out.
 DECLARED = {'ujoint_node': {spec.name: spec.default for spec in SPEC_BY_NAME.values()},
-            'ujoint_drive': {name: value for name, value, _ in drive.parameter_declarations()}}
+            'ujoint_drive': {name: value for name, value, _ in drive.parameter_declarations()},
+            'ujoint_command': {spec.name: spec.default for spec in COMMAND_SPECS}}
+#: Per executable: parameters a params file may set for another node (its ``/**`` section
+#: shared with ujoint_node), which this one ignores as ROS does an undeclared parameter.
+IGNORED_FROM_FILES = {'ujoint_command': DECLARED['ujoint_node']}
 TOPICS = {'ujoint_node': (topics.INPUT_JOINT_STATES, *topics.OUTPUT_NAMES, topics.MARKERS,
-                          topics.DIAGNOSTICS), 'ujoint_drive': (drive.TOPIC,)}
+                          topics.DIAGNOSTICS), 'ujoint_drive': (drive.TOPIC,),
+          'ujoint_command': (command_node.OUTPUT_COMMAND, command_node.INPUT_COMMAND,
+                             command_node.INPUT_COMMAND_ARRAY, command_node.OUTPUT_TRAJECTORY,
+                             command_node.INPUT_TRAJECTORY, command_node.INPUT_JOINT_STATES,
+                             command_node.DIAGNOSTICS)}
 JOINT_STATES = {'ujoint_node': (topics.INPUT_JOINT_STATES, topics.OUTPUT_JOINT_STATES),
-                'ujoint_drive': (None, drive.TOPIC)}
+                'ujoint_drive': (None, drive.TOPIC),
+                'ujoint_command': (command_node.INPUT_JOINT_STATES, None)}
 STUBS = {'launch': ['LaunchDescription'], 'launch.actions': ['DeclareLaunchArgument'],
          'launch.conditions': ['IfCondition', 'UnlessCondition'],
          'launch.substitutions': ['LaunchConfiguration', 'PathJoinSubstitution'],
@@ -182,7 +192,11 @@ def _check_node(report, keywords):
         node.enabled = word != (type(keywords['condition']).__name__ == 'UnlessCondition')
     node.parameters = {**DECLARED.get(node.executable, {}), 'use_sim_time': False}
     for entry in keywords.get('parameters', []):
+        from_file = not isinstance(entry, dict)
         for name, value in _parameters(report, node, entry).items():
+            if name not in node.parameters and from_file and name in IGNORED_FROM_FILES.get(
+                    node.executable, ()):
+                continue
             if name not in node.parameters:
                 report.problem(f'parameter {name!r} is not declared by {node.executable}', node)
             node.parameters[name] = value
@@ -191,6 +205,12 @@ def _check_node(report, keywords):
             check_parameters({k: v for k, v in node.parameters.items() if k != 'use_sim_time'})
         except ValueError as error:
             report.problem(f'ujoint_node would refuse its parameters: {error}', node)
+    if node.executable == 'ujoint_command':
+        try:
+            check_command_parameters({k: v for k, v in node.parameters.items()
+                                      if k != 'use_sim_time'})
+        except ValueError as error:
+            report.problem(f'ujoint_command would refuse its parameters: {error}', node)
     rules = [tuple(_text(report, side) for side in rule) for rule in keywords.get(
         'remappings', [])]
     own = TOPICS.get(node.executable, ())

@@ -85,7 +85,8 @@ def test_remap_name_follows_ros2_rules(name, rules, expected):
 
 def test_the_package_ships_both_launch_files():
     assert sorted(path.name for path in LAUNCH_DIR.glob('*.launch.py')) == [
-        'double_cardan.launch.py', 'driveline.launch.py', 'ujoint.launch.py']
+        'command.launch.py', 'double_cardan.launch.py', 'driveline.launch.py',
+        'ujoint.launch.py']
 
 
 # driveline.launch.py starts robot_state_publisher and RViz, which this checker does not know:
