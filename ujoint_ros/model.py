@@ -371,6 +371,9 @@ class CardanJoint:
         sx, cx = xp.sin(x), xp.cos(x)
         theta = x + xp.atan2(sx * cx * (1.0 - ca), ca * cx * cx + sx * sx)
         phi1 = theta - beta
+        # The rates at the theta that solve() will form from this float phi1: a large phi1's
+        # rounding then moves the output angle by an ulp, and leaves the rates consistent.
+        theta = phi1 + beta
         s, c = xp.sin(theta), xp.cos(theta)
         sa2 = sa * sa
         den = 1.0 - sa2 * s * s
