@@ -66,7 +66,7 @@ def test_commands_are_converted_bad_ones_counted_and_sigint_exits_0(tmp_path):
         motor = 7 * 2.0 * math.pi + 0.3
         probe.publish_until(
             lambda k: measured.publish(joint_state(['input_shaft'], 1.0 + 1e-3 * k, [motor])),
-            lambda: any(dict((v.key, v.value) for v in d.status[0].values).get(
+            lambda: any({v.key: v.value for v in d.status[0].values}.get(
                 'turn_reference') == 'measured input' for d in diagnostics),
             'the measured input to be taken', timeout=30.0)
         sent = [(0.25, 2.0, 1.5), (0.5, 2.1, -0.7), (1.0, 1.9, 0.2)]

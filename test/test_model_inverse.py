@@ -37,7 +37,7 @@ def _housing_angle(phi1, beta, alpha):
 
 
 def reference_output_angle(phi1, beta, alpha, nominal):
-    """The output angle by geometry alone, zero at input zero at the nominal bend, unwrapped."""
+    """Return the output angle by geometry alone, zero at input zero at the nominal bend."""
     # Unwrap along a path from phi1 = 0 (at the nominal bend) to phi1 (at alpha).
     steps = max(8, int(abs(phi1) / 0.2) + 8)
     path = [_housing_angle(0.0, beta, nominal + (alpha - nominal) * k / 8) for k in range(9)]
@@ -76,8 +76,8 @@ def test_solve_input_round_trips_arrays_with_a_moving_bend_and_any_yoke_phase():
     rate, acceleration = rng.normal(0.0, 2.0, (2, n))
     for beta in (0.0, 0.5 * math.pi, -2.7, 11.0):
         joint = CardanJoint(0.4, beta, INERTIA)
-        bend = dict(shaft_angle=alpha, shaft_angle_rate=rate,
-                    shaft_angle_acceleration=acceleration)
+        bend = {'shaft_angle': alpha, 'shaft_angle_rate': rate,
+                'shaft_angle_acceleration': acceleration}
         state = joint.solve_input(phi2, omega2, epsilon2, torque2, **bend)
         forward = joint.solve(*state, **bend)
         for got, wanted in ((forward.output_angle, phi2), (forward.output_speed, omega2),
@@ -113,10 +113,10 @@ def test_solve_input_without_torque_gives_none_and_broadcasts():
 
 
 @pytest.mark.parametrize('bad', [
-    dict(phi2=math.nan), dict(omega2=math.inf), dict(torque2=-math.inf),
-    dict(shaft_angle=0.5 * math.pi), dict(shaft_angle_rate=math.nan)])
+    {'phi2': math.nan}, {'omega2': math.inf}, {'torque2': -math.inf},
+    {'shaft_angle': 0.5 * math.pi}, {'shaft_angle_rate': math.nan}])
 def test_solve_input_refuses_values_that_are_not_finite_or_a_locked_bend(bad):
-    arguments = dict(phi2=0.1, omega2=1.0, epsilon2=0.0, torque2=None)
+    arguments = {'phi2': 0.1, 'omega2': 1.0, 'epsilon2': 0.0, 'torque2': None}
     arguments.update(bad)
     with pytest.raises(ValueError, match=next(iter(bad))):
         CardanJoint(0.5).solve_input(**arguments)
@@ -143,7 +143,7 @@ def test_input_angle_and_rates_match_the_geometric_reference(alpha):
 
 
 def _kinetic_energy(phi1, beta, alpha, inertia, t, h=1e-6):
-    """The cross's kinetic energy (J) at time t of the motion phi1(t), by scipy Rotation."""
+    """Return the cross's kinetic energy (J) at time t of the motion phi1(t), by scipy."""
     def orientation(time):
         pa, pb, _ = _pins(phi1(time), beta, alpha)
         return Rotation.from_matrix(np.column_stack([pa, np.cross(pb, pa), pb]))

@@ -50,10 +50,9 @@ SWING, FREQUENCY = math.radians(10.0), 0.7
 OUTPUT_SPEED = 2.0 * math.pi
 #: The input servo's gains: kp (N*m/rad), kv (N*m*s/rad).
 KP, KV = 200.0, 4.0
-#: The housing's position servo (kp N*m/rad, kv N*m*s/rad; the bend tool's 2000 and 100 made
-#: stiffer: the yokes' moments on the housing, up to ~2 N*m here, would turn a softer housing
-#: at twice the shaft speed, and the output speed is relative to it) and its hinge's inertia.
-HOUSING_KP, HOUSING_KV, HOUSING_INERTIA = 2.0e5, 200.0, 0.05
+#: The housing's position servo in the bend tool's model (kp N*m/rad, kv N*m*s/rad) and the
+#: housing's inertia about its hinge (kg*m^2), for the feed-forward of its target.
+HOUSING_KP, HOUSING_KV, HOUSING_INERTIA = 2000.0, 100.0, 0.05
 #: Seconds at the start left out of the swing (the servo settles).
 SETTLE = 1.0
 #: Tolerance (rad) of the converted trajectory.
@@ -65,7 +64,7 @@ TIMESTEP = 2e-5
 
 
 def bend(t, moving):
-    """Return the planned bend (alpha, alpha-dot, alpha-double-dot) at times ``t`` (s)."""
+    """Return alpha, alpha-dot and alpha-double-dot of the planned bend at times ``t`` (s)."""
     t = np.asarray(t, dtype=float)
     if not moving:
         zero = np.zeros_like(t)
@@ -100,10 +99,8 @@ def references(duration, converted, moving):
 def simulate(duration, converted, moving):
     """Run the servoed joint; return (t, output speed) sampled at every step."""
     xml = bend_tool.model_xml()
-    servo = 'kp="2000" kv="100"'
-    assert servo in xml, 'the bend tool\'s housing servo has changed'
-    model = mujoco.MjModel.from_xml_string(
-        xml.replace(servo, f'kp="{HOUSING_KP!r}" kv="{HOUSING_KV!r}"'))
+    assert f'kp="{HOUSING_KP:g}" kv="{HOUSING_KV:g}"' in xml, 'the housing servo has changed'
+    model = mujoco.MjModel.from_xml_string(xml)
     model.opt.timestep = TIMESTEP
     data = mujoco.MjData(model)
     dof = {name: model.jnt_dofadr[model.joint(name).id] for name in

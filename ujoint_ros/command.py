@@ -185,7 +185,7 @@ class _Spline:
 
 
 def turn_offset(first_input_angle, reference_angle):
-    """Return the multiple of 2 pi (rad) that brings ``first_input_angle`` within pi of the reference."""
+    """Return the multiple of 2 pi (rad) that brings ``first_input_angle`` within pi of it."""
     if reference_angle is None:
         return 0.0
     return _TWO_PI * round((reference_angle - first_input_angle) / _TWO_PI)

@@ -188,8 +188,9 @@ class CommandNode(Node):
             stamp = _stamp_seconds(message.header.stamp)
             stamp = stamp if stamp > 0.0 else self._now()
             if stamp < self._last_command_time:
-                raise CommandDropped('time_backwards', f'stamp {stamp:.9f} s is before the last '
-                                                       f'command\'s {self._last_command_time:.9f} s')
+                raise CommandDropped('time_backwards', f'stamp {stamp:.9f} s is before the '
+                                                       'last command at '
+                                                       f'{self._last_command_time:.9f} s')
             try:
                 converted = self.converter.convert(stamp, *fields, bend=self._bend_now())
             except ValueError as error:
@@ -359,7 +360,7 @@ def help_text():
     lines = [
         'usage: ros2 run ujoint_ros ujoint_command [--help] [--ros-args -p NAME:=VALUE ...]',
         '',
-        'Commands for the output shaft of a Cardan joint, turned into the motor\'s (the input',
+        "Commands for the output shaft of a Cardan joint, turned into the motor's (the input",
         'shaft) through the exact inverse of the joint.',
         '',
         f'topics (relative): {OUTPUT_COMMAND} (sensor_msgs/JointState) -> {INPUT_COMMAND}',

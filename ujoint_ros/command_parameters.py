@@ -8,8 +8,8 @@ params file sets both nodes; the names and what only the command node has are de
 No rclpy import.
 """
 
-from ujoint_ros.parameters import _check_one, ParameterSpec, SPEC_BY_NAME
 from ujoint_ros.model import CardanJoint
+from ujoint_ros.parameters import _check_one, ParameterSpec, SPEC_BY_NAME
 
 #: Node name of the command node (``ros2 run ujoint_ros ujoint_command`` starts it).
 COMMAND_NODE_NAME = 'ujoint_command'
@@ -33,13 +33,13 @@ COMMAND_SPECS = tuple(SPEC_BY_NAME[name] for name in _SHARED) + (
     ParameterSpec(
         'command_interface', 'velocity',
         'The one interface input_command_array (std_msgs/Float64MultiArray, as '
-        "forward_command_controller takes it) carries: the converted position, velocity or "
+        'forward_command_controller takes it) carries: the converted position, velocity or '
         'effort. A command without that field publishes no array (counted).',
         choices=COMMAND_INTERFACES),
     ParameterSpec(
         'trajectory_tolerance', 1.0e-4,
-        "Largest difference (rad) between the requested output trajectory and the converted "
-        "input trajectory mapped through the joint, at every instant as "
+        'Largest difference (rad) between the requested output trajectory and the converted '
+        'input trajectory mapped through the joint, at every instant as '
         'joint_trajectory_controller interpolates both (linear, cubic with velocities, '
         'quintic with accelerations); points are added until it holds.',
         bounds=(1.0e-9, 1.0)),

@@ -396,8 +396,8 @@ class CardanJoint:
                                          for v in (phi1, omega1, epsilon1, f))
         torque1 = None
         if torque2 is not None:
-            bend = dict(shaft_angle=alpha, shaft_angle_rate=rate,
-                        shaft_angle_acceleration=acceleration) if moving else {}
+            bend = {'shaft_angle': alpha, 'shaft_angle_rate': rate,
+                    'shaft_angle_acceleration': acceleration} if moving else {}
             if scalar:
                 unloaded = self.output_state(phi1, omega1, epsilon1, 0.0, False,
                                              **bend).output_torque
