@@ -192,3 +192,29 @@ def test_a_bad_parameter_is_refused_with_a_reason(tmp_path):
     assert completed.returncode == 1
     assert 'input_joint and output_joint' in completed.stderr + completed.stdout
     assert 'Traceback' not in completed.stderr
+
+
+def test_parameters_change_at_run_time_and_bad_values_are_refused_with_a_reason(tmp_path):
+    with Probe(56) as probe, start_command_node(56, tmp_path) as process:
+        arrays = probe.collect(Float64MultiArray, 'input_command_array')
+        publisher = probe.publisher(JointState, 'output_command')
+        probe.wait_for_subscribers(publisher)
+        name = '/ujoint_command'
+        refused = probe.set_parameters(name, {'shaft_angle': 1.6})[0]
+        assert not refused.successful and 'shaft_angle' in refused.reason
+        refused = probe.set_parameters(name, {'command_interface': 'torque'})[0]
+        assert not refused.successful and 'command_interface' in refused.reason
+        refused = probe.set_parameters(name, {'input_joint': 'motor'})[0]
+        assert not refused.successful   # read-only
+        results = probe.set_parameters(name, {'command_interface': 'effort',
+                                              'shaft_angle': 0.2})
+        assert all(result.successful for result in results), results
+        probe.publish_until(
+            lambda k: publisher.publish(joint_state(['output_shaft'], 1.0 + k, [0.3], [2.0],
+                                                    [1.0])),
+            lambda: arrays, 'an array')
+        code = process.interrupt()
+    assert code == 0, process.output()
+    joint = CardanJoint(0.2, YOKE_PHASE, INERTIA)
+    state = joint.solve_input(0.3, 2.0, 0.0, 1.0)
+    assert arrays[0].data[0] == pytest.approx(state.input_torque, abs=1e-12)
