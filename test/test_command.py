@@ -250,3 +250,13 @@ def test_moving_bend_command_round_trips():
                           shaft_angle_rate=bend[1], shaft_angle_acceleration=bend[2])
     assert forward.output_angle == pytest.approx(1.0, abs=1e-12)
     assert forward.output_speed == pytest.approx(3.0, abs=1e-12)
+
+
+def test_a_reference_is_not_advanced_across_a_stamp_of_another_clock():
+    joint = CardanJoint(A30, 0.0)
+    converter = CommandConverter(joint)
+    converter.measured(1.0, 0.25, 3.0)
+    assert converter.reference(1.5) == pytest.approx((0.25 + 1.5, 3.0))
+    # A wall-clock stamp beside a sim-time one, or a stamp before the measurement: not advanced.
+    assert converter.reference(1.7e9) == (0.25, 3.0)
+    assert converter.reference(0.5) == (0.25, 3.0)

@@ -331,8 +331,13 @@ class CommandConverter:
     command (within pi of the reference: the measured input when one came, else the last
     command, else zero), and the reference angle and speed at which a velocity or an effort
     command is converted: the measured input's (from :meth:`measured`, advanced at its speed
-    to the command's time) when one came, else the last command's (advanced at its speed).
+    to the command's time, for at most :attr:`MAX_EXTRAPOLATION`) when one came, else the last
+    command's (advanced likewise).
     """
+
+    #: Longest time (s) over which a reference is advanced at its speed; past it, a stamp of
+    #: another clock, or a motor long silent, the reference stays where it was last known.
+    MAX_EXTRAPOLATION = 1.0
 
     def __init__(self, joint):
         self.joint = joint
@@ -357,7 +362,10 @@ class CommandConverter:
             if known is not None:
                 t0, phi1, omega1 = known
                 speed = 0.0 if omega1 is None else omega1
-                return phi1 + speed * max(time - t0, 0.0), speed
+                elapsed = time - t0
+                if not 0.0 < elapsed <= self.MAX_EXTRAPOLATION:
+                    elapsed = 0.0
+                return phi1 + speed * elapsed, speed
         return None
 
     def convert(self, time, position=None, velocity=None, effort=None, bend=None):
