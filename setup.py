@@ -36,6 +36,7 @@ setup(
             'ujoint_identify = ujoint_ros.identify_cli:main',
             'ujoint_driveline_node = ujoint_ros.driveline_node:main',
             'ujoint_driveline = ujoint_ros.driveline_cli:main',
+            'ujoint_command = ujoint_ros.command_node:main',
         ],
     },
 )
