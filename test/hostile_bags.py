@@ -28,8 +28,8 @@ ZSTD_BLOCK = 128 << 10  # the largest zstd block, bytes
 GIB = 1 << 30
 #: The hostile files of hostile_files(), each also without a summary (name + '_scan').
 HOSTILE_NAMES = ('zstd_bomb', 'zstd_bomb_small_claim', 'zstd_frame_lies', 'lz4_bomb',
-                 'huge_declared_size', 'ratio', 'bad_compression', 'garbage_compression_name',
-                 'zeros', 'undefined_opcode')
+                 'huge_declared_size', 'ratio', 'zstd_zeros', 'record_bomb', 'bad_compression',
+                 'garbage_compression_name', 'zeros', 'undefined_opcode')
 
 
 @functools.lru_cache(maxsize=None)
@@ -111,6 +111,15 @@ def chunk(records, compression='zstd', *, declared_size=None, crc=None, data=Non
             'count': count}
 
 
+def record_bomb(size):
+    """Return a chunk of ``size`` bytes of one JointState record repeated, zstd-compressed."""
+    import zstandard
+    record = joint_state_records(1, 150)
+    records = record * (size // len(record))
+    return chunk(records, 'zstd', data=zstandard.ZstdCompressor(level=19).compress(records),
+                 first=150, count=size // len(record))
+
+
 def good_chunk(first, count, compression='zstd'):
     """Return an intact chunk of ``count`` messages from message number ``first``."""
     return chunk(joint_state_records(count, first), compression, first=first, count=count)
@@ -189,8 +198,16 @@ def hostile_files(topic='/joint_states', empty_topics=()):
                            data=lz4_zeros_frame(GIB)), 'decompresses'),
         'huge_declared_size': (chunk(b'', 'zstd', declared_size=1 << 40, crc=0,
                                      data=zstd_zeros_frame(ZSTD_BLOCK)), 'limit'),
+        # One 128 KiB RLE block (17 bytes) claimed as 60 MiB: more than zstd can expand.
         'ratio': (chunk(b'', 'zstd', declared_size=60 << 20, crc=0,
-                        data=zstd_zeros_frame(60 << 20)), 'ratio'),
+                        data=zstd_zeros_frame(ZSTD_BLOCK)), 'ratio'),
+        # 60 MiB of zeros as zstd writes them (1.9 kB, 32,680:1, as far as zstd goes; an empty
+        # occupancy grid reaches 29,000:1): decompressed within the limit, then no records.
+        'zstd_zeros': (chunk(b'', 'zstd', declared_size=60 << 20, crc=0,
+                             data=zstd_zeros_frame(60 << 20)), '0x00'),
+        # 290,000 identical JointStates (32 MiB) from 2.9 kB of zstd: valid records, each of which
+        # would cost the replay a message.
+        'record_bomb': (record_bomb(32 << 20), 'records'),
         'bad_compression': (chunk(joint_state_records(10), 'brotli', data=b'x' * 100),
                             "'brotli'"),
         'garbage_compression_name': (chunk(joint_state_records(10), 'zs\x00td\x7f',

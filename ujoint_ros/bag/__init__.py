@@ -33,7 +33,7 @@ One layer a module, each importing only those below it:
 from typing import Any
 
 from ujoint_ros.bag.definitions import message_definition
-from ujoint_ros.bag.mcap_chunks import MAX_COMPRESSION_RATIO
+from ujoint_ros.bag.mcap_chunks import CODEC_MAX_RATIO, MAX_RECORDS_PER_BYTE
 from ujoint_ros.bag.metadata import METADATA_VERSION, ROS_DISTRO
 from ujoint_ros.bag.reader import BagReader
 from ujoint_ros.bag.storage import (BagError, BagMessage, DEFAULT_MAX_CHUNK_SIZE,
@@ -43,8 +43,9 @@ from ujoint_ros.bag.writer import BagWriter, DEFAULT_CHUNK_SIZE, PROFILE
 
 __all__ = [
     'add_max_chunk_size_option', 'BagError', 'BagMessage', 'BagReader', 'BagWriter',
-    'chunk_size_argument', 'DEFAULT_CHUNK_SIZE', 'DEFAULT_MAX_CHUNK_SIZE', 'MAX_COMPRESSION_RATIO',
-    'message_definition', 'MESSAGE_ENCODING', 'METADATA_VERSION', 'PathLike', 'PROFILE',
+    'chunk_size_argument', 'CODEC_MAX_RATIO', 'DEFAULT_CHUNK_SIZE', 'DEFAULT_MAX_CHUNK_SIZE',
+    'MAX_RECORDS_PER_BYTE', 'message_definition', 'MESSAGE_ENCODING', 'METADATA_VERSION',
+    'PathLike', 'PROFILE',
     'ROS_DISTRO', 'SCHEMA_ENCODING', 'StorageFile', 'TopicInfo',
 ]
 

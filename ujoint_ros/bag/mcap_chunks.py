@@ -21,10 +21,25 @@ from ujoint_ros.bag.mcap_format import (CHUNK, CHUNK_RECORD_OPCODES, Corrupt,
                                         OP_CHUNK, OP_MESSAGE, OP_SCHEMA, RECORD, Refused, U64)
 from ujoint_ros.bag.storage import BagMessage, Wanted
 
-#: Uncompressed over compressed size above which a chunk is refused as corrupt. The most
-#: compressible JointState stream (a robot standing still) reaches 16:1 with zstd; zeros reach
-#: 21000:1, which is what a decompression bomb is made of (doc/bag_reading.md).
-MAX_COMPRESSION_RATIO = 1000
+#: The most a codec can expand its data, uncompressed over compressed size; a chunk declaring
+#: more cannot be intact, and is refused before it is decompressed. zstd: an RLE block, 3 bytes
+#: of header and 1 byte, is at most 128 KiB (RFC 8878, Block_Maximum_Size), and no block type
+#: does better; lz4: a match length grows by at most 255 a byte; none: what is stored. Real logs
+#: come close: an empty 4000x4000 occupancy grid compresses 29,000:1 (doc/bag_reading.md).
+CODEC_MAX_RATIO = {'zstd': 32768, 'lz4': 256, '': 1}
+#: Records (of any kind) a chunk may hold per byte of its compressed data. Each message's
+#: times and sequence differ from the last one's: the densest stream measured (empty messages
+#: 1 ns apart, zstd level 19) takes 3.1 compressed bytes a record, at 1 kHz 5.3-7.6, while
+#: identical records, what a record bomb is made of, take almost none, and would each cost the
+#: replay a message, or a pass of its loop (doc/bag_reading.md).
+MAX_RECORDS_PER_BYTE = 4
+#: The smallest record (an opcode and a length of 0), bytes. A chunk that expands less than
+#: this times MAX_RECORDS_PER_BYTE cannot hold too many records, and is not counted: that
+#: spares the count to every chunk of JointStates (at most 16:1).
+_SMALLEST_RECORD = 9
+#: The records a chunk may hold: messages, schemas, channels and private records.
+_COUNTED_OPCODES = CHUNK_RECORD_OPCODES | {OP_MESSAGE} | frozenset(
+    range(FIRST_PRIVATE_OPCODE, 0x100))
 
 #: What the reader's chunk parsing is handed: the mapped file, or bytes of records.
 Buffer = bytes   # an mmap.mmap passes too: it supports the buffer protocol and slicing
@@ -68,8 +83,9 @@ def check_chunk_header(header: ChunkHeader, max_chunk_size: int) -> Decompressor
     """
     Refuse a chunk before anything is allocated for its records; return its decompressor.
 
-    The guards: a declared size within ``max_chunk_size``, a known compression, a ratio of
-    declared to compressed size below :data:`MAX_COMPRESSION_RATIO`.
+    The guards: a declared size within ``max_chunk_size`` (what a chunk may cost in memory), a
+    known compression, and a ratio of declared to compressed size that its codec can reach
+    (:data:`CODEC_MAX_RATIO`).
     """
     raw_size, data_length = header.raw_size, header.data_length
     if raw_size > max_chunk_size:
@@ -80,9 +96,11 @@ def check_chunk_header(header: ChunkHeader, max_chunk_size: int) -> Decompressor
     if decompress is None:
         raise Refused(f'uses compression {header.compression[:40]!r}; only zstd, lz4 and none '
                       '(an empty name) can be read')
-    if raw_size > MAX_COMPRESSION_RATIO * max(data_length, 1):
+    bound = CODEC_MAX_RATIO[header.compression]
+    if raw_size > bound * data_length:
+        codec = header.compression or 'storing it uncompressed'
         raise Corrupt(f'it declares {raw_size} bytes from {data_length} compressed, a ratio '
-                      f'above {MAX_COMPRESSION_RATIO}:1 that no real log reaches')
+                      f'above the {bound}:1 that {codec} can reach')
     return decompress
 
 
@@ -94,7 +112,31 @@ def decompress_chunk(data: bytes, header: ChunkHeader, decompress: Decompressor)
         raise Corrupt(f'it decompresses to {len(raw)} bytes instead of {raw_size}')
     if header.crc and zlib.crc32(raw) != header.crc:
         raise Corrupt('CRC mismatch')
+    if raw_size > _SMALLEST_RECORD * MAX_RECORDS_PER_BYTE * header.data_length:
+        check_record_count(raw, MAX_RECORDS_PER_BYTE * header.data_length)
     return raw
+
+
+def check_record_count(raw: bytes, limit: int) -> None:
+    """
+    Refuse a chunk whose records ``raw`` are more than ``limit``, before any is parsed.
+
+    Walks the record lengths only, and stops at record ``limit`` + 1: what this costs is
+    bounded by the chunk's compressed size. A record that overruns the chunk, or one that a
+    chunk may not hold (zeros among them), ends the count: the parse says what is wrong.
+    """
+    unpack_record = RECORD.unpack_from
+    allowed = _COUNTED_OPCODES
+    pos, size, count = 0, len(raw) - RECORD.size, 0
+    while pos <= size:
+        opcode, length = unpack_record(raw, pos)
+        if opcode not in allowed:
+            return
+        count += 1
+        if count > limit:
+            raise Corrupt(f'it holds more than {limit} records, {MAX_RECORDS_PER_BYTE} a byte '
+                          'of its compressed data, which no recorder writes')
+        pos += 9 + length
 
 
 def scan_records(buf: Buffer, schemas: Dict[int, Schema], channels: Dict[int, Channel],
