@@ -9,8 +9,9 @@ against hostile chunks are in :func:`check_chunk_header`: doc/bag_reading.md.
 """
 
 import io
+import mmap
 import struct
-from typing import Dict, List, NamedTuple, Optional, Tuple
+from typing import Container, Dict, List, NamedTuple, Optional, Tuple, Union
 import zlib
 
 from mcap.data_stream import ReadDataStream
@@ -42,7 +43,7 @@ _COUNTED_OPCODES = CHUNK_RECORD_OPCODES | {OP_MESSAGE} | frozenset(
     range(FIRST_PRIVATE_OPCODE, 0x100))
 
 #: What the reader's chunk parsing is handed: the mapped file, or bytes of records.
-Buffer = bytes   # an mmap.mmap passes too: it supports the buffer protocol and slicing
+Buffer = Union[bytes, mmap.mmap]
 
 
 class ChunkHeader(NamedTuple):
@@ -184,7 +185,7 @@ def scan_records(buf: Buffer, schemas: Dict[int, Schema], channels: Dict[int, Ch
 
 
 def chunk_messages(raw: bytes, wanted: Wanted,
-                   known: Dict[int, object]) -> Tuple[List[BagMessage], bool]:
+                   known: Container[int]) -> Tuple[List[BagMessage], bool]:
     """
     Return the messages of the ``wanted`` channels in a chunk's records ``raw``, in file order.
 

@@ -35,7 +35,8 @@ def record_bytes(record: McapRecord) -> bytes:
     """Return one record of ``mcap.records`` as it is written to a file."""
     builder = RecordBuilder()
     record.write(builder)
-    return builder.end()
+    data: bytes = builder.end()
+    return data
 
 
 class ChunkedWriter:
@@ -140,7 +141,7 @@ class ChunkedWriter:
             limit = self._chunk_size - base + int(starts[start])
             stop = max(min(int(np.searchsorted(ends, limit, side='right')) + 1, count),
                        start + 1)
-            pieces = [None] * (2 * (stop - start))
+            pieces = [b''] * (2 * (stop - start))
             pieces[0::2] = [header_bytes[k:k + size]
                             for k in range(start * size, stop * size, size)]
             pieces[1::2] = datas[start:stop]
@@ -257,9 +258,10 @@ class ChunkedWriter:
             metadata_count=len(self._metadata_indexes), chunk_count=len(self._chunk_indexes),
             message_start_time=self._start_time, message_end_time=self._end_time,
             channel_message_counts=self._channel_counts)
-        groups = ((Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
-                  (Opcode.STATISTICS, [statistics]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
-                  (Opcode.ATTACHMENT_INDEX, []), (Opcode.METADATA_INDEX, self._metadata_indexes))
+        groups: Tuple[Tuple[Opcode, Sequence[McapRecord]], ...] = (
+            (Opcode.SCHEMA, self._schemas), (Opcode.CHANNEL, self._channels),
+            (Opcode.STATISTICS, [statistics]), (Opcode.CHUNK_INDEX, self._chunk_indexes),
+            (Opcode.ATTACHMENT_INDEX, []), (Opcode.METADATA_INDEX, self._metadata_indexes))
         summary = bytearray()
         offsets = []
         for opcode, records in groups:

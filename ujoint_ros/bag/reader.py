@@ -190,7 +190,8 @@ class BagReader:
             streams.append((bag_file, bag_file.messages(wanted)))
         if len(streams) == 1:
             return streams[0][1]
-        timed = [(f.start_time, f.end_time) for f, _ in streams if f.start_time is not None]
+        timed = [(f.start_time, f.end_time) for f, _ in streams
+                 if f.start_time is not None and f.end_time is not None]
         if all(earlier[1] <= later[0] for earlier, later in zip(timed, timed[1:])):
             # Split files follow each other in time: no merging needed.
             return itertools.chain.from_iterable(stream for _, stream in streams)

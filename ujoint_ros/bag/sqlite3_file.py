@@ -36,7 +36,7 @@ class Sqlite3File:
             raise BagError(path, 'an SQLite file: rosbag2 sqlite3 storage files end in .db3, '
                            'rename it so')
         offered_qos = self._check(max_chunk_size)
-        from rosbags.interfaces import MessageDefinitionFormat
+        from rosbags.interfaces import ConnectionExtRosbag2, MessageDefinitionFormat
         from rosbags.rosbag2 import Reader, ReaderError
         try:
             reader = Reader(path)
@@ -48,8 +48,10 @@ class Sqlite3File:
         self.counts: Dict[int, int] = {}
         for connection in reader.connections:
             definition = connection.msgdef
+            ext = connection.ext
+            encoding = ext.serialization_format if isinstance(ext, ConnectionExtRosbag2) else ''
             self.channels[connection.id] = ChannelInfo(
-                connection.topic, connection.msgtype, connection.ext.serialization_format,
+                connection.topic, connection.msgtype, encoding,
                 offered_qos.get(connection.id),
                 definition.data if definition.format == MessageDefinitionFormat.MSG else None)
             self.counts[connection.id] = connection.msgcount

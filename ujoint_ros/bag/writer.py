@@ -26,9 +26,10 @@ DEFAULT_CHUNK_SIZE = 768 * 1024
 _UINT64_LIMIT = 1 << 64
 
 
-def _check_time(value: object, what: str) -> int:
+def _check_time(value: int, what: str) -> int:
+    """Return ``value`` if it is an integer number of ns that MCAP can store; else raise."""
     try:
-        checked = operator.index(value)  # type: ignore[call-overload]
+        checked = operator.index(value)
     except TypeError:
         raise TypeError(f'{what} must be an integer number of ns, got {value!r}') from None
     if not 0 <= checked < _UINT64_LIMIT:
