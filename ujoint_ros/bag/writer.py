@@ -8,6 +8,7 @@ every dependency; channels with encoding ``cdr`` and the metadata ``offered_qos_
 metadata (version 9, as Jazzy).
 """
 
+import dataclasses
 import importlib.metadata
 import operator
 from pathlib import Path
@@ -49,19 +50,16 @@ def _library_name() -> str:
     return f'ujoint_ros {ours} (mcap-python {mcap_version})'
 
 
+@dataclasses.dataclass
 class _Topic:
     """A topic written: what the bag metadata says of it, and its message count so far."""
 
-    __slots__ = ('name', 'msgtype', 'channel_id', 'qos', 'type_hash', 'count')
-
-    def __init__(self, name: str, msgtype: str, channel_id: int, qos: List[QosProfile],
-                 type_hash: str):
-        self.name = name
-        self.msgtype = msgtype
-        self.channel_id = channel_id
-        self.qos = qos
-        self.type_hash = type_hash
-        self.count = 0
+    name: str
+    msgtype: str
+    channel_id: int
+    qos: List[QosProfile]
+    type_hash: str
+    count: int = 0
 
 
 class BagWriter:
