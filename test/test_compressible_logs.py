@@ -17,6 +17,7 @@ from mcap.reader import make_reader
 import numpy as np
 import pytest
 from ujoint_ros import cdr, identify_cli, plot, replay
+from ujoint_ros.bag import BagError, BagReader, BagWriter
 
 T0 = 1_717_000_000 * 10**9   # ns
 DURATION = 2.0   # s
@@ -198,3 +199,59 @@ def test_identify(camera_log, tmp_path, capsys):
             break
     else:
         raise AssertionError(f'no a in:\n{captured.out}')
+
+
+def camera_chunk_log(path):
+    """
+    Write 200 JointStates with two big frames in the middle; return the JointStates' times.
+
+    ``BagWriter`` cuts a chunk after the message that takes it past 4 KiB: the first frame ends
+    the chunk of JointStates it joins, the second has a chunk of its own, as its message index
+    says.
+    """
+    with BagWriter(path, chunk_size=4096) as bag:
+        joints = bag.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        camera = bag.add_topic(CAMERA_TOPIC, 'sensor_msgs/msg/Image')
+        times = []
+        for k in range(200):
+            stamp = T0 + k * 1_000_000
+            if k == 100:
+                bag.write(camera, bytes(64_000), stamp)
+                bag.write(camera, bytes(64_000), stamp)
+            bag.write(joints, cdr.encode_joint_state(stamp // 10**9, stamp % 10**9, '',
+                                                     ['motor'], [0.01 * k], [], []), stamp)
+            times.append(stamp)
+    return times
+
+
+def corrupt_camera_chunk(path, summary):
+    """Flip a byte of the frame's chunk; without ``summary``, make the footer point to none."""
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream)
+        found = reader.get_summary()
+    camera_id = next(cid for cid, channel in found.channels.items()
+                     if channel.topic == CAMERA_TOPIC)
+    index = next(index for index in found.chunk_indexes
+                 if set(index.message_index_offsets) == {camera_id})
+    data = bytearray(path.read_bytes())
+    data[index.chunk_start_offset + index.chunk_length - index.compressed_size // 2] ^= 0x5A
+    if not summary:
+        footer = len(data) - 8 - 29   # the footer record: opcode, length, three fields
+        data[footer + 9:footer + 9 + 8] = bytes(8)   # summary_start 0: no summary section
+        data[footer + 9 + 16:footer + 9 + 20] = bytes(4)   # no summary CRC
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize('summary', [True, False], ids=['indexed', 'scanned'])
+def test_a_chunk_of_topics_not_asked_for_is_not_decompressed(tmp_path, summary):
+    path = tmp_path / 'frame_chunk.mcap'
+    times = camera_chunk_log(path)
+    corrupt_camera_chunk(path, summary)
+    with BagReader(path) as bag:
+        assert bag.topics()['/joint_states'].message_count == 200
+        assert [m.log_time for m in bag.messages('/joint_states')] == times
+        read = []
+        with pytest.raises(BagError, match='corrupt chunk'):
+            for message in bag.messages():
+                read.append((message.topic, message.log_time))
+    assert [stamp for topic, stamp in read if topic == '/joint_states'] == times[:100]

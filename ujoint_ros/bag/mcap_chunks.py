@@ -18,8 +18,9 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, Schema
 from ujoint_ros.bag.decompress import Decompressor, DECOMPRESSORS
 from ujoint_ros.bag.mcap_format import (CHUNK, CHUNK_RECORD_OPCODES, Corrupt,
-                                        FIRST_PRIVATE_OPCODE, MESSAGE, misplaced, OP_CHANNEL,
-                                        OP_CHUNK, OP_MESSAGE, OP_SCHEMA, RECORD, Refused, U64)
+                                        FIRST_PRIVATE_OPCODE, INDEX_HEADER, MESSAGE, misplaced,
+                                        OP_CHANNEL, OP_CHUNK, OP_MESSAGE, OP_MESSAGE_INDEX,
+                                        OP_SCHEMA, RECORD, Refused, U64)
 from ujoint_ros.bag.storage import BagMessage, Wanted
 
 #: The most a codec can expand its data, uncompressed over compressed size; a chunk declaring
@@ -78,6 +79,29 @@ def parse_chunk_header(buf: Buffer, offset: int, file_size: int) -> ChunkHeader:
     if stop > file_size or pos + data_length > stop:
         raise Corrupt('the chunk runs past the end of the file')
     return ChunkHeader(offset, stop, raw_size, crc, compression, pos, data_length)
+
+
+def indexed_counts(buf: Buffer, at: int,
+                   file_size: int) -> Optional[Tuple[Dict[int, int], int]]:
+    """
+    Return the messages per channel that the message index records at ``at`` list, and their end.
+
+    Writers put a chunk's message indexes, one record per channel, right after it: they say
+    which channels the chunk holds without decompressing it. None when there are none, or when
+    one is cut off or malformed (the chunk is then decompressed to learn what it holds).
+    """
+    counts: Dict[int, int] = {}
+    pos = at
+    while pos + INDEX_HEADER.size <= file_size:
+        opcode, length, channel_id, entries_length = INDEX_HEADER.unpack_from(buf, pos)
+        if opcode != OP_MESSAGE_INDEX:
+            break
+        if (length != 6 + entries_length or entries_length % 16 or channel_id in counts
+                or pos + 9 + length > file_size):
+            return None
+        counts[channel_id] = entries_length // 16
+        pos += 9 + length
+    return (counts, pos) if counts else None
 
 
 def check_chunk_header(header: ChunkHeader, max_chunk_size: int) -> Decompressor:

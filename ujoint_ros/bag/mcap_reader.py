@@ -21,8 +21,9 @@ import zlib
 from mcap.reader import make_reader
 from mcap.records import Channel, Schema
 from ujoint_ros.bag.mcap_chunks import (check_chunk_header, chunk_messages, decompress_chunk,
-                                        parse_chunk_header, scan_records)
-from ujoint_ros.bag.mcap_format import (chunk_problem, Corrupt, FIRST_PRIVATE_OPCODE, FOOTER,
+                                        indexed_counts, parse_chunk_header, scan_records)
+from ujoint_ros.bag.mcap_format import (CHUNK, chunk_problem, Corrupt, FIRST_PRIVATE_OPCODE,
+                                        FOOTER,
                                         FOOTER_LENGTH, LAST_DEFINED_OPCODE, MAGIC, MESSAGE,
                                         OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER, OP_HEADER,
                                         OP_MESSAGE, OP_SCHEMA, RECORD)
@@ -191,8 +192,11 @@ class McapFile:
         """
         Walk the data section record by record, up to its end or to the first damage.
 
-        Chunks are decompressed once here to learn their channels and message counts; only
-        log times and offsets are kept, never message data.
+        A chunk followed by message indexes that name only channels already known is not
+        decompressed: the indexes give its channels and counts, its header its time range, and
+        it is read (through the guards) only if its channels are asked for. Any other chunk is
+        decompressed once here to learn what it holds; only log times and offsets are kept,
+        never message data.
         """
         mm, size = self._mapped(), self._size
         schemas: Dict[int, Schema] = {}
@@ -217,7 +221,14 @@ class McapFile:
                 break
             record_counts: Dict[int, int] = defaultdict(int)
             try:
-                if opcode == OP_CHUNK:
+                indexed = indexed_counts(mm, stop, size) if opcode == OP_CHUNK else None
+                if indexed is not None and indexed[0].keys() <= channels.keys() and any(
+                        indexed[0].values()) and length >= CHUNK.size:
+                    self._touch(indexed[1] - stop)
+                    start_time, end_time = CHUNK.unpack_from(mm, pos + 9)[:2]
+                    chunks.append(ChunkRef(start_time, end_time, pos, frozenset(indexed[0])))
+                    record_counts.update(indexed[0])
+                elif opcode == OP_CHUNK:
                     times = scan_records(self._chunk_data(pos), schemas, channels,
                                          record_counts)
                     if times is not None:
