@@ -4,9 +4,9 @@ The type checker over the typed modules (mypy.ini says which), and proof that it
 
 mypy runs in a child process from the repository root with the repository's mypy.ini; its
 cache is ``.mypy_cache`` there (a warm run takes a few seconds, a cold one about 20 s on a busy
-machine). The two other tests give mypy a changed copy of a module (``--shadow-file``) and check
+machine). The other tests give mypy a changed copy of a module (``--shadow-file``) and check
 that it fails: a wrong argument type in a call from one module of ``ujoint_ros/bag/`` to another,
-and a function there without annotations.
+and from ``command.py`` into ``model.py``; and a function without annotations.
 """
 
 from pathlib import Path
@@ -17,6 +17,7 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 READER = REPO_ROOT / 'ujoint_ros' / 'bag' / 'mcap_reader.py'
+COMMAND = REPO_ROOT / 'ujoint_ros' / 'command.py'
 
 pytest.importorskip('mypy', reason='mypy is a test requirement (requirements.txt)')
 
@@ -30,13 +31,13 @@ def mypy(*args):
     return done.returncode, done.stdout + done.stderr
 
 
-def shadowed(tmp_path, old, new):
-    """Return mypy's arguments that check the package with ``old`` replaced in the reader."""
-    text = READER.read_text(encoding='utf-8')
+def shadowed(tmp_path, old, new, module=READER):
+    """Return mypy's arguments that check the package with ``old`` replaced in ``module``."""
+    text = module.read_text(encoding='utf-8')
     assert text.count(old) == 1, old
-    shadow = tmp_path / 'mcap_reader.py'
+    shadow = tmp_path / module.name
     shadow.write_text(text.replace(old, new), encoding='utf-8')
-    return '--shadow-file', READER, shadow
+    return '--shadow-file', module, shadow
 
 
 def test_the_typed_modules_pass():
@@ -49,6 +50,14 @@ def test_a_wrong_argument_type_between_modules_is_caught(tmp_path):
                                   'parse_chunk_header(mm, str(offset), self._size)'))
     assert code == 1, report
     assert 'mcap_reader.py' in report and 'parse_chunk_header' in report, report
+    assert '[arg-type]' in report, report
+
+
+def test_a_wrong_argument_type_from_command_into_the_model_is_caught(tmp_path):
+    code, report = mypy(*shadowed(tmp_path, 'joint.solve_input(p, v, a, effort,',
+                                  'joint.solve_input(p, v, a, str(effort),', COMMAND))
+    assert code == 1, report
+    assert 'command.py' in report and 'solve_input' in report, report
     assert '[arg-type]' in report, report
 
 

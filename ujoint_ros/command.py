@@ -24,9 +24,14 @@ Units: rad, rad/s, rad/s^2, N*m, s.
 """
 
 import math
-from typing import NamedTuple, Optional
+from typing import Any, Callable, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from ujoint_ros.model import CardanJoint, FloatArray
+
+#: A moving bend: a function of times (s, an array) giving (alpha, alpha-dot, alpha-double-dot).
+BendFunction = Callable[[FloatArray], tuple[ArrayLike, ArrayLike, ArrayLike]]
 
 #: Instants at which each segment of a converted trajectory is checked (evenly spread, ends
 #: excluded: the points themselves are exact).
@@ -58,32 +63,35 @@ class Trajectory(NamedTuple):
     efforts: Optional[np.ndarray] = None
 
 
-def trajectory(times, positions, velocities=None, accelerations=None, efforts=None):
+def trajectory(times: ArrayLike, positions: ArrayLike, velocities: Optional[ArrayLike] = None,
+               accelerations: Optional[ArrayLike] = None,
+               efforts: Optional[ArrayLike] = None) -> 'Trajectory':
     """Return a checked :class:`Trajectory` of float arrays; ValueError names a bad field."""
-    times = _array('times', times)
-    n = times.size
+    times_ = _array('times', times)
+    n = times_.size
     if n == 0:
         raise ValueError('a trajectory needs at least one point')
-    if np.any(np.diff(times) <= 0.0):
-        k = int(np.argmax(np.diff(times) <= 0.0)) + 1
-        raise ValueError(f'times must increase strictly; point {k} is at {times[k]!r} s after '
-                         f'{times[k - 1]!r} s')
-    fields = {'positions': positions, 'velocities': velocities,
-              'accelerations': accelerations, 'efforts': efforts}
-    for name, value in fields.items():
+    if np.any(np.diff(times_) <= 0.0):
+        k = int(np.argmax(np.diff(times_) <= 0.0)) + 1
+        raise ValueError(f'times must increase strictly; point {k} is at {times_[k]!r} s after '
+                         f'{times_[k - 1]!r} s')
+    given = {'positions': positions, 'velocities': velocities,
+             'accelerations': accelerations, 'efforts': efforts}
+    fields: dict[str, Optional[FloatArray]] = dict.fromkeys(given)
+    for name, value in given.items():
         if value is None:
             continue
-        fields[name] = _array(name, value)
-        if fields[name].size != n:
-            raise ValueError(f'{name} has {fields[name].size} values for {n} points')
+        array = fields[name] = _array(name, value)
+        if array.size != n:
+            raise ValueError(f'{name} has {array.size} values for {n} points')
     if fields['positions'] is None:
         raise ValueError('a trajectory needs positions')
     if fields['accelerations'] is not None and fields['velocities'] is None:
         raise ValueError('accelerations need velocities (as joint_trajectory_controller does)')
-    return Trajectory(times, **fields)
+    return Trajectory(times_, **fields)  # type: ignore[arg-type]  # positions: not None
 
 
-def _array(name, values):
+def _array(name: str, values: ArrayLike) -> FloatArray:
     array = np.array(values, dtype=float).reshape(-1)
     bad = ~np.isfinite(array)
     if bad.any():
@@ -92,14 +100,16 @@ def _array(name, values):
     return array
 
 
-def interpolation(trajectory):
+def interpolation(trajectory: 'Trajectory') -> str:
     """Return how joint_trajectory_controller interpolates it: linear, cubic or quintic."""
     if trajectory.velocities is None:
         return LINEAR
     return CUBIC if trajectory.accelerations is None else QUINTIC
 
 
-def _coefficients(kind, h, p0, p1, v0=None, v1=None, a0=None, a1=None):
+def _coefficients(kind: str, h: FloatArray, p0: FloatArray, p1: FloatArray,
+                  v0: Any = None, v1: Any = None, a0: Any = None,
+                  a1: Any = None) -> FloatArray:
     """
     Return ``(m, 6)`` polynomial coefficients in tau in [0, h] of each segment, low order first.
 
@@ -128,7 +138,7 @@ def _coefficients(kind, h, p0, p1, v0=None, v1=None, a0=None, a1=None):
     return c
 
 
-def _poly(c, tau):
+def _poly(c: FloatArray, tau: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Return position, velocity, acceleration of polynomials ``c`` (rows) at ``tau``."""
     p = np.zeros_like(tau)
     v = np.zeros_like(tau)
@@ -143,7 +153,7 @@ def _poly(c, tau):
 class _Spline:
     """A trajectory as joint_trajectory_controller interpolates it, between its first and last."""
 
-    def __init__(self, trajectory):
+    def __init__(self, trajectory: 'Trajectory') -> None:
         self.trajectory = trajectory
         self.kind = interpolation(trajectory)
         t, p = trajectory.times, trajectory.positions
@@ -152,46 +162,48 @@ class _Spline:
             self.coefficients = np.zeros((0, 6))
             return
         h = np.diff(t)
-        args = (p[:-1], p[1:])
+        args: tuple[FloatArray, ...] = (p[:-1], p[1:])
         if v is not None:
             args += (v[:-1], v[1:])
         if a is not None:
             args += (a[:-1], a[1:])
         self.coefficients = _coefficients(self.kind, h, *args)
 
-    def segment(self, times):
+    def segment(self, times: ArrayLike) -> NDArray[np.intp]:
         """Return the segment index of each time (the last segment holds the last point)."""
         t = self.trajectory.times
         return np.clip(np.searchsorted(t, times, side='right') - 1, 0, max(t.size - 2, 0))
 
-    def __call__(self, times, segment=None):
+    def __call__(self, times: ArrayLike, segment: Optional[NDArray[np.intp]] = None
+                 ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Return position, velocity, acceleration at ``times`` (within the trajectory)."""
         traj = self.trajectory
-        times = np.asarray(times, dtype=float)
+        at = np.asarray(times, dtype=float)
         if traj.times.size < 2:
-            zero = np.zeros_like(times)
+            zero = np.zeros_like(at)
             v0 = 0.0 if traj.velocities is None else traj.velocities[0]
             a0 = 0.0 if traj.accelerations is None else traj.accelerations[0]
             return zero + traj.positions[0], zero + v0, zero + a0
-        k = self.segment(times) if segment is None else segment
-        return _poly(self.coefficients[k], times - traj.times[k])
+        k = self.segment(at) if segment is None else segment
+        return _poly(self.coefficients[k], at - traj.times[k])
 
-    def effort(self, times):
+    def effort(self, times: FloatArray) -> Optional[FloatArray]:
         """Return the linearly interpolated effort at ``times``, or None without efforts."""
         traj = self.trajectory
         if traj.efforts is None:
             return None
-        return np.interp(times, traj.times, traj.efforts)
+        effort: FloatArray = np.interp(times, traj.times, traj.efforts)
+        return effort
 
 
-def turn_offset(first_input_angle, reference_angle):
+def turn_offset(first_input_angle: float, reference_angle: Optional[float]) -> float:
     """Return the multiple of 2 pi (rad) that brings ``first_input_angle`` within pi of it."""
     if reference_angle is None:
         return 0.0
     return _TWO_PI * round((reference_angle - first_input_angle) / _TWO_PI)
 
 
-def _bend_at(bend, times):
+def _bend_at(bend: Optional[BendFunction], times: FloatArray) -> dict[str, Any]:
     """Return solve's moving-bend keywords at ``times``: ``bend(times)`` gives (a, a', a'')."""
     if bend is None:
         return {}
@@ -201,8 +213,11 @@ def _bend_at(bend, times):
             'shaft_angle_acceleration': acceleration}
 
 
-def input_trajectory(joint, output, tolerance=1e-4, reference_angle=None, bend=None,
-                     checks_per_segment=CHECKS_PER_SEGMENT, max_points=MAX_POINTS):
+def input_trajectory(joint: CardanJoint, output: Union['Trajectory', Sequence[Any]],
+                     tolerance: float = 1e-4, reference_angle: Optional[float] = None,
+                     bend: Optional[BendFunction] = None,
+                     checks_per_segment: int = CHECKS_PER_SEGMENT,
+                     max_points: int = MAX_POINTS) -> tuple['Trajectory', float, float]:
     """
     Convert an output shaft's trajectory into the input's (the motor's), points added.
 
@@ -231,7 +246,7 @@ def input_trajectory(joint, output, tolerance=1e-4, reference_angle=None, bend=N
     times = output.times.copy()
     first = joint.solve_input(float(output.positions[0]), 0.0, **{
         k: float(v[0]) for k, v in _bend_at(bend, times[:1]).items()})
-    offset = turn_offset(first.input_angle, reference_angle)
+    offset = turn_offset(float(first.input_angle), reference_angle)
     grid = (np.arange(1, checks_per_segment + 1) / (checks_per_segment + 1.0))
 
     states = _input_states(joint, spline, times, offset, bend)
@@ -263,7 +278,8 @@ def input_trajectory(joint, output, tolerance=1e-4, reference_angle=None, bend=N
     return result, offset, error
 
 
-def _input_states(joint, spline, times, offset, bend):
+def _input_states(joint: CardanJoint, spline: _Spline, times: FloatArray, offset: float,
+                  bend: Optional[BendFunction]) -> list[Any]:
     """Return the input's positions, velocities, accelerations, efforts at ``times``."""
     p, v, a = spline(times)
     if spline.kind == LINEAR:
@@ -282,11 +298,13 @@ def _input_states(joint, spline, times, offset, bend):
     return [state.input_angle + offset, state.input_speed, state.input_acceleration, torque]
 
 
-def _segment_errors(joint, spline, kind, times, states, offset, bend, grid):
+def _segment_errors(joint: CardanJoint, spline: _Spline, kind: str, times: FloatArray,
+                    states: Sequence[Any], offset: float, bend: Optional[BendFunction],
+                    grid: FloatArray) -> FloatArray:
     """Return, per segment, the largest |output spline - joint(input spline)| (rad) on the grid."""
     h = np.diff(times)
     positions, velocities, accelerations, _ = states
-    args = (positions[:-1], positions[1:])
+    args: tuple[FloatArray, ...] = (positions[:-1], positions[1:])
     if kind != LINEAR:
         args += (velocities[:-1], velocities[1:])
     if kind == QUINTIC:
@@ -297,10 +315,12 @@ def _segment_errors(joint, spline, kind, times, states, offset, bend, grid):
     phi1, omega1, epsilon1 = _poly(coefficients[:, None, :], tau)
     mapped = joint.solve(phi1 - offset, omega1, epsilon1, **_bend_at(bend, instants))
     wanted, _, _ = spline(instants)
-    return np.abs(mapped.output_angle - wanted).max(axis=1)
+    errors: FloatArray = np.abs(mapped.output_angle - wanted).max(axis=1)
+    return errors
 
 
-def evaluate(trajectory, times):
+def evaluate(trajectory: 'Trajectory', times: ArrayLike
+             ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """
     Return position, velocity, acceleration of a trajectory at ``times`` (s), as interpolated.
 
@@ -339,24 +359,24 @@ class CommandConverter:
     #: another clock, or a motor long silent, the reference stays where it was last known.
     MAX_EXTRAPOLATION = 1.0
 
-    def __init__(self, joint):
+    def __init__(self, joint: CardanJoint) -> None:
         self.joint = joint
-        self.offset = None
-        self._measured = None     # (time, phi1, omega1 or None)
-        self._commanded = None    # (time, phi1, omega1)
+        self.offset: Optional[float] = None
+        self._measured: Optional[tuple[float, float, Optional[float]]] = None
+        self._commanded: Optional[tuple[float, float, Optional[float]]] = None
 
-    def measured(self, time, angle, speed=None):
+    def measured(self, time: float, angle: float, speed: Optional[float] = None) -> None:
         """Take the motor's measured angle (rad) and speed (rad/s, or None) at ``time`` (s)."""
         self._measured = (float(time), float(angle), None if speed is None else float(speed))
 
     @property
-    def source(self):
+    def source(self) -> str:
         """Where the reference comes from: 'measured input', 'last command' or 'none'."""
         if self._measured is not None:
             return 'measured input'
         return 'last command' if self._commanded is not None else 'none'
 
-    def reference(self, time):
+    def reference(self, time: float) -> Optional[tuple[float, float]]:
         """Return the motor's (angle, speed) expected at ``time`` (s), or None."""
         for known in (self._measured, self._commanded):
             if known is not None:
@@ -368,7 +388,9 @@ class CommandConverter:
                 return phi1 + speed * elapsed, speed
         return None
 
-    def convert(self, time, position=None, velocity=None, effort=None, bend=None):
+    def convert(self, time: float, position: Optional[float] = None,
+                velocity: Optional[float] = None, effort: Optional[float] = None,
+                bend: Optional[Sequence[float]] = None) -> 'InputCommand':
         """
         Return the :class:`InputCommand` for an output command at ``time`` (s).
 
@@ -385,11 +407,15 @@ class CommandConverter:
                             ('effort', effort)):
             if value is not None and not math.isfinite(value):
                 raise ValueError(f'{name} must be finite; got {value!r}')
-        keywords = {} if bend is None else dict(zip(
+        keywords: dict[str, Any] = {} if bend is None else dict(zip(
             ('shaft_angle', 'shaft_angle_rate', 'shaft_angle_acceleration'),
             (float(v) for v in bend)))
         reference = self.reference(time)
         torque2 = None if effort is None else float(effort)
+        # Floats in give floats out (the model's float path), which the types cannot follow.
+        phi2: Any
+        speed: Any
+        state: Any
         if position is not None:
             phi2 = float(position)
         else:

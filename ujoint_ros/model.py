@@ -70,9 +70,18 @@ one-sample path); vectors come back as tuples then, and as arrays with a trailin
 """
 
 import math
-from typing import NamedTuple
+from types import ModuleType
+from typing import Any, Callable, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+#: An array of float64, the model's array results.
+FloatArray = NDArray[np.float64]
+#: A float, or float64 arrays broadcast together: what the model returns for each scalar.
+FloatOrArray = Union[float, FloatArray]
+#: A 3-vector (4 for the quaternion): a tuple of floats, or an array of shape ``(..., 3)``.
+VectorOrArray = Union[tuple[float, ...], FloatArray]
 
 #: Half of pi; the joint locks when the shaft angle reaches it.
 LOCK_ANGLE = 0.5 * math.pi
@@ -88,29 +97,29 @@ class JointSolution(NamedTuple):
     """
 
     #: cross roll angle gamma (rad), in (0, pi)
-    cross_roll: object
+    cross_roll: FloatOrArray
     #: orientation of the cross frame in the base frame, (x, y, z, w)
-    cross_quaternion: object
+    cross_quaternion: VectorOrArray
     #: output shaft angle phi2 (rad), about +d, zero at input zero
-    output_angle: object
+    output_angle: FloatOrArray
     #: output shaft speed omega2 (rad/s)
-    output_speed: object
+    output_speed: FloatOrArray
     #: output shaft acceleration epsilon2 (rad/s^2)
-    output_acceleration: object
+    output_acceleration: FloatOrArray
     #: body angular velocity of the cross Omega (rad/s), cross frame
-    body_rate: object
+    body_rate: VectorOrArray
     #: body angular acceleration Omega' (rad/s^2), cross frame
-    body_acceleration: object
+    body_acceleration: VectorOrArray
     #: Euler moment M the yokes apply to the cross (N*m), cross frame
-    cross_moment: object
+    cross_moment: VectorOrArray
     #: kinetic energy of the cross (J)
-    kinetic_energy: object
+    kinetic_energy: FloatOrArray
     #: output torque T2 (N*m) about +d, or None without an input torque
-    output_torque: object
+    output_torque: Optional[FloatOrArray]
     #: moment the joint applies to the input shaft (N*m), base frame, or None
-    input_shaft_moment: object
+    input_shaft_moment: Optional[VectorOrArray]
     #: moment the joint applies to the output shaft (N*m), base frame, or None
-    output_shaft_moment: object
+    output_shaft_moment: Optional[VectorOrArray]
 
 
 #: A NamedTuple's tuple made without its generated ``__new__``, which costs a third more.
@@ -126,7 +135,7 @@ class OutputState(NamedTuple):
     #: output shaft speed omega2 (rad/s)
     output_speed: float
     #: output torque T2 (N*m) about +d, or None without an input torque
-    output_torque: object
+    output_torque: Optional[float]
 
 
 class InputState(NamedTuple):
@@ -137,16 +146,16 @@ class InputState(NamedTuple):
     """
 
     #: input shaft angle phi1 (rad), about +x3, zero at output zero, unwrapped as phi2 is
-    input_angle: object
+    input_angle: FloatOrArray
     #: input shaft speed omega1 (rad/s)
-    input_speed: object
+    input_speed: FloatOrArray
     #: input shaft acceleration epsilon1 (rad/s^2)
-    input_acceleration: object
+    input_acceleration: FloatOrArray
     #: input torque T1 (N*m): the input shaft's on the joint about +x3, or None without torque2
-    input_torque: object
+    input_torque: Optional[FloatOrArray]
 
 
-def validate_shaft_angle(shaft_angle):
+def validate_shaft_angle(shaft_angle: ArrayLike) -> None:
     """Raise ValueError unless every shaft angle is finite and in [0, pi/2) rad."""
     a = np.asarray(shaft_angle, dtype=float)
     bad = ~(np.isfinite(a) & (a >= 0.0) & (a < LOCK_ANGLE))
@@ -156,7 +165,7 @@ def validate_shaft_angle(shaft_angle):
             f' got {_first_bad(a, bad)}')
 
 
-def validate_yoke_phase(yoke_phase):
+def validate_yoke_phase(yoke_phase: ArrayLike) -> None:
     """Raise ValueError unless every yoke phase is finite (rad)."""
     b = np.asarray(yoke_phase, dtype=float)
     bad = ~np.isfinite(b)
@@ -164,7 +173,7 @@ def validate_yoke_phase(yoke_phase):
         raise ValueError(f'yoke_phase must be a finite angle in rad; got {_first_bad(b, bad)}')
 
 
-def validate_inertia(inertia):
+def validate_inertia(inertia: ArrayLike) -> None:
     """
     Raise ValueError unless ``inertia`` holds principal inertias a rigid body can have.
 
@@ -194,12 +203,12 @@ def validate_inertia(inertia):
             f'the other two; got {values.tolist()}{where}')
 
 
-def _short_repr(value):
+def _short_repr(value: object) -> str:
     text = repr(value)
     return text if len(text) <= 200 else text[:200] + '...'
 
 
-def speed_ratio_bounds(shaft_angle):
+def speed_ratio_bounds(shaft_angle: ArrayLike) -> tuple[Any, Any]:
     """Return ``(cos a, 1 / cos a)``, the extremes of omega2 / omega1 at theta = 0 and pi/2."""
     validate_shaft_angle(shaft_angle)
     c = np.cos(shaft_angle)
@@ -214,7 +223,8 @@ class CardanJoint:
     (kg*m^2) about the cross's own x1 (input-yoke pin), x2, x3 (output-yoke pin).
     """
 
-    def __init__(self, shaft_angle, yoke_phase=0.0, inertia=(0.0, 0.0, 0.0)):
+    def __init__(self, shaft_angle: float, yoke_phase: float = 0.0,
+                 inertia: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         validate_shaft_angle(shaft_angle)
         validate_yoke_phase(yoke_phase)
         validate_inertia(inertia)
@@ -224,12 +234,16 @@ class CardanJoint:
         a = self.shaft_angle
         self._geometry = _geometry(math, math.cos(a), math.sin(a), math.tan(a), self.yoke_phase)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f'CardanJoint(shaft_angle={self.shaft_angle!r}, yoke_phase={self.yoke_phase!r},'
                 f' inertia={self.inertia!r})')
 
-    def solve(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True, out=None, *,
-              shaft_angle=None, shaft_angle_rate=None, shaft_angle_acceleration=None):
+    def solve(self, phi1: FloatOrArray, omega1: FloatOrArray, epsilon1: FloatOrArray = 0.0,
+              torque1: Optional[FloatOrArray] = None, check: bool = True,
+              out: Optional['JointSolution'] = None, *,
+              shaft_angle: Optional[FloatOrArray] = None,
+              shaft_angle_rate: Optional[FloatOrArray] = None,
+              shaft_angle_acceleration: Optional[FloatOrArray] = None) -> JointSolution:
         """
         Evaluate the joint at one or many input samples.
 
@@ -275,7 +289,7 @@ class CardanJoint:
         omega1 = np.asarray(omega1, dtype=float)
         epsilon1 = np.asarray(epsilon1, dtype=float)
         torque1 = None if torque1 is None else np.asarray(torque1, dtype=float)
-        inputs = (phi1, omega1, epsilon1, torque1)
+        inputs: tuple[Any, ...] = (phi1, omega1, epsilon1, torque1)
         if moving:
             alpha, rate, acceleration = (np.asarray(v, dtype=float)
                                          for v in (alpha, rate, acceleration))
@@ -287,7 +301,8 @@ class CardanJoint:
         if out is not None:
             _check_out(out, phi1.shape, torque1 is not None, inputs)
         if _in_blocks(phi1, *inputs[1:]):
-            return _solve_in_blocks(self, phi1, *inputs[1:], out=out)
+            # inputs holds 4 or 7 arrays, which mypy cannot count against out=.
+            return _solve_in_blocks(self, phi1, *inputs[1:], out=out)  # type: ignore[misc]
         if moving:
             solution = JointSolution(*_solve(np, self._moved(np, alpha), self.inertia, phi1,
                                              omega1, epsilon1, torque1, _stack, False,
@@ -299,11 +314,14 @@ class CardanJoint:
             return solution
         for target, value in zip(out, solution):
             if value is not None:
-                np.copyto(target, value)
+                np.copyto(target, value)  # type: ignore[arg-type]  # _check_out: arrays
         return _solution_of(out, torque1 is not None)
 
-    def output_state(self, phi1, omega1, epsilon1=0.0, torque1=None, check=True, *,
-                     shaft_angle=None, shaft_angle_rate=None, shaft_angle_acceleration=None):
+    def output_state(self, phi1: float, omega1: float, epsilon1: float = 0.0,
+                     torque1: Optional[float] = None, check: bool = True, *,
+                     shaft_angle: Optional[float] = None,
+                     shaft_angle_rate: Optional[float] = None,
+                     shaft_angle_acceleration: Optional[float] = None) -> OutputState:
         """
         Return the output shaft's state alone for one float sample: an :class:`OutputState`.
 
@@ -318,19 +336,25 @@ class CardanJoint:
                 if not _all_floats(phi1, omega1, epsilon1, torque1):
                     raise ValueError('output_state takes floats; solve takes arrays')
                 _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
-            return _solve(math, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1,
-                          _tuple, True)
+            return _solve(  # type: ignore[no-any-return]  # state_only: an OutputState
+                math, self._geometry, self.inertia, phi1, omega1, epsilon1, torque1, _tuple,
+                True)
         alpha, rate, acceleration = self._bend(shaft_angle, shaft_angle_rate,
                                                shaft_angle_acceleration, check)
         if check:
             if not _all_floats(phi1, omega1, epsilon1, torque1, alpha, rate, acceleration):
                 raise ValueError('output_state takes floats; solve takes arrays')
             _check_finite(phi1=phi1, omega1=omega1, epsilon1=epsilon1, torque1=torque1)
-        return _solve(math, self._moved(math, alpha), self.inertia, phi1, omega1, epsilon1,
-                      torque1, _tuple, True, (rate, acceleration))
+        return _solve(  # type: ignore[no-any-return]  # state_only: an OutputState
+            math, self._moved(math, alpha), self.inertia, phi1, omega1, epsilon1, torque1,
+            _tuple, True, (rate, acceleration))
 
-    def solve_input(self, phi2, omega2, epsilon2=0.0, torque2=None, *, shaft_angle=None,
-                    shaft_angle_rate=None, shaft_angle_acceleration=None):
+    def solve_input(self, phi2: FloatOrArray, omega2: FloatOrArray,
+                    epsilon2: FloatOrArray = 0.0,
+                    torque2: Optional[FloatOrArray] = None, *,
+                    shaft_angle: Optional[FloatOrArray] = None,
+                    shaft_angle_rate: Optional[FloatOrArray] = None,
+                    shaft_angle_acceleration: Optional[FloatOrArray] = None) -> InputState:
         """
         Return the input shaft's state that gives this output state: the inverse of :meth:`solve`.
 
@@ -395,6 +419,7 @@ class CardanJoint:
             phi1, omega1, epsilon1, f = (np.broadcast_to(v, shape).copy()
                                          for v in (phi1, omega1, epsilon1, f))
         torque1 = None
+        unloaded: Any   # the output torque with torque1 = 0: never None here
         if torque2 is not None:
             bend = {'shaft_angle': alpha, 'shaft_angle_rate': rate,
                     'shaft_angle_acceleration': acceleration} if moving else {}
@@ -407,7 +432,8 @@ class CardanJoint:
             torque1 = f * (torque2 - unloaded)
         return _new_tuple(InputState, (phi1, omega1, epsilon1, torque1))
 
-    def _bend(self, alpha, rate, acceleration, check):
+    def _bend(self, alpha: Optional[ArrayLike], rate: Optional[ArrayLike],
+              acceleration: Optional[ArrayLike], check: bool) -> tuple[Any, Any, Any]:
         """Return a moving bend's (alpha, alpha-dot, alpha-double-dot), defaults filled in."""
         alpha = self.shaft_angle if alpha is None else alpha
         rate = 0.0 if rate is None else rate
@@ -417,7 +443,7 @@ class CardanJoint:
             _check_finite(shaft_angle_rate=rate, shaft_angle_acceleration=acceleration)
         return alpha, rate, acceleration
 
-    def _moved(self, xp, alpha):
+    def _moved(self, xp: ModuleType, alpha: Any) -> tuple[Any, ...]:
         """Return the geometry at bend angle(s) alpha, the output angle's zero kept."""
         # A plain tuple of _Geometry's fields: _solve unpacks it, and it is made per sample.
         cos_a, sin_a, tan_a = xp.cos(alpha), xp.sin(alpha), xp.tan(alpha)
@@ -425,7 +451,7 @@ class CardanJoint:
                 *_derived(cos_a, sin_a, tan_a))
 
 
-def empty_solution(shape, with_torque=True):
+def empty_solution(shape: Union[int, Sequence[int]], with_torque: bool = True) -> JointSolution:
     """
     Return a :class:`JointSolution` of new, unset float64 arrays for inputs of ``shape``.
 
@@ -437,7 +463,9 @@ def empty_solution(shape, with_torque=True):
                                         for name in JointSolution._fields)), with_torque)
 
 
-def solve(shaft_angle, yoke_phase, inertia, phi1, omega1, epsilon1=0.0, torque1=None):
+def solve(shaft_angle: ArrayLike, yoke_phase: ArrayLike, inertia: ArrayLike, phi1: ArrayLike,
+          omega1: ArrayLike, epsilon1: ArrayLike = 0.0,
+          torque1: Optional[ArrayLike] = None) -> JointSolution:
     """
     Evaluate a Cardan joint; every argument a float or an array (all broadcast together).
 
@@ -464,28 +492,29 @@ def solve(shaft_angle, yoke_phase, inertia, phi1, omega1, epsilon1=0.0, torque1=
                                  _stack))
 
 
-def _broadcast_shape(*arrays):
+def _broadcast_shape(*arrays: Any) -> tuple[int, ...]:
     return np.broadcast_shapes(*(np.shape(v) for v in arrays if v is not None))
 
 
 class _Geometry(NamedTuple):
-    cos_a: object
-    sin_a: object
-    tan_a: object
-    beta: object
-    k_beta: object
+    # Floats or arrays, as _solve's backend (math or numpy) makes them.
+    cos_a: Any
+    sin_a: Any
+    tan_a: Any
+    beta: Any
+    k_beta: Any
     #: sin^2 a, cos a - 1 and 2 tan^2 a, which :func:`_solve` takes every sample
-    sin2_a: object
-    cos_a_minus_1: object
-    two_tan2_a: object
+    sin2_a: Any
+    cos_a_minus_1: Any
+    two_tan2_a: Any
 
 
-def _derived(cos_a, sin_a, tan_a):
+def _derived(cos_a: Any, sin_a: Any, tan_a: Any) -> tuple[Any, Any, Any]:
     """Return _Geometry's last three fields, each as :func:`_solve` would compute it."""
     return sin_a * sin_a, cos_a - 1.0, 2.0 * tan_a * tan_a
 
 
-def _geometry(xp, cos_a, sin_a, tan_a, beta):
+def _geometry(xp: ModuleType, cos_a: Any, sin_a: Any, tan_a: Any, beta: Any) -> _Geometry:
     """
     Return the :class:`_Geometry` of a shaft angle and a yoke phase (floats or arrays).
 
@@ -497,7 +526,9 @@ def _geometry(xp, cos_a, sin_a, tan_a, beta):
                                        True)[0])
 
 
-def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
+def _solve(xp: ModuleType, g: Sequence[Any], inertia: Sequence[Any], phi1: Any, w1: Any,
+           e1: Any, t1: Any, pack: Callable[..., Any], state_only: bool = False,
+           bend: Optional[tuple[Any, Any]] = None) -> Any:
     """
     Evaluate the model with ``xp`` = math (floats) or numpy (arrays): its one set of formulas.
 
@@ -637,7 +668,7 @@ def _solve(xp, g, inertia, phi1, w1, e1, t1, pack, state_only=False, bend=None):
 _BLOCK = 8192
 
 
-def _in_blocks(phi1, *others):
+def _in_blocks(phi1: FloatArray, *others: Optional[FloatArray]) -> bool:
     """
     Return whether :func:`_solve_in_blocks` serves these arrays.
 
@@ -651,12 +682,13 @@ def _in_blocks(phi1, *others):
     return all(v is None or v.ndim == 0 or v.shape == shape for v in others)
 
 
-def _check_out(out, shape, with_torque, inputs):
+def _check_out(out: JointSolution, shape: tuple[int, ...], with_torque: bool,
+               inputs: Sequence[Optional[FloatArray]]) -> None:
     """Raise ValueError unless ``out`` can take every field of a solution of ``shape``."""
     if not isinstance(out, JointSolution):
         raise ValueError(f'out must be a JointSolution of arrays; got {type(out).__name__}')
     torque_fields = JointSolution._fields[-3:]
-    checked = []
+    checked: list[tuple[str, FloatArray]] = []
     for name, target in zip(JointSolution._fields, out):
         if name in torque_fields and not with_torque:
             continue
@@ -683,19 +715,21 @@ _VECTORS = ('body_rate', 'body_acceleration', 'cross_moment', 'input_shaft_momen
             'output_shaft_moment')
 
 
-def _field_shape(name, shape):
+def _field_shape(name: str, shape: tuple[int, ...]) -> tuple[int, ...]:
     """Return the shape of JointSolution field ``name`` for inputs of ``shape``."""
     return shape + ((4,) if name == 'cross_quaternion' else (3,) if name in _VECTORS else ())
 
 
-def _solution_of(arrays, with_torque):
+def _solution_of(arrays: JointSolution, with_torque: bool) -> JointSolution:
     """Return ``arrays`` (a JointSolution) as a result: torque fields None without torque."""
     return arrays if with_torque else arrays._replace(
         output_torque=None, input_shaft_moment=None, output_shaft_moment=None)
 
 
-def _solve_in_blocks(joint, phi1, w1, e1, t1, alpha=None, rate=None, acceleration=None,
-                     out=None):
+def _solve_in_blocks(joint: CardanJoint, phi1: FloatArray, w1: FloatArray, e1: FloatArray,
+                     t1: Optional[FloatArray], alpha: Any = None, rate: Any = None,
+                     acceleration: Any = None,
+                     out: Optional[JointSolution] = None) -> JointSolution:
     """
     Evaluate :func:`_solve` for ``joint`` over arrays block by block, into preallocated outputs.
 
@@ -715,8 +749,12 @@ def _solve_in_blocks(joint, phi1, w1, e1, t1, alpha=None, rate=None, acceleratio
     if out is None:
         out = empty_solution(phi1.shape, with_torque=t1 is not None)
     fields = out if t1 is not None else out[:9]
-    targets = [v.reshape(count, *v.shape[phi1.ndim:]) for v in fields]
+    targets = [v.reshape(count, *v.shape[phi1.ndim:])  # type: ignore[union-attr]  # arrays
+               for v in fields]
+    geometry: Sequence[Any]
+    bend: Optional[tuple[Any, Any]]
     geometry, bend = joint._geometry, None
+
     for start in range(0, count, _BLOCK):
         block = slice(start, min(start + _BLOCK, count))
         if moving:
@@ -735,27 +773,27 @@ def _solve_in_blocks(joint, phi1, w1, e1, t1, alpha=None, rate=None, acceleratio
     return _solution_of(out, t1 is not None)
 
 
-def _flat_or_single(value):
+def _flat_or_single(value: FloatArray) -> FloatArray:
     return value if value.ndim == 0 else value.reshape(-1)
 
 
-def _part(value, block):
+def _part(value: FloatArray, block: slice) -> FloatArray:
     return value if value.ndim == 0 else value[block]
 
 
-def _tuple(*components):
+def _tuple(*components: Any) -> tuple[Any, ...]:
     return components
 
 
-def _stack(*components):
+def _stack(*components: Any) -> FloatArray:
     return np.stack(np.broadcast_arrays(*components), axis=-1)
 
 
-def _all_floats(*values):
+def _all_floats(*values: object) -> bool:
     return all(v is None or type(v) is float or type(v) is int for v in values)
 
 
-def _check_finite(**values):
+def _check_finite(**values: Optional[ArrayLike]) -> None:
     for name, value in values.items():
         if value is None:
             continue
@@ -769,7 +807,7 @@ def _check_finite(**values):
             raise ValueError(f'{name} must be finite; got {_first_bad(v, bad)}')
 
 
-def _first_bad(values, bad):
+def _first_bad(values: FloatArray, bad: NDArray[np.bool_]) -> str:
     if values.ndim == 0:
         return repr(float(values))
     index = tuple(int(k) for k in np.argwhere(bad)[0])
