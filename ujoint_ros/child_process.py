@@ -16,16 +16,22 @@ import signal
 import subprocess
 import tempfile
 import time
+from typing import Iterable, Mapping, MutableMapping, Optional, TypeVar, Union
+
+#: An environment: a dict, or ``os.environ``.
+_Environment = TypeVar('_Environment', bound=MutableMapping[str, str])
 
 
-def keep_discovery_local(env):
+def keep_discovery_local(env: _Environment) -> _Environment:
     """Set ``env`` (a dict, or ``os.environ`` for this process) to discover on localhost only."""
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.pop('ROS_STATIC_PEERS', None)
     return env
 
 
-def child_environment(domain_id=None, base=None, source_tree=None):
+def child_environment(domain_id: Optional[int] = None, base: Optional[Mapping[str, str]] = None,
+                      source_tree: Union[str, os.PathLike[str], None] = None
+                      ) -> dict[str, str]:
     """
     Return a copy of ``base`` (default ``os.environ``) for a ROS child process.
 
@@ -53,16 +59,19 @@ class ChildProcess:
     :meth:`close`: a child still running then is killed.
     """
 
-    def __init__(self, command, env, log_path=None, cwd=None, name=None, error=RuntimeError):
+    def __init__(self, command: Iterable[str], env: Optional[Mapping[str, str]],
+                 log_path: Union[str, os.PathLike[str], None] = None,
+                 cwd: Union[str, os.PathLike[str], None] = None, name: Optional[str] = None,
+                 error: type[Exception] = RuntimeError) -> None:
         self.command = list(command)
         self.name = name or shlex.join(self.command)
         self.error = error
         self._log = open(log_path, 'w+b') if log_path is not None else tempfile.TemporaryFile()
-        self._final_output = None
+        self._final_output: Optional[str] = None
         self.process = subprocess.Popen(self.command, env=env, cwd=cwd, stdout=self._log,
                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
-    def output(self):
+    def output(self) -> str:
         """Return everything the process printed so far (after :meth:`close`, all of it)."""
         if self._final_output is not None:
             return self._final_output
@@ -70,7 +79,7 @@ class ChildProcess:
         fd = self._log.fileno()
         return os.pread(fd, os.fstat(fd).st_size, 0).decode(errors='replace')
 
-    def wait_for_output(self, text, timeout=30.0):
+    def wait_for_output(self, text: str, timeout: float = 30.0) -> None:
         """Wait until ``text`` appears in the output; else close and raise :attr:`error`."""
         deadline = time.monotonic() + timeout
         while text not in self.output():
@@ -85,7 +94,7 @@ class ChildProcess:
             self.close()
             raise self.error(f'{message}:\n{self.output()}')
 
-    def interrupt(self, timeout=15.0):
+    def interrupt(self, timeout: float = 15.0) -> Optional[int]:
         """
         Send SIGINT and wait up to ``timeout`` s; return the exit code.
 
@@ -100,7 +109,7 @@ class ChildProcess:
             self.process.wait()
             return None
 
-    def close(self):
+    def close(self) -> None:
         """Kill the child if it still runs, keep its output, close the file. Idempotent."""
         if self._final_output is not None:
             return
@@ -110,8 +119,8 @@ class ChildProcess:
         self._final_output = self.output()
         self._log.close()
 
-    def __enter__(self):
+    def __enter__(self) -> 'ChildProcess':
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()

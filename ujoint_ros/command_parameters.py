@@ -8,6 +8,8 @@ params file sets both nodes; the names and what only the command node has are de
 No rclpy import.
 """
 
+from typing import Any, Mapping
+
 from ujoint_ros.model import CardanJoint
 from ujoint_ros.parameters import _check_one, ParameterSpec, SPEC_BY_NAME
 
@@ -48,12 +50,12 @@ COMMAND_SPECS = tuple(SPEC_BY_NAME[name] for name in _SHARED) + (
 COMMAND_SPEC_BY_NAME = {spec.name: spec for spec in COMMAND_SPECS}
 
 
-def command_defaults():
+def command_defaults() -> dict[str, Any]:
     """Return {name: default value} of every parameter of the command node."""
     return {spec.name: spec.default for spec in COMMAND_SPECS}
 
 
-def check_command_parameters(values):
+def check_command_parameters(values: Mapping[str, Any]) -> CardanJoint:
     """
     Check a complete set of the command node's values; raise ValueError naming the bad one.
 

@@ -40,9 +40,10 @@ on ``a`` instead.
 """
 
 import math
-from typing import NamedTuple
+from typing import Any, Callable, NamedTuple, Optional
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 #: Fewest samples :func:`identify` accepts (three unknowns, and a turn to cover).
@@ -82,7 +83,7 @@ class Identification(NamedTuple):
     #: whether the speeds entered the fit
     used_velocity: bool
 
-    def report(self):
+    def report(self) -> str:
         """Return the result as a few lines of text, in degrees."""
         lines = [
             f'shaft_angle  a    = {math.degrees(self.shaft_angle):.4f} deg '
@@ -112,7 +113,8 @@ class Identification(NamedTuple):
         return '\n'.join(lines)
 
 
-def output_angle(phi1, shaft_angle, yoke_phase=0.0):
+def output_angle(phi1: ArrayLike, shaft_angle: float, yoke_phase: float = 0.0
+                 ) -> NDArray[np.float64]:
     """
     Return the model's output angle phi2 (rad) for input angle(s) ``phi1`` (rad).
 
@@ -124,17 +126,17 @@ def output_angle(phi1, shaft_angle, yoke_phase=0.0):
     return phi1 - np.angle(1.0 + z * np.exp(2j * phi1)) + np.angle(1.0 + z)
 
 
-def _z_of(shaft_angle, yoke_phase):
+def _z_of(shaft_angle: float, yoke_phase: float) -> complex:
     return math.tan(0.5 * shaft_angle) ** 2 * complex(math.cos(2.0 * yoke_phase),
                                                       math.sin(2.0 * yoke_phase))
 
 
-def wrap(angle):
+def wrap(angle: ArrayLike) -> NDArray[np.float64]:
     """Return ``angle`` (rad, array) wrapped into ``[-pi, pi)``."""
     return np.mod(np.asarray(angle, dtype=float) + math.pi, _TWO_PI) - math.pi
 
 
-def encoder_resolution(positions, max_divisor=64):
+def encoder_resolution(positions: ArrayLike, max_divisor: int = 64) -> float:
     """
     Return the step (rad) that every position is a whole multiple of, else 0.
 
@@ -163,12 +165,14 @@ def encoder_resolution(positions, max_divisor=64):
     return 0.0
 
 
-def _fluctuation_bound(q_bound):
+def _fluctuation_bound(q_bound: float) -> float:
     """Return the bend angle (rad) whose q = tan^2(a/2) is ``q_bound``."""
     return 2.0 * math.atan(math.sqrt(min(max(q_bound, 0.0), 1.0)))
 
 
-def identify(phi1, phi2, omega1=None, omega2=None, resolution=None):
+def identify(phi1: ArrayLike, phi2: ArrayLike, omega1: Optional[ArrayLike] = None,
+             omega2: Optional[ArrayLike] = None,
+             resolution: Optional[float] = None) -> 'Identification':
     """
     Fit the bend angle, yoke phase and output zero offset to two encoders' samples.
 
@@ -183,7 +187,7 @@ def identify(phi1, phi2, omega1=None, omega2=None, resolution=None):
     phi2 = np.asarray(phi2, dtype=float).ravel()
     if phi1.shape != phi2.shape:
         raise ValueError(f'phi1 and phi2 differ in length: {phi1.size} and {phi2.size}')
-    finite = np.isfinite(phi1) & np.isfinite(phi2)
+    finite: NDArray[np.bool_] = np.isfinite(phi1) & np.isfinite(phi2)
     use_velocity = omega1 is not None and omega2 is not None
     if use_velocity:
         omega1 = np.asarray(omega1, dtype=float).ravel()
@@ -225,24 +229,25 @@ def identify(phi1, phi2, omega1=None, omega2=None, resolution=None):
         z0 *= 0.9 / abs(z0)
     start = np.array([z0.real, z0.imag, c0 + c1])
 
-    def position_residual(p):
+    def position_residual(p: NDArray[np.float64]) -> NDArray[np.float64]:
         w = 1.0 + complex(p[0], p[1]) * e
         return wrap(phi2 - sign * (phi1 - np.angle(w)) - p[2])
 
-    def position_jacobian(p):
+    def position_jacobian(p: NDArray[np.float64]) -> NDArray[np.float64]:
         w = 1.0 + complex(p[0], p[1]) * e
         ratio = e / w
         return np.column_stack([sign * ratio.imag, sign * ratio.real, -np.ones(n)])
 
-    def speed_residual(p):
+    # The speed residuals run only with use_velocity, when omega1 and omega2 are arrays.
+    def speed_residual(p: NDArray[np.float64]) -> NDArray[np.float64]:
         z = complex(p[0], p[1])
         f = 1.0 - 2.0 * (z * e / (1.0 + z * e)).real
-        return omega2 - sign * f * omega1
+        return omega2 - sign * f * omega1  # type: ignore[operator,return-value]
 
-    def speed_jacobian(p):
+    def speed_jacobian(p: NDArray[np.float64]) -> NDArray[np.float64]:
         w = 1.0 + complex(p[0], p[1]) * e
         ratio = e / (w * w)
-        gain = 2.0 * sign * omega1
+        gain = 2.0 * sign * omega1  # type: ignore[operator]
         return np.column_stack([gain * ratio.real, -gain * ratio.imag, np.zeros(n)])
 
     fit = _solve(position_residual, position_jacobian, start)
@@ -252,10 +257,10 @@ def identify(phi1, phi2, omega1=None, omega2=None, resolution=None):
         if position_rms > 0.0 and speed_rms > 0.0:
             wp, wv = 1.0 / position_rms, 1.0 / speed_rms
 
-            def residual(p):
+            def residual(p: NDArray[np.float64]) -> NDArray[np.float64]:
                 return np.concatenate([wp * position_residual(p), wv * speed_residual(p)])
 
-            def jacobian(p):
+            def jacobian(p: NDArray[np.float64]) -> NDArray[np.float64]:
                 return np.vstack([wp * position_jacobian(p), wv * speed_jacobian(p)])
 
             fit = _solve(residual, jacobian, fit.x)
@@ -316,10 +321,12 @@ def identify(phi1, phi2, omega1=None, omega2=None, resolution=None):
         used_velocity=use_velocity)
 
 
-def _solve(residual, jacobian, start):
+def _solve(residual: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+           jacobian: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+           start: NDArray[np.float64]) -> Any:
     return least_squares(residual, start, jac=jacobian, method='lm', xtol=1e-12, ftol=1e-12,
                          gtol=1e-12)
 
 
-def _rms(values):
+def _rms(values: NDArray[np.float64]) -> float:
     return float(np.sqrt(np.mean(values * values)))

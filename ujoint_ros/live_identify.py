@@ -20,7 +20,7 @@ modulo pi, as it is identified).
 import collections
 import math
 import time
-from typing import NamedTuple, Optional
+from typing import Any, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -41,7 +41,7 @@ class LiveEstimate(NamedTuple):
     span: float
 
 
-def closest_yoke_phase(estimate, reference):
+def closest_yoke_phase(estimate: float, reference: float) -> float:
     """Return ``estimate + k pi`` (rad) nearest to ``reference``: beta is known modulo pi."""
     return estimate + math.pi * round((reference - estimate) / math.pi)
 
@@ -55,15 +55,16 @@ class LiveIdentifier:
     converged.
     """
 
-    def __init__(self, input_joint, output_joint, window, converged_sigma):
+    def __init__(self, input_joint: str, output_joint: str, window: float,
+                 converged_sigma: float) -> None:
         self.input_joint = input_joint
         self.output_joint = output_joint
         self.window_ns = int(window * _NS_PER_S)
         self.converged_sigma = converged_sigma
         # Filled by the input thread, emptied by update(): one producer, one consumer.
-        self._pending = collections.deque()
-        self._read_layout = None
-        self._read_at = None
+        self._pending: collections.deque[tuple[int, float, float]] = collections.deque()
+        self._read_layout: Any = None   # a cdr layout of the last message read
+        self._read_at: Optional[tuple[int, int]] = None
         self._stamps = np.empty(0, dtype=np.int64)
         self._phi1 = np.empty(0)
         self._phi2 = np.empty(0)
@@ -72,11 +73,12 @@ class LiveIdentifier:
         self.fits = 0
         self.estimate = LiveEstimate(None, False, 'no samples yet', 0, 0.0)
 
-    def record(self, stamp_ns, phi1, phi2):
+    def record(self, stamp_ns: int, phi1: float, phi2: float) -> None:
         """Add one sample: stamp (int ns), input and output positions (rad)."""
         self._pending.append((stamp_ns, phi1, phi2))
 
-    def record_read(self, layout, sec, nanosec, values):
+    def record_read(self, layout: Any, sec: int, nanosec: int, values: Sequence[float]
+                    ) -> None:
         """Add the sample of a message as :func:`ujoint_ros.cdr.read_joint_state` returns it."""
         if layout is not self._read_layout:
             self._read_layout = layout
@@ -96,7 +98,7 @@ class LiveIdentifier:
         self._pending.append((sec * _NS_PER_S + nanosec or time.monotonic_ns(),
                               values[at[0]], values[at[1]]))
 
-    def update(self):
+    def update(self) -> LiveEstimate:
         """Take the new samples, keep the window and fit it; return the :class:`LiveEstimate`."""
         take = self._pending.popleft
         pending = [take() for _ in range(len(self._pending))]
@@ -126,13 +128,15 @@ class LiveIdentifier:
         return self.estimate
 
 
-def drift(result, shaft_angle, yoke_phase):
+def drift(result: Identification, shaft_angle: float, yoke_phase: float
+          ) -> tuple[float, float]:
     """Return ``(a - shaft_angle, beta - yoke_phase)`` (rad), beta's modulo pi, nearest."""
     return (result.shaft_angle - shaft_angle,
             closest_yoke_phase(result.yoke_phase, yoke_phase) - yoke_phase)
 
 
-def diagnostics_pairs(estimate, shaft_angle, yoke_phase, drift_tolerance):
+def diagnostics_pairs(estimate: LiveEstimate, shaft_angle: float, yoke_phase: float,
+                      drift_tolerance: float) -> tuple[list[tuple[str, str]], Optional[str]]:
     """
     Return ``(pairs, problem)``: diagnostics key/values of ``estimate`` and a warning or None.
 
@@ -177,7 +181,7 @@ class ReplayIdentification:
     reports them.
     """
 
-    def __init__(self, values, status_name):
+    def __init__(self, values: dict[str, Any], status_name: str) -> None:
         self.identifier = LiveIdentifier(values['input_joint'], values['identify_output_joint'],
                                          values['identify_window'],
                                          values['identify_converged_sigma'])
@@ -187,9 +191,10 @@ class ReplayIdentification:
         self.status_name = status_name
         # As the node's: the joint's namespace and output joint (UJointNode.hardware_id).
         self.hardware_id = f"{status_name.rsplit('/', 1)[0]}/{values['output_joint']}"
-        self._next_fit_ns = None
+        self._next_fit_ns: Optional[int] = None
 
-    def record_read(self, layout, sec, nanosec, values, log_time):
+    def record_read(self, layout: Any, sec: int, nanosec: int, values: Sequence[float],
+                    log_time: int) -> Optional[tuple[int, bytes]]:
         """Record one input; return ``(log_time, cdr_bytes)`` when a fit is due, else None."""
         self.identifier.record_read(layout, sec, nanosec, values)
         stamp = sec * _NS_PER_S + nanosec or log_time
@@ -200,7 +205,7 @@ class ReplayIdentification:
         self._next_fit_ns = stamp + self.period_ns
         return log_time, self.diagnostics(stamp)
 
-    def diagnostics(self, stamp_ns):
+    def diagnostics(self, stamp_ns: int) -> bytes:
         """Fit now; return the CDR bytes of a DiagnosticArray stamped ``stamp_ns``."""
         from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
         from rclpy.serialization import serialize_message
@@ -215,7 +220,7 @@ class ReplayIdentification:
         array.header.stamp.sec, array.header.stamp.nanosec = divmod(stamp_ns, _NS_PER_S)
         return serialize_message(array)
 
-    def last_report(self):
+    def last_report(self) -> str:
         """Return the last estimate as one line for the replay's summary."""
         estimate = self.identifier.estimate
         result = estimate.result

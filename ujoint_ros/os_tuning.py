@@ -9,19 +9,20 @@ raises ValueError with the message the node reports.
 """
 
 import os
+from typing import Any
 
 #: Fast DDS names its event threads dds.ev.<n> (Fast DDS 2.14, the one of ROS 2 Jazzy).
 EVENT_THREAD_PREFIX = 'dds.ev'
 
 
-def check_cpu(cpu):
+def check_cpu(cpu: int) -> None:
     """Raise ValueError naming the CPUs this process may use when ``cpu`` is not one of them."""
     allowed = sorted(os.sched_getaffinity(0))
     if cpu not in allowed:
         raise ValueError(f'pin_to_cpu {cpu}: this process may run on CPUs {allowed} only')
 
 
-def pin_process_to_cpu(cpu):
+def pin_process_to_cpu(cpu: int) -> None:
     """
     Run every thread of this process, and every thread it starts later, on CPU ``cpu``.
 
@@ -37,7 +38,7 @@ def pin_process_to_cpu(cpu):
             pass
 
 
-def batch_event_threads():
+def batch_event_threads() -> int:
     """
     Put this process's Fast DDS event threads under SCHED_BATCH; return how many it changed.
 
@@ -64,7 +65,7 @@ def batch_event_threads():
     return changed
 
 
-def tune_process(logger, pin_to_cpu, event_thread_batch):
+def tune_process(logger: Any, pin_to_cpu: int, event_thread_batch: bool) -> None:
     """
     Apply the node's ``pin_to_cpu`` (-1: leave alone) and ``event_thread_batch`` to this process.
 

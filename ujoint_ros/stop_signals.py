@@ -22,6 +22,8 @@ KeyboardInterrupt, as a second Ctrl-C forces a program that is slow to stop.
 import os
 import signal
 import threading
+from types import FrameType
+from typing import Any, Iterable, Optional
 
 #: The signals that ask the node to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -36,39 +38,40 @@ class StopSignals:
     before the node is destroyed, and :meth:`close` at the end, which restores the handlers.
     """
 
-    def __init__(self, signums=STOP_SIGNALS):
+    def __init__(self, signums: Iterable[int] = STOP_SIGNALS) -> None:
         self._signums = frozenset(int(s) for s in signums)
         self._requested = threading.Event()
         self._handled = 0
         self._lock = threading.Lock()
-        self._guard = None
+        self._guard: Any = None   # an rclpy GuardCondition while a node is woken
         self._read_fd, self._write_fd = os.pipe()
         os.set_blocking(self._write_fd, False)   # the C-level handler must never block
         self._previous_wakeup_fd = signal.set_wakeup_fd(self._write_fd,
                                                         warn_on_full_buffer=False)
         self._previous = {signum: signal.signal(signum, self._on_signal)
                           for signum in self._signums}
-        self._watcher = threading.Thread(target=self._watch, name='stop signals', daemon=True)
+        self._watcher: Optional[threading.Thread] = threading.Thread(
+            target=self._watch, name='stop signals', daemon=True)
         self._watcher.start()
 
     @property
-    def requested(self):
+    def requested(self) -> bool:
         """Whether a stop signal has arrived."""
         return self._requested.is_set()
 
-    def wake(self, node):
+    def wake(self, node: Any) -> None:
         """Wake ``node``'s executor at each stop signal (and now, if one has come already)."""
         with self._lock:
             self._guard = node.create_guard_condition(_nothing)
             if self._requested.is_set():
                 self._guard.trigger()
 
-    def unwake(self):
+    def unwake(self) -> None:
         """Stop waking the node (call it before the node, and its guard condition, go)."""
         with self._lock:
             self._guard = None
 
-    def close(self):
+    def close(self) -> None:
         """Restore the previous handlers and wake-up fd; end the watcher thread. Idempotent."""
         if self._watcher is None:
             return
@@ -81,14 +84,14 @@ class StopSignals:
         self._watcher = None
         os.close(self._read_fd)
 
-    def _on_signal(self, signum, frame):
+    def _on_signal(self, signum: int, frame: Optional[FrameType]) -> None:
         # Python runs this on the main thread, between two bytecodes.
         self._handled += 1
         self._requested.set()
         if self._handled > 1:
             raise KeyboardInterrupt(signal.Signals(signum).name)
 
-    def _watch(self):
+    def _watch(self) -> None:
         while True:
             data = os.read(self._read_fd, 64)   # a byte per signal, its number
             if not data:
@@ -101,5 +104,5 @@ class StopSignals:
                     self._guard.trigger()
 
 
-def _nothing():
+def _nothing() -> None:
     """Do nothing: the executor only has to wake and look at the flag."""

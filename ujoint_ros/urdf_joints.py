@@ -34,8 +34,11 @@ rad/s.
 
 import math
 import re
+from typing import Any, Optional, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
+from ujoint_ros.model import FloatOrArray, JointSolution
 
 #: Names of the movable joints the macro adds besides the input shaft's own joint, in the order
 #: of ``cross_joint_states``; each is prefixed with the macro's ``prefix`` (``urdf_prefix``).
@@ -50,7 +53,7 @@ _sin, _cos, _atan2 = math.sin, math.cos, math.atan2
 _PREFIX = re.compile(r'([A-Za-z_][A-Za-z0-9_./-]*)?')
 
 
-def check_prefix(prefix):
+def check_prefix(prefix: object) -> str:
     """Return ``prefix`` if URDF link, joint and TF names can begin with it; else ValueError."""
     if not isinstance(prefix, str) or not _PREFIX.fullmatch(prefix):
         raise ValueError(
@@ -60,12 +63,12 @@ def check_prefix(prefix):
     return prefix
 
 
-def joint_names(prefix=''):
+def joint_names(prefix: str = '') -> tuple[str, str]:
     """Return the names of the two joints of ``cross_joint_states``: cross, output pin."""
     return (prefix + CROSS_JOINT, prefix + OUTPUT_PIN_JOINT)
 
 
-def is_cross_joint_states(names):
+def is_cross_joint_states(names: Sequence[str]) -> bool:
     """
     Tell whether a JointState's ``names`` are those of a ``cross_joint_states`` of any prefix.
 
@@ -79,7 +82,7 @@ def is_cross_joint_states(names):
             and pin == cross[:len(cross) - len(CROSS_JOINT)] + OUTPUT_PIN_JOINT)
 
 
-def output_offset(shaft_angle, yoke_phase):
+def output_offset(shaft_angle: ArrayLike, yoke_phase: ArrayLike) -> Any:
     """
     Return k = psi(beta) (rad), the output yoke's angle at input zero, in (-pi, pi].
 
@@ -90,7 +93,8 @@ def output_offset(shaft_angle, yoke_phase):
     return np.arctan2(np.sin(yoke_phase) * np.cos(shaft_angle), np.cos(yoke_phase))
 
 
-def pin_angle(theta, gamma, shaft_angle, psi):
+def pin_angle(theta: ArrayLike, gamma: ArrayLike, shaft_angle: ArrayLike,
+              psi: ArrayLike) -> Any:
     """
     Return eta (rad), the output pin joint's angle, in (-pi, pi].
 
@@ -110,7 +114,8 @@ def pin_angle(theta, gamma, shaft_angle, psi):
     return np.arctan2(sin_eta, cos_eta)
 
 
-def pin_rate(theta, gamma, body_rate_3, bend_rate=0.0):
+def pin_rate(theta: FloatOrArray, gamma: FloatOrArray, body_rate_3: FloatOrArray,
+             bend_rate: FloatOrArray = 0.0) -> FloatOrArray:
     """
     Return eta' (rad/s), the output pin joint's speed.
 
@@ -130,13 +135,15 @@ class CrossJointState:
     and velocities (rad/s), in :func:`joint_names` order.
     """
 
-    def __init__(self, shaft_angle, yoke_phase):
+    def __init__(self, shaft_angle: float, yoke_phase: float) -> None:
         self.shaft_angle = float(shaft_angle)
         self.yoke_phase = float(yoke_phase)
         self.offset = float(output_offset(shaft_angle, yoke_phase))
         self._sin_a, self._cos_a = math.sin(self.shaft_angle), math.cos(self.shaft_angle)
 
-    def of(self, phi1, solution, shaft_angle=None, bend_rate=0.0):
+    def of(self, phi1: FloatOrArray, solution: JointSolution,
+           shaft_angle: Optional[FloatOrArray] = None, bend_rate: FloatOrArray = 0.0
+           ) -> tuple[tuple[Any, Any], tuple[Any, Any]]:
         """
         Return ``((gamma, eta), (gamma', eta'))`` for input angle ``phi1`` and its solution.
 
@@ -163,7 +170,7 @@ class CrossJointState:
             eta = _atan2(-st * cg * cp + ct * cg * sp * ca - sg * sp * sa,
                          ct * cp + st * sp * ca)
             return (gamma, eta), (rate1, -rate3 - bend_rate * st * sg)
-        rate1, rate3 = rate[..., 0], rate[..., 2]
+        rate1, rate3 = rate[..., 0], rate[..., 2]  # type: ignore[call-overload]  # arrays here
         bend = self.shaft_angle if shaft_angle is None else shaft_angle
         eta = pin_angle(theta, gamma, bend, solution.output_angle + self.offset)
         return (gamma, eta), (rate1, pin_rate(theta, gamma, rate3, bend_rate))
