@@ -42,11 +42,13 @@ chain of single-joint models, each output torque the next joint's input torque.
 """
 
 import math
+import os
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, Callable, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
-from ujoint_ros.model import CardanJoint, validate_inertia
+from numpy.typing import ArrayLike, NDArray
+from ujoint_ros.model import CardanJoint, FloatOrArray, JointSolution, validate_inertia
 import yaml
 
 #: Shortest shaft (m): a shaft must have a direction.
@@ -62,43 +64,46 @@ class DrivelineSolution(NamedTuple):
     """
 
     #: every shaft's angle phi_k (rad) about u_k, input shaft first, zero at input zero
-    angle: np.ndarray
+    angle: NDArray[np.float64]
     #: every shaft's speed omega_k (rad/s)
-    speed: np.ndarray
+    speed: NDArray[np.float64]
     #: every shaft's acceleration epsilon_k (rad/s^2)
-    acceleration: np.ndarray
+    acceleration: NDArray[np.float64]
     #: every shaft's driving torque tau_k (N*m), or None without an input torque
-    torque: object
+    torque: Optional[NDArray[np.float64]]
     #: torque the end shaft passes to its load (N*m), or None
-    load_torque: object
+    load_torque: Optional[FloatOrArray]
     #: each cross's roll gamma_i (rad) about its pin on shaft i: the URDF's cross joint position
-    cross_roll: np.ndarray
+    cross_roll: NDArray[np.float64]
     #: each cross's roll rate gamma_i' (rad/s)
-    cross_roll_rate: np.ndarray
+    cross_roll_rate: NDArray[np.float64]
     #: each cross's orientation in the driveline's frame, (x, y, z, w)
-    cross_quaternion: np.ndarray
+    cross_quaternion: NDArray[np.float64]
     #: each joint's :class:`ujoint_ros.model.JointSolution`, in its own model frame
-    joints: tuple
+    joints: tuple[JointSolution, ...]
 
 
 class DrivelineError(ValueError):
     """A driveline that cannot be used; the message names its file when there is one."""
 
 
-def _unit(vector, what):
+def _unit(vector: ArrayLike, what: str) -> NDArray[np.float64]:
     norm = float(np.linalg.norm(vector))
     if not norm > MIN_SHAFT_LENGTH:
         raise DrivelineError(f'{what} has no direction (length {norm!r})')
     return np.asarray(vector, dtype=float) / norm
 
 
-def rotate_about(axis, angle, vector):
+def rotate_about(axis: NDArray[np.float64], angle: float, vector: NDArray[np.float64]
+                 ) -> NDArray[np.float64]:
     """Return ``vector`` turned by ``angle`` (rad) about the unit ``axis`` (Rodrigues)."""
     c, s = math.cos(angle), math.sin(angle)
-    return vector * c + np.cross(axis, vector) * s + axis * np.dot(axis, vector) * (1.0 - c)
+    turned: NDArray[np.float64] = (vector * c + np.cross(axis, vector) * s
+                                   + axis * np.dot(axis, vector) * (1.0 - c))
+    return turned
 
 
-def quaternion_of_matrix(matrix):
+def quaternion_of_matrix(matrix: ArrayLike) -> NDArray[np.float64]:
     """Return the unit quaternion (x, y, z, w) of a rotation matrix (Shepperd's method)."""
     m = np.asarray(matrix, dtype=float)
     trace = m[0, 0] + m[1, 1] + m[2, 2]
@@ -123,7 +128,7 @@ def quaternion_of_matrix(matrix):
     return np.array(q)
 
 
-def quaternion_product(p, q):
+def quaternion_product(p: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return ``p * q`` (x, y, z, w order; ``p`` shape (4,), ``q`` shape (..., 4))."""
     px, py, pz, pw = p
     qx, qy, qz, qw = (q[..., k] for k in range(4))
@@ -145,8 +150,11 @@ class Driveline:
     model cannot take (a bend at or beyond pi/2, a shaft of no length, a yoke along its shaft).
     """
 
-    def __init__(self, points, input_yoke, phasing=None, frame='base_link', shaft_inertia=None,
-                 cross_inertia=(0.0, 0.0, 0.0), source=None):
+    def __init__(self, points: ArrayLike, input_yoke: ArrayLike,
+                 phasing: Optional[Sequence[float]] = None, frame: str = 'base_link',
+                 shaft_inertia: Optional[Sequence[float]] = None,
+                 cross_inertia: Sequence[float] = (0.0, 0.0, 0.0),
+                 source: Optional[str] = None) -> None:
         where = f'{source}: ' if source else ''
         try:
             self._build(points, input_yoke, phasing, frame, shaft_inertia, cross_inertia)
@@ -154,7 +162,10 @@ class Driveline:
             raise DrivelineError(f'{where}{error}') from None
         self.source = source
 
-    def _build(self, points, input_yoke, phasing, frame, shaft_inertia, cross_inertia):
+    def _build(self, points: ArrayLike, input_yoke: ArrayLike,
+               phasing: Optional[Sequence[float]], frame: str,
+               shaft_inertia: Optional[Sequence[float]], cross_inertia: Sequence[float]
+               ) -> None:
         points = np.asarray(points, dtype=float)
         if points.ndim != 2 or points.shape[1] != 3 or len(points) < 3:
             raise ValueError('points must be a list of at least three [x, y, z] (the start of '
@@ -181,7 +192,7 @@ class Driveline:
         if yoke.shape != (3,) or not np.isfinite(yoke).all():
             raise ValueError(f'input_yoke must be a finite [x, y, z]; got {input_yoke!r}')
         across = yoke - np.dot(yoke, axes[0]) * axes[0]
-        if np.linalg.norm(across) < 1e-6 * max(np.linalg.norm(yoke), 1e-300):
+        if np.linalg.norm(across) < 1e-6 * max(float(np.linalg.norm(yoke)), 1e-300):
             raise ValueError(f'input_yoke {yoke.tolist()} lies along the input shaft; it must '
                              'point across it')
         pin = across / np.linalg.norm(across)
@@ -222,12 +233,14 @@ class Driveline:
         self._joint_quaternions = [quaternion_of_matrix(f) for f in joint_frames]
 
     @property
-    def shaft_count(self):
+    def shaft_count(self) -> int:
         """Return the number of shafts (joints + 1)."""
         return len(self.joints) + 1
 
     @classmethod
-    def from_file(cls, path, shaft_inertia=None, cross_inertia=(0.0, 0.0, 0.0)):
+    def from_file(cls, path: Union[str, os.PathLike[str]],
+                  shaft_inertia: Optional[Sequence[float]] = None,
+                  cross_inertia: Sequence[float] = (0.0, 0.0, 0.0)) -> 'Driveline':
         """
         Read a driveline YAML file (``config/driveline_example.yaml`` shows its keys).
 
@@ -241,8 +254,9 @@ class Driveline:
         return cls.from_mapping(document, shaft_inertia, cross_inertia, source=str(path))
 
     @classmethod
-    def from_mapping(cls, document, shaft_inertia=None, cross_inertia=(0.0, 0.0, 0.0),
-                     source=None):
+    def from_mapping(cls, document: object, shaft_inertia: Optional[Sequence[float]] = None,
+                     cross_inertia: Sequence[float] = (0.0, 0.0, 0.0),
+                     source: Optional[str] = None) -> 'Driveline':
         """Build a driveline from a parsed file's mapping (its ``driveline`` key)."""
         where = f'{source}: ' if source else ''
         section = document.get('driveline') if isinstance(document, dict) else None
@@ -268,12 +282,12 @@ class Driveline:
                                  f'{error}') from None
         return cls(points, yoke, phasing, frame, shaft_inertia, cross_inertia, source=source)
 
-    def with_phasing(self, phasing):
+    def with_phasing(self, phasing: Sequence[float]) -> 'Driveline':
         """Return the same driveline with other phasings (rad, one per intermediate shaft)."""
         return Driveline(self.points, self.shaft_frames[0][:, 0], phasing, self.frame,
                          self.shaft_inertia, self.cross_inertia, self.source)
 
-    def yoke_phases_with(self, phasing):
+    def yoke_phases_with(self, phasing: ArrayLike) -> NDArray[np.float64]:
         """
         Return each joint's yoke phase beta_i (rad) with other phasings, vectorized.
 
@@ -297,7 +311,7 @@ class Driveline:
             first_pin /= np.linalg.norm(first_pin, axis=-1, keepdims=True)
         return np.stack(phases, axis=-1)
 
-    def plane_rotations(self):
+    def plane_rotations(self) -> tuple[float, ...]:
         """
         Return, per intermediate shaft, the rotation (rad) between its two bend planes.
 
@@ -314,7 +328,8 @@ class Driveline:
             rotations.append(angle % math.pi)
         return tuple(rotations)
 
-    def solve(self, phi1, omega1, epsilon1=0.0, torque1=None):
+    def solve(self, phi1: FloatOrArray, omega1: FloatOrArray, epsilon1: FloatOrArray = 0.0,
+              torque1: Optional[FloatOrArray] = None) -> DrivelineSolution:
         """
         Evaluate the chain for input angle(s) ``phi1`` (rad), speed ``omega1`` (rad/s).
 
@@ -333,7 +348,7 @@ class Driveline:
             speed.append(s.output_speed)
             acceleration.append(s.output_acceleration)
             if torque is not None:
-                torque.append(s.output_torque)
+                torque.append(s.output_torque)  # type: ignore[arg-type]  # given torque1
         stack = _stacker(phi1, omega1, epsilon1, torque1)
         quaternions = np.stack([
             quaternion_product(q, np.asarray(s.cross_quaternion, dtype=float))
@@ -349,7 +364,7 @@ class Driveline:
                    for s in solutions]),
             quaternions, tuple(solutions))
 
-    def describe(self):
+    def describe(self) -> list[str]:
         """Return lines naming each joint's bend and yoke phase (rad and deg)."""
         lines = []
         for i, (a, b) in enumerate(zip(self.bends, self.yoke_phases)):
@@ -358,24 +373,25 @@ class Driveline:
         return lines
 
 
-def _frame(x, z):
+def _frame(x: NDArray[np.float64], z: NDArray[np.float64]) -> NDArray[np.float64]:
     """Return the rotation matrix whose columns are x, z x x, z (x normal to the unit z)."""
     x = x - np.dot(x, z) * z
     x = x / np.linalg.norm(x)
     return np.column_stack((x, np.cross(z, x), z))
 
 
-def _stacker(*inputs):
+def _stacker(*inputs: Optional[FloatOrArray]
+             ) -> Callable[[Sequence[Any]], NDArray[np.float64]]:
     """Return a function that stacks per-shaft values on a last axis, broadcast to one shape."""
     shape = np.broadcast_shapes(*(np.shape(v) for v in inputs if v is not None))
 
-    def stack(values):
+    def stack(values: Sequence[Any]) -> NDArray[np.float64]:
         return np.stack([np.broadcast_to(np.asarray(v, dtype=float), shape) for v in values],
                         axis=-1)
     return stack
 
 
-def example_path():
+def example_path() -> Path:
     """Return the installed ``config/driveline_example.yaml``, else the source tree's."""
     try:
         from ament_index_python.packages import get_package_share_directory

@@ -21,10 +21,15 @@ import math
 from pathlib import Path
 import re
 import sys
+from typing import Any, Optional, Sequence, Union
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from ujoint_ros import cdr, model
 from ujoint_ros.driveline import Driveline, DrivelineError
+
+#: Angles and ratios: float arrays (float64, or what numpy's products of them give).
+Floats = NDArray[np.floating[Any]]
 
 #: Rules of practice (Spicer, Dana, Elbe) the check holds a driveline to, by default.
 MIN_OPERATING_ANGLE_DEG = 0.5
@@ -43,7 +48,7 @@ _TO_RAD_S = {'rpm': 2.0 * math.pi / 60.0, 'rad/s': 1.0, 'hz': 2.0 * math.pi,
              'rps': 2.0 * math.pi, None: 1.0}
 
 
-def speed_argument(text):
+def speed_argument(text: str) -> float:
     """Return a speed given as '3000rpm', '314rad/s', '50Hz' or '50rps' (bare: rad/s) in rad/s."""
     match = _SPEED.match(text)
     if match is None:
@@ -55,23 +60,24 @@ def speed_argument(text):
     return value
 
 
-def turn(samples=TURN_SAMPLES):
+def turn(samples: int = TURN_SAMPLES) -> Floats:
     """Return ``samples`` input angles (rad) over one turn, [0, 2 pi)."""
     return np.arange(samples) * (2.0 * math.pi / samples)
 
 
-def end_ratio(line, phi1):
+def end_ratio(line: Driveline, phi1: Floats) -> Floats:
     """Return the end shaft's speed over the input's, at the angles ``phi1``."""
     return line.solve(phi1, 1.0).speed[..., -1]
 
 
-def swing(line, phi1):
+def swing(line: Driveline, phi1: Floats) -> float:
     """Return max - min of the end shaft's speed ratio over ``phi1``: the resultant U."""
     ratio = end_ratio(line, phi1)
     return float(ratio.max() - ratio.min())
 
 
-def end_ratio_with(line, phasing, phi1):
+def end_ratio_with(line: Driveline, phasing: ArrayLike, phi1: Floats
+                   ) -> Floats:
     """
     Return the end shaft's speed ratio for many phasings at once, shape ``(..., len(phi1))``.
 
@@ -80,15 +86,17 @@ def end_ratio_with(line, phasing, phi1):
     joints' speed ratios along the chain.
     """
     betas = line.yoke_phases_with(phasing)[..., None, :]
-    angle = np.broadcast_to(phi1, betas.shape[:-2] + np.shape(phi1))
-    speed = np.ones(angle.shape)
+    # Arrays: model.solve of arrays gives arrays.
+    angle: Any = np.broadcast_to(phi1, betas.shape[:-2] + np.shape(phi1))
+    speed: Any = np.ones(angle.shape)
     for i, bend in enumerate(line.bends):
         s = model.solve(bend, betas[..., i], (0.0, 0.0, 0.0), angle, speed)
         angle, speed = s.output_angle, s.output_speed
-    return speed
+    return speed  # type: ignore[no-any-return]  # an array, as said above
 
 
-def best_phasing(line, grid=PHASING_GRID, progress=True):
+def best_phasing(line: Driveline, grid: int = PHASING_GRID, progress: bool = True
+                 ) -> tuple[tuple[float, ...], float]:
     """
     Return ``(phasing, swing)``: the intermediate shafts' phasings that leave the least swing.
 
@@ -105,11 +113,12 @@ def best_phasing(line, grid=PHASING_GRID, progress=True):
     fine = np.arange(TURN_SAMPLES // 2) * (math.pi / (TURN_SAMPLES // 2))
     values = np.arange(grid) * (math.pi / grid)
 
-    def swings(phasings, phi1):
+    def swings(phasings: ArrayLike, phi1: Floats) -> Floats:
         ratio = end_ratio_with(line, phasings, phi1)
-        return ratio.max(axis=-1) - ratio.min(axis=-1)
+        spread: Floats = ratio.max(axis=-1) - ratio.min(axis=-1)
+        return spread
 
-    tried = []
+    tried: list[tuple[float, tuple[float, ...]]] = []
     if count <= 2:
         candidates = np.array(np.meshgrid(*([values] * count), indexing='ij')).reshape(count, -1).T
         batches = np.array_split(candidates, max(1, len(candidates) // 256))
@@ -126,23 +135,24 @@ def best_phasing(line, grid=PHASING_GRID, progress=True):
                 current = candidates[int(np.argmin(swings(candidates, coarse)))]
             tried.append((float(swings(current, coarse)), tuple(current)))
     tried.sort()
-    best = None
+    best: Optional[tuple[tuple[float, ...], float]] = None
     for _, start in tried[:4]:
         result = minimize(lambda p: float(swings(p, fine)), np.array(start),
                           method='Nelder-Mead',
                           options={'xatol': 1e-9, 'fatol': 1e-15, 'maxiter': 4000})
         if best is None or result.fun < best[1]:
             best = (tuple(float(v) % math.pi for v in result.x), float(result.fun))
-    return best
+    return best  # type: ignore[return-value]  # count > 0: at least one start was tried
 
 
-def verdict(value, limit, above=False):
+def verdict(value: float, limit: float, above: bool = False) -> str:
     """Return 'within' or 'over' (below the limit: ``above=True`` means at least ``limit``)."""
     ok = value >= limit if above else value <= limit
     return 'within' if ok else 'over'
 
 
-def check_lines(line, speed, limits, best=None):
+def check_lines(line: Driveline, speed: float, limits: argparse.Namespace,
+                best: Optional[tuple[Sequence[float], float]] = None) -> list[str]:
     """
     Return the check's report, one line a finding, for ``line`` at input speed ``speed`` (rad/s).
 
@@ -189,13 +199,13 @@ def check_lines(line, speed, limits, best=None):
     return out
 
 
-def least_torsional(line, phasing, speed):
+def least_torsional(line: Driveline, phasing: Sequence[float], speed: float) -> float:
     """Return the end shaft's peak acceleration (rad/s^2) with ``phasing`` at ``speed``."""
     s = line.with_phasing(phasing).solve(turn(), speed, 0.0)
     return float(np.abs(s.acceleration[:, -1]).max())
 
 
-def plot(line, phasing, path):
+def plot(line: Driveline, phasing: Sequence[float], path: Union[str, Path]) -> None:
     """Draw the end shaft's speed ratio over one input turn, as described and as phased best."""
     import matplotlib
     matplotlib.use('Agg')
@@ -219,7 +229,7 @@ def plot(line, phasing, path):
     plt.close(figure)
 
 
-def run_check(arguments):
+def run_check(arguments: argparse.Namespace) -> int:
     """Run ``check``: print the report (exit 0), or one line naming a bad file (exit 1)."""
     try:
         line = Driveline.from_file(arguments.file)
@@ -235,7 +245,7 @@ def run_check(arguments):
     return 0
 
 
-def run_replay(arguments):
+def run_replay(arguments: argparse.Namespace) -> int:
     """Run ``replay``: every input of the log through the driveline, into an MCAP."""
     from tqdm import tqdm
     from ujoint_ros.bag import BagError, BagReader, BagWriter
@@ -297,7 +307,7 @@ def run_replay(arguments):
     return 0
 
 
-def parser():
+def parser() -> argparse.ArgumentParser:
     """Return the command line's parser."""
     top = argparse.ArgumentParser(prog='ujoint_driveline', description=__doc__.split('\n\n')[0]
                                   .strip().strip('"').split('\n', 1)[-1])
@@ -339,7 +349,7 @@ def parser():
     return top
 
 
-def main(args=None):
+def main(args: Optional[Sequence[str]] = None) -> int:
     """Run ``ujoint_driveline``; exit 0, or 1 with a line naming the bad file."""
     arguments = parser().parse_args(sys.argv[1:] if args is None else args)
     if arguments.command == 'check':

@@ -26,11 +26,14 @@ shaft k = 1..n+1 (shaft 1 the input):
   moment the yokes apply to the cross (N*m), force zero.
 """
 
+from typing import Any, Callable, Mapping, Optional, Sequence, Union
+
 from ujoint_ros import cdr
 from ujoint_ros.driveline_parameters import (check_parameters, cross_joint_name,
                                              CROSS_JOINT_STATES, cross_link_name,
                                              DRIVELINE_JOINT_STATES, joint_topic,
                                              shaft_joint_name, shaft_link_name)
+from ujoint_ros.driveline import Driveline, DrivelineSolution
 from ujoint_ros.pipeline import JointPipeline
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -48,7 +51,7 @@ class DrivelineOutputs:
     ``driveline`` is the chain the outputs come from.
     """
 
-    def __init__(self, values):
+    def __init__(self, values: Mapping[str, Any]) -> None:
         self.values = dict(values)
         driveline, settings = check_parameters(self.values)
         # The pipeline's joint is the first one: it applies the input rules, not the model.
@@ -59,8 +62,9 @@ class DrivelineOutputs:
         self.shaft_names = [shaft_joint_name(prefix, k + 1) for k in range(joints + 1)]
         self.cross_names = [cross_joint_name(prefix, i + 1) for i in range(joints)]
         self.topics = [(DRIVELINE_JOINT_STATES, JOINT_STATE), (CROSS_JOINT_STATES, JOINT_STATE)]
-        self._encode_output, self._encode_acceleration = [], []
-        self._encode_cross_wrench = []
+        self._encode_output: list[Callable[..., bytes]] = []
+        self._encode_acceleration: list[Callable[..., bytes]] = []
+        self._encode_cross_wrench: list[Callable[..., bytes]] = []
         for i in range(joints):
             self.topics += [(joint_topic(i + 1, 'output_joint_states'), JOINT_STATE),
                             (joint_topic(i + 1, 'output_shaft_acceleration'), ACCEL_STAMPED),
@@ -75,13 +79,15 @@ class DrivelineOutputs:
         self._encode_orientation = cdr.QuaternionStampedEncoder(driveline.frame).encode
         self._encode_crosses = cdr.JointStatesEncoder('', self.cross_names).encode
         #: the last accepted input's PipelineOutput and DrivelineSolution, or None
-        self.last = None
+        self.last: Optional[tuple[Any, DrivelineSolution]] = None
 
-    def set_driveline(self, driveline):
+    def set_driveline(self, driveline: Driveline) -> None:
         """Use ``driveline`` (same points, other inertias) from the next input on."""
         self.driveline = driveline
 
-    def process_read(self, layout, sec, nanosec, values, receive_time_ns):
+    def process_read(self, layout: Any, sec: int, nanosec: int, values: Sequence[float],
+                     receive_time_ns: Union[int, Callable[[], int]]
+                     ) -> Optional[list[bytes]]:
         """
         Return the outputs' bytes for one input, in :attr:`topics` order, or None if dropped.
 
@@ -95,7 +101,7 @@ class DrivelineOutputs:
         self.last = (accepted, s)
         return self.encode(accepted.sec, accepted.nanosec, s)
 
-    def encode(self, sec, nanosec, s):
+    def encode(self, sec: int, nanosec: int, s: DrivelineSolution) -> list[bytes]:
         """Return the outputs' bytes of the :class:`DrivelineSolution` ``s`` (one sample)."""
         angle, speed = s.angle.tolist(), s.speed.tolist()
         acceleration = s.acceleration.tolist()

@@ -9,6 +9,9 @@ estimator and QoS parameters are the single-joint node's own specs
 (:data:`ujoint_ros.parameters.SPEC_BY_NAME`), taken as they are.
 """
 
+import os
+from typing import Any, Mapping, Optional, Union
+
 from ujoint_ros import parameters
 from ujoint_ros.driveline import Driveline, DrivelineError, example_path
 from ujoint_ros.parameters import ParameterSpec
@@ -25,7 +28,7 @@ DRIVELINE_JOINT_STATES = 'driveline_joint_states'
 CROSS_JOINT_STATES = 'cross_joint_states'
 
 
-def joint_topic(joint, name):
+def joint_topic(joint: int, name: str) -> str:
     """Return the relative topic ``joint_<joint>/<name>`` of joint ``joint`` (1-based)."""
     return f'joint_{joint}/{name}'
 
@@ -37,22 +40,22 @@ JOINT_OUTPUTS = ('output_joint_states', 'output_shaft_acceleration', 'cross_orie
                  'cross_wrench')
 
 
-def shaft_joint_name(prefix, shaft):
+def shaft_joint_name(prefix: str, shaft: int) -> str:
     """Return the URDF joint name of shaft ``shaft`` (1-based): ``PREFIXshaft_<k>_joint``."""
     return f'{prefix}shaft_{shaft}_joint'
 
 
-def cross_joint_name(prefix, joint):
+def cross_joint_name(prefix: str, joint: int) -> str:
     """Return the URDF joint name of cross ``joint`` (1-based): ``PREFIXcross_<i>_joint``."""
     return f'{prefix}cross_{joint}_joint'
 
 
-def shaft_link_name(prefix, shaft):
+def shaft_link_name(prefix: str, shaft: int) -> str:
     """Return the URDF link of shaft ``shaft`` (1-based): its frame, z along the shaft."""
     return f'{prefix}shaft_{shaft}'
 
 
-def cross_link_name(prefix, joint):
+def cross_link_name(prefix: str, joint: int) -> str:
     """Return the URDF link of cross ``joint`` (1-based): x its pin on shaft i, z on i+1."""
     return f'{prefix}cross_{joint}'
 
@@ -85,12 +88,12 @@ SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 DRIVELINE_PARAMETERS = ('shaft_inertia', 'cross_inertia')
 
 
-def defaults():
+def defaults() -> dict[str, Any]:
     """Return {name: default value} of every parameter."""
     return {spec.name: spec.default for spec in SPECS}
 
 
-def driveline_of(values):
+def driveline_of(values: Mapping[str, Any]) -> Driveline:
     """Return the :class:`Driveline` the parameter ``values`` describe; ValueError if none."""
     path = values['driveline_file'] or str(example_path())
     document = _read(path)
@@ -102,7 +105,7 @@ def driveline_of(values):
                                   source=path)
 
 
-def _read(path):
+def _read(path: Union[str, os.PathLike[str]]) -> Any:
     try:
         with open(path, encoding='utf-8') as stream:
             return yaml.safe_load(stream)
@@ -110,14 +113,14 @@ def _read(path):
         raise DrivelineError(f'{path}: cannot read a driveline: {error}') from None
 
 
-def _shaft_count(document):
+def _shaft_count(document: Any) -> Optional[int]:
     try:
         return len(document['driveline']['points']) - 1
     except (TypeError, KeyError):
         return None
 
 
-def check_parameters(values):
+def check_parameters(values: Mapping[str, Any]) -> tuple[Driveline, Any]:
     """
     Check a complete set of values; return ``(driveline, estimator_settings)``.
 
@@ -133,7 +136,8 @@ def check_parameters(values):
     return driveline, parameters.estimator_settings(values)
 
 
-def load_params_file(path, node_name=NODE_NAME, namespace=''):
+def load_params_file(path: Union[str, os.PathLike[str]], node_name: str = NODE_NAME,
+                     namespace: str = '') -> dict[str, Any]:
     """
     Read a ``ros__parameters`` YAML as ROS does for this node; the defaults fill the rest.
 

@@ -78,8 +78,10 @@ from numpy.typing import ArrayLike, NDArray
 
 #: An array of float64, the model's array results.
 FloatArray = NDArray[np.float64]
-#: A float, or float64 arrays broadcast together: what the model returns for each scalar.
-FloatOrArray = Union[float, FloatArray]
+#: A float, or an array of floats (float64 from the model; any float dtype in): each scalar
+#: input and result, arrays broadcast together.
+FloatOrArray = Union[float, NDArray[np.floating[Any]]]
+_Floats = NDArray[np.floating[Any]]
 #: A 3-vector (4 for the quaternion): a tuple of floats, or an array of shape ``(..., 3)``.
 VectorOrArray = Union[tuple[float, ...], FloatArray]
 
@@ -668,7 +670,7 @@ def _solve(xp: ModuleType, g: Sequence[Any], inertia: Sequence[Any], phi1: Any, 
 _BLOCK = 8192
 
 
-def _in_blocks(phi1: FloatArray, *others: Optional[FloatArray]) -> bool:
+def _in_blocks(phi1: _Floats, *others: Optional[_Floats]) -> bool:
     """
     Return whether :func:`_solve_in_blocks` serves these arrays.
 
@@ -688,7 +690,7 @@ def _check_out(out: JointSolution, shape: tuple[int, ...], with_torque: bool,
     if not isinstance(out, JointSolution):
         raise ValueError(f'out must be a JointSolution of arrays; got {type(out).__name__}')
     torque_fields = JointSolution._fields[-3:]
-    checked: list[tuple[str, FloatArray]] = []
+    checked: list[tuple[str, _Floats]] = []
     for name, target in zip(JointSolution._fields, out):
         if name in torque_fields and not with_torque:
             continue
@@ -726,8 +728,8 @@ def _solution_of(arrays: JointSolution, with_torque: bool) -> JointSolution:
         output_torque=None, input_shaft_moment=None, output_shaft_moment=None)
 
 
-def _solve_in_blocks(joint: CardanJoint, phi1: FloatArray, w1: FloatArray, e1: FloatArray,
-                     t1: Optional[FloatArray], alpha: Any = None, rate: Any = None,
+def _solve_in_blocks(joint: CardanJoint, phi1: _Floats, w1: _Floats, e1: _Floats,
+                     t1: Optional[_Floats], alpha: Any = None, rate: Any = None,
                      acceleration: Any = None,
                      out: Optional[JointSolution] = None) -> JointSolution:
     """
@@ -773,11 +775,11 @@ def _solve_in_blocks(joint: CardanJoint, phi1: FloatArray, w1: FloatArray, e1: F
     return _solution_of(out, t1 is not None)
 
 
-def _flat_or_single(value: FloatArray) -> FloatArray:
+def _flat_or_single(value: _Floats) -> _Floats:
     return value if value.ndim == 0 else value.reshape(-1)
 
 
-def _part(value: FloatArray, block: slice) -> FloatArray:
+def _part(value: _Floats, block: slice) -> _Floats:
     return value if value.ndim == 0 else value[block]
 
 
