@@ -28,6 +28,7 @@ from collections import Counter
 import math
 import sys
 import time
+from typing import Any, Iterable, Optional, Sequence
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -66,16 +67,17 @@ _NS = 1_000_000_000
 class CommandDropped(Exception):
     """A command that cannot be converted; ``reason`` is one of :data:`DROP_REASONS`."""
 
-    def __init__(self, reason, detail):
+    def __init__(self, reason: str, detail: str) -> None:
         super().__init__(detail)
         self.reason = reason
 
 
-def _stamp_seconds(stamp):
-    return stamp.sec + stamp.nanosec * 1e-9
+def _stamp_seconds(stamp: Any) -> float:
+    seconds: float = stamp.sec + stamp.nanosec * 1e-9
+    return seconds
 
 
-def _field(values, index, count, what):
+def _field(values: Sequence[float], index: int, count: int, what: str) -> Optional[float]:
     """Return one joint's value of a JointState field: None when empty, else checked."""
     if len(values) == 0:
         return None
@@ -88,7 +90,7 @@ def _field(values, index, count, what):
     return value
 
 
-def _joint_index(names, joint, topic):
+def _joint_index(names: Iterable[str], joint: str, topic: str) -> int:
     try:
         return list(names).index(joint)
     except ValueError:
@@ -99,7 +101,7 @@ def _joint_index(names, joint, topic):
 class CommandNode(Node):
     """The command node; see the module docstring for its topics."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(COMMAND_NODE_NAME, **kwargs)
         for spec in COMMAND_SPECS:
             self.declare_parameter(spec.name, spec.default, parameter_descriptor(spec))
@@ -119,13 +121,16 @@ class CommandNode(Node):
                                                         self._on_trajectory, qos)
         self._sub_measured = self.create_subscription(JointState, INPUT_JOINT_STATES,
                                                       self._on_measured, qos)
-        self.counts = Counter()
-        self.drops = Counter()
+        self.counts: Counter[str] = Counter()
+        self.drops: Counter[str] = Counter()
         self._last_command_time = -math.inf
         self._last_measured_time = -math.inf
-        self._last_measured_at = None   # time.monotonic() of the last measured input
-        self._bend = None               # (alpha, alpha-dot, alpha-double-dot) measured
-        self._last_trajectory = None    # (points in, points out, largest error)
+        # time.monotonic() of the last measured input
+        self._last_measured_at: Optional[float] = None
+        # (alpha, alpha-dot, alpha-double-dot) measured
+        self._bend: Optional[tuple[float, float, float]] = None
+        # (points in, points out, largest error, interpolation, turn offset)
+        self._last_trajectory: Optional[tuple[int, int, float, str, float]] = None
         self._diagnostics_timer = self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()} {self._sub_command.topic_name} -> '
@@ -135,15 +140,15 @@ class CommandNode(Node):
 
     # -- inputs --------------------------------------------------------------------------------
 
-    def _drop(self, error, what):
+    def _drop(self, error: CommandDropped, what: str) -> None:
         self.drops[error.reason] += 1
         self.get_logger().warn(f'dropped {what}: {error}', throttle_duration_sec=5.0)
 
-    def _bend_now(self):
+    def _bend_now(self) -> Optional[tuple[float, float, float]]:
         """Return the moving bend as measured, or None (a fixed bend, or none measured yet)."""
         return self._bend if self._values['shaft_angle_joint'] else None
 
-    def _on_measured(self, message):
+    def _on_measured(self, message: Any) -> None:
         """Take the motor's measured state (and a moving bend's): the reference of commands."""
         self.counts['measured'] += 1
         try:
@@ -172,10 +177,10 @@ class CommandNode(Node):
         self._last_measured_at = time.monotonic()
         self.counts['measured_accepted'] += 1
 
-    def _now(self):
+    def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _on_command(self, message):
+    def _on_command(self, message: Any) -> None:
         self.counts['commands'] += 1
         try:
             names = list(message.name)
@@ -191,8 +196,10 @@ class CommandNode(Node):
                 raise CommandDropped('time_backwards', f'stamp {stamp:.9f} s is before the '
                                                        'last command at '
                                                        f'{self._last_command_time:.9f} s')
+            position, velocity, effort = fields
             try:
-                converted = self.converter.convert(stamp, *fields, bend=self._bend_now())
+                converted = self.converter.convert(stamp, position, velocity, effort,
+                                                   bend=self._bend_now())
             except ValueError as error:
                 raise CommandDropped('out_of_range', str(error)) from None
             if not all(math.isfinite(v) for v in converted if v is not None):
@@ -217,7 +224,7 @@ class CommandNode(Node):
             self._pub_array.publish(Float64MultiArray(data=[value]))
         self.counts['commands_converted'] += 1
 
-    def _on_trajectory(self, message):
+    def _on_trajectory(self, message: Any) -> None:
         self.counts['trajectories'] += 1
         try:
             out = self._convert_trajectory(message)
@@ -227,14 +234,14 @@ class CommandNode(Node):
         self._pub_trajectory.publish(out)
         self.counts['trajectories_converted'] += 1
 
-    def _convert_trajectory(self, message):
+    def _convert_trajectory(self, message: Any) -> Any:
         """Return the input's JointTrajectory of an output's; CommandDropped says why not."""
         names = list(message.joint_names)
         index = _joint_index(names, self._values['output_joint'], OUTPUT_TRAJECTORY)
         points = message.points
         if not points:
             raise CommandDropped('no_points', 'the trajectory has no points')
-        columns = {}
+        columns: dict[str, Any] = {}   # lists of floats (every point has the field), or None
         for field in ('positions', 'velocities', 'accelerations', 'effort'):
             given = [len(getattr(point, field)) > 0 for point in points]
             if any(given) and not all(given):
@@ -254,13 +261,14 @@ class CommandNode(Node):
         reference = self.converter.reference(self._now())
         bend = self._bend_now()
         try:
-            converted, offset, error = input_trajectory(
+            converted, offset, largest_error = input_trajectory(
                 self.converter.joint, output, self._values['trajectory_tolerance'],
                 reference_angle=None if reference is None else reference[0],
-                bend=None if bend is None else (lambda t, b=bend: (b[0], 0.0, 0.0)))
+                bend=None if bend is None else (
+                    lambda t, b=bend: (b[0], 0.0, 0.0)))  # type: ignore[misc]  # b's default
         except ValueError as error:
             raise CommandDropped('tolerance_unmet', str(error)) from None
-        self._last_trajectory = (len(points), converted.times.size, error,
+        self._last_trajectory = (len(points), converted.times.size, largest_error,
                                  interpolation(output), offset)
         result = JointTrajectory()
         result.header = message.header
@@ -279,7 +287,7 @@ class CommandNode(Node):
 
     # -- parameters ----------------------------------------------------------------------------
 
-    def _check_parameter_change(self, parameters):
+    def _check_parameter_change(self, parameters: Sequence[Any]) -> Any:
         candidate = dict(self._values)
         for parameter in parameters:
             if parameter.name in candidate:
@@ -290,7 +298,7 @@ class CommandNode(Node):
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
-    def _apply_parameter_change(self, parameters):
+    def _apply_parameter_change(self, parameters: Sequence[Any]) -> None:
         for parameter in parameters:
             if parameter.name in self._values:
                 self._values[parameter.name] = parameter.value
@@ -299,9 +307,10 @@ class CommandNode(Node):
 
     # -- diagnostics ---------------------------------------------------------------------------
 
-    def diagnostics_status(self):
+    def diagnostics_status(self) -> Any:
         """Return the node's DiagnosticStatus: counts, drops, the turn count's reference."""
         values = self._values
+        problems: list[str]
         level, problems = DiagnosticStatus.OK, []
         dropped = sum(self.drops.values())
         if dropped:
@@ -316,7 +325,9 @@ class CommandNode(Node):
             level = DiagnosticStatus.WARN
             problems.append(f'no bend measured on {values["shaft_angle_joint"]} yet: '
                             'shaft_angle used')
-        alpha = values['shaft_angle'] if self._bend_now() is None else self._bend_now()[0]
+        # _bend_now() is the same at both calls, which mypy cannot know.
+        alpha = (values['shaft_angle'] if self._bend_now() is None
+                 else self._bend_now()[0])  # type: ignore[index]
         if alpha >= values['lock_warning_angle']:
             level = DiagnosticStatus.WARN
             problems.append(f'shaft angle {math.degrees(alpha):.1f} deg nears the lock at 90')
@@ -348,14 +359,14 @@ class CommandNode(Node):
             hardware_id=f'{self.get_namespace().rstrip("/")}/{values["input_joint"]}',
             values=[KeyValue(key=k, value=v) for k, v in pairs])
 
-    def publish_diagnostics(self):
+    def publish_diagnostics(self) -> None:
         """Publish one DiagnosticArray on /diagnostics."""
         array = DiagnosticArray(status=[self.diagnostics_status()])
         array.header.stamp = self.get_clock().now().to_msg()
         self._pub_diagnostics.publish(array)
 
 
-def help_text():
+def help_text() -> str:
     """Return what ``ujoint_command --help`` prints: how to run it, its topics, parameters."""
     lines = [
         'usage: ros2 run ujoint_ros ujoint_command [--help] [--ros-args -p NAME:=VALUE ...]',
@@ -384,7 +395,7 @@ def help_text():
     return '\n'.join(lines)
 
 
-def main(args=None):
+def main(args: Optional[list[str]] = None) -> int:
     """
     Run ``ujoint_command``; exit 1 with a message for a parameter it cannot run with.
 

@@ -13,6 +13,7 @@ parameters and ``/diagnostics`` (1 Hz).
 
 import sys
 import time
+from typing import Any, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, QuaternionStamped, WrenchStamped
@@ -46,7 +47,7 @@ class StartupError(Exception):
 class DrivelineNode(Node):
     """The live driveline node; see the module docstring."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         for spec in SPECS:
             try:
@@ -64,7 +65,7 @@ class DrivelineNode(Node):
                                      for name, msgtype in self.outputs.topics]
         self._publish = [publisher.handle.publish_raw for publisher in self._publishers_in_order]
         self.received = 0
-        self._last_input = None
+        self._last_input: Optional[float] = None
         self.input = InputThread(self, JointState, INPUT_JOINT_STATES, self._on_input, qos,
                                  raw=True, keep_in_use=[p.handle for p in
                                                         self._publishers_in_order])
@@ -75,7 +76,7 @@ class DrivelineNode(Node):
             f'ready: {self.get_fully_qualified_name()} driveline {line.source}, '
             f'{len(line.joints)} joints in frame {line.frame}; ' + '; '.join(line.describe()))
 
-    def _on_input(self, data):
+    def _on_input(self, data: bytes) -> None:
         self.received += 1
         self._last_input = time.monotonic()
         try:
@@ -95,10 +96,11 @@ class DrivelineNode(Node):
         for publish, message in zip(self._publish, out):
             publish(message)
 
-    def _receive_time_ns(self):
-        return self.get_clock().now().nanoseconds
+    def _receive_time_ns(self) -> int:
+        nanoseconds: int = self.get_clock().now().nanoseconds
+        return nanoseconds
 
-    def _check_parameter_change(self, changed):
+    def _check_parameter_change(self, changed: Sequence[Any]) -> Any:
         values = dict(self._values)
         for parameter in changed:
             spec = SPEC_BY_NAME.get(parameter.name)
@@ -122,7 +124,7 @@ class DrivelineNode(Node):
         self._values = values
         return SetParametersResult(successful=True)
 
-    def diagnostics_status(self):
+    def diagnostics_status(self) -> Any:
         """Return the node's DiagnosticStatus: counts by reason, input age, the geometry."""
         pipeline = self.outputs.pipeline
         age = None if self._last_input is None else time.monotonic() - self._last_input
@@ -141,7 +143,7 @@ class DrivelineNode(Node):
             message='no recent input' if stale else 'running',
             values=[KeyValue(key=k, value=v) for k, v in pairs])
 
-    def publish_diagnostics(self):
+    def publish_diagnostics(self) -> None:
         """Publish one DiagnosticArray on /diagnostics."""
         with self.input.lock:
             status = self.diagnostics_status()
@@ -150,7 +152,7 @@ class DrivelineNode(Node):
         self._pub_diagnostics.publish(array)
 
 
-def help_text():
+def help_text() -> str:
     """Return what ``--help`` prints: usage, topics, every parameter with its default."""
     lines = ['usage: ros2 run ujoint_ros ujoint_driveline_node [--help] '
              '[--ros-args -p driveline_file:=FILE -p NAME:=VALUE ...]', '',
@@ -162,7 +164,7 @@ def help_text():
     return '\n'.join(lines)
 
 
-def main(args=None):
+def main(args: Optional[list[str]] = None) -> int:
     """Run ``ujoint_driveline_node``; exit 1 with a message for a bad parameter or file."""
     argv = sys.argv if args is None else args
     own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]

@@ -28,6 +28,7 @@ Arrow lengths are the moment times ``torque_scale`` (m per N*m). All sizes deriv
 """
 
 import math
+from typing import Any, Optional, Sequence
 
 from geometry_msgs.msg import Point
 from geometry_msgs.msg import Pose
@@ -37,6 +38,10 @@ from std_msgs.msg import ColorRGBA
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker
 from visualization_msgs.msg import MarkerArray
+from ujoint_ros.model import CardanJoint, JointSolution
+
+#: A point or a vector (m, or N*m for a moment): x, y, z.
+Vector3Tuple = tuple[float, float, float]
 
 #: Fixed marker id of each part.
 MARKER_IDS = {
@@ -75,8 +80,9 @@ _COLORS = {
 _HALF_SQRT2 = math.sqrt(0.5)
 
 
-def joint_markers(joint, solution, base_frame, stamp, ns='ujoint', torque_scale=0.05,
-                  size=0.1, shaft_angle=None):
+def joint_markers(joint: CardanJoint, solution: JointSolution, base_frame: str, stamp: Any,
+                  ns: str = 'ujoint', torque_scale: float = 0.05, size: float = 0.1,
+                  shaft_angle: Optional[float] = None) -> Any:
     """
     Return a ``visualization_msgs/MarkerArray`` drawing one joint sample.
 
@@ -108,8 +114,10 @@ def joint_markers(joint, solution, base_frame, stamp, ns='ujoint', torque_scale=
     shaft_scale = (SHAFT_DIAMETER * size, SHAFT_DIAMETER * size, shaft_length)
     half_angle = 0.5 * alpha
 
-    def part(name, marker_type, position=(0.0, 0.0, 0.0), orientation=(0.0, 0.0, 0.0, 1.0),
-             scale=(1.0, 1.0, 1.0), points=()):
+    def part(name: str, marker_type: int, position: Sequence[float] = (0.0, 0.0, 0.0),
+             orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+             scale: Sequence[float] = (1.0, 1.0, 1.0),
+             points: Sequence[Sequence[float]] = ()) -> Any:
         marker = Marker(
             header=Header(stamp=stamp, frame_id=base_frame), ns=ns, id=MARKER_IDS[name],
             type=marker_type, action=Marker.ADD, frame_locked=False,
@@ -123,7 +131,7 @@ def joint_markers(joint, solution, base_frame, stamp, ns='ujoint', torque_scale=
             marker.points = [Point(x=p[0], y=p[1], z=p[2]) for p in points]
         return marker
 
-    def fork(pin, axis):
+    def fork(pin: Sequence[float], axis: Sequence[float]) -> tuple[Vector3Tuple, ...]:
         # Prongs from the pin ends back along the shaft axis to the bridge, then the bridge.
         tip_plus = _scaled(pin, half_span)
         tip_minus = _scaled(pin, -half_span)
@@ -168,7 +176,8 @@ def joint_markers(joint, solution, base_frame, stamp, ns='ujoint', torque_scale=
     return MarkerArray(markers=markers)
 
 
-def _rotation_matrix(x, y, z, w):
+def _rotation_matrix(x: float, y: float, z: float, w: float
+                     ) -> tuple[Vector3Tuple, Vector3Tuple, Vector3Tuple]:
     """Return the rows of the rotation matrix of the unit quaternion (x, y, z, w)."""
     return (
         (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)),
@@ -177,13 +186,13 @@ def _rotation_matrix(x, y, z, w):
     )
 
 
-def _rotated(rows, v):
+def _rotated(rows: Sequence[Sequence[float]], v: Sequence[float]) -> tuple[float, ...]:
     return tuple(row[0] * v[0] + row[1] * v[1] + row[2] * v[2] for row in rows)
 
 
-def _scaled(v, k):
+def _scaled(v: Sequence[float], k: float) -> Vector3Tuple:
     return (v[0] * k, v[1] * k, v[2] * k)
 
 
-def _added(u, v):
+def _added(u: Sequence[float], v: Sequence[float]) -> Vector3Tuple:
     return (u[0] + v[0], u[1] + v[1], u[2] + v[2])
