@@ -30,9 +30,10 @@ when ``wrap_position`` is set; velocity is always the exact profile speed.
 
 import math
 import sys
-from typing import NamedTuple
+from typing import Any, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
+from numpy.typing import NDArray
 from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
@@ -48,6 +49,7 @@ from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from ujoint_ros.input_thread import SPIN_BACKSTOP
 from ujoint_ros.stop_signals import StopSignals
@@ -78,7 +80,8 @@ class ProfileSettings(NamedTuple):
     reversal_period: float = 4.0
 
 
-def profile_state(profile, t, settings):
+def profile_state(profile: str, t: Union[float, NDArray[np.floating[Any]]],
+                  settings: ProfileSettings) -> tuple[Any, Any, Any]:
     """
     Return ``(phi, omega, epsilon)`` of ``profile`` at time ``t`` (s, >= 0) from ``settings``.
 
@@ -91,7 +94,7 @@ def profile_state(profile, t, settings):
     xp = math if scalar else np
     if not scalar:
         t = np.asarray(t, dtype=float)
-    if (t < 0.0) if scalar else bool((t < 0.0).any()):
+    if (t < 0.0) if scalar else bool((t < 0.0).any()):  # type: ignore[union-attr]  # an array
         raise ValueError(f'profile time must be >= 0 s; got {np.min(t)!r}')
     speed = settings.speed
     if profile == 'constant':
@@ -125,7 +128,7 @@ def profile_state(profile, t, settings):
     raise ValueError(f'profile must be one of {", ".join(PROFILES)}; got {profile!r}')
 
 
-def wrap_angle(phi):
+def wrap_angle(phi: Union[float, NDArray[np.floating[Any]]]) -> Any:
     """Return ``phi`` (rad, float or array) wrapped into ``[-pi, pi)``."""
     # Near an odd multiple of pi the rounding of the turn count and of the product can leave
     # the result a few ulp outside the range on either side; one turn brings it back.
@@ -140,7 +143,8 @@ def wrap_angle(phi):
     return np.where(wrapped >= math.pi, wrapped - _TWO_PI, wrapped)
 
 
-def measured_position(phi, encoder_counts=0, wrap=False):
+def measured_position(phi: Union[float, NDArray[np.floating[Any]]], encoder_counts: int = 0,
+                      wrap: bool = False) -> Any:
     """
     Return the position (rad) an encoder reports for the true angle ``phi`` (rad).
 
@@ -155,6 +159,7 @@ def measured_position(phi, encoder_counts=0, wrap=False):
         return wrap_angle(phi) if wrap else phi
     n = int(encoder_counts)
     step = _TWO_PI / n
+    count: Union[int, NDArray[np.int64]]
     if isinstance(phi, (int, float)):
         count = math.floor(phi / step + 0.5)
     else:
@@ -165,7 +170,10 @@ def measured_position(phi, encoder_counts=0, wrap=False):
     return count * step
 
 
-def _descriptor(description, read_only=False, floating=None, integer=None, constraints=''):
+def _descriptor(description: str, read_only: bool = False,
+                floating: Optional[tuple[float, float]] = None,
+                integer: Optional[tuple[int, int]] = None,
+                constraints: str = '') -> ParameterDescriptor:
     """Build a ParameterDescriptor; ``floating``/``integer`` are (from, to) range bounds."""
     descriptor = ParameterDescriptor(
         description=description, read_only=read_only, additional_constraints=constraints)
@@ -178,7 +186,7 @@ def _descriptor(description, read_only=False, floating=None, integer=None, const
     return descriptor
 
 
-def parameter_declarations():
+def parameter_declarations() -> tuple[tuple[str, Any, ParameterDescriptor], ...]:
     """
     Return every parameter as ``(name, default, ParameterDescriptor)``, freshly built.
 
@@ -238,10 +246,10 @@ _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
 class DriveNode(Node):
     """Publish the simulated input shaft's JointState on a timer at ``rate``."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__('ujoint_drive', **kwargs)
-        self._timer = None
-        self._start_ns = None
+        self._timer: Optional[Timer] = None
+        self._start_ns: Optional[int] = None
         #: Done when ``duration`` has run out; ``main`` spins until then.
         self.finished = Future()
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -262,10 +270,10 @@ class DriveNode(Node):
         self.get_logger().info(
             f'{self._profile} profile on {self._publisher.topic_name} at {value("rate")} Hz')
 
-    def _value(self, name):
+    def _value(self, name: str) -> Any:
         return self.get_parameter(name).value
 
-    def _validate_parameters(self, parameters):
+    def _validate_parameters(self, parameters: Sequence[Any]) -> SetParametersResult:
         for parameter in parameters:
             name, value = parameter.name, parameter.value
             reason = None
@@ -281,13 +289,13 @@ class DriveNode(Node):
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
-    def _apply_parameters(self, parameters):
+    def _apply_parameters(self, parameters: Sequence[Any]) -> None:
         # The per-sample parameters are read in _tick; only the rate needs an action.
         for parameter in parameters:
             if parameter.name == 'rate' and self._timer is not None:
                 self._timer.timer_period_ns = int(round(_NS_PER_S / parameter.value))
 
-    def wait_until_delivered(self, timeout_s=2.0):
+    def wait_until_delivered(self, timeout_s: float = 2.0) -> bool:
         """
         Wait until every matched reader has acknowledged every sample (reliable QoS).
 
@@ -301,7 +309,7 @@ class DriveNode(Node):
                 f'not every sample was acknowledged within {timeout_s} s of the end')
         return delivered
 
-    def _tick(self):
+    def _tick(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
         if self._start_ns is None:
             if self._publisher.get_subscription_count() < self._wait_for:
@@ -314,7 +322,7 @@ class DriveNode(Node):
         elapsed_ns = now_ns - self._start_ns
         duration = self._value('duration')
         if duration > 0.0 and elapsed_ns >= duration * _NS_PER_S:
-            self._timer.cancel()
+            self._timer.cancel()  # type: ignore[union-attr]  # set before the first tick
             if not self.finished.done():
                 self.get_logger().info(f'duration of {duration} s ended')
                 self.finished.set_result(True)
@@ -333,7 +341,7 @@ class DriveNode(Node):
         self._publisher.publish(message)
 
 
-def help_text():
+def help_text() -> str:
     """Return what ``ujoint_drive --help`` prints: how to run it, and every parameter."""
     lines = ['usage: ros2 run ujoint_ros ujoint_drive [--help] [--ros-args -p NAME:=VALUE ...]',
              '',
@@ -352,7 +360,7 @@ def help_text():
     return '\n'.join(lines)
 
 
-def main(args=None):
+def main(args: Optional[list[str]] = None) -> int:
     """Run ``ujoint_drive`` until ``duration`` ends (exit 0) or it is shut down (exit 0)."""
     # --help (before any --ros-args): the parameters, and no node, no publishing.
     argv = sys.argv if args is None else args

@@ -29,11 +29,11 @@ shaft k = 1..n+1 (shaft 1 the input):
 from typing import Any, Callable, Mapping, Optional, Sequence, Union
 
 from ujoint_ros import cdr
+from ujoint_ros.driveline import Driveline, DrivelineSolution
 from ujoint_ros.driveline_parameters import (check_parameters, cross_joint_name,
                                              CROSS_JOINT_STATES, cross_link_name,
                                              DRIVELINE_JOINT_STATES, joint_topic,
                                              shaft_joint_name, shaft_link_name)
-from ujoint_ros.driveline import Driveline, DrivelineSolution
 from ujoint_ros.pipeline import JointPipeline
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'

@@ -36,9 +36,9 @@ from geometry_msgs.msg import Quaternion
 from geometry_msgs.msg import Vector3
 from std_msgs.msg import ColorRGBA
 from std_msgs.msg import Header
+from ujoint_ros.model import CardanJoint, JointSolution
 from visualization_msgs.msg import Marker
 from visualization_msgs.msg import MarkerArray
-from ujoint_ros.model import CardanJoint, JointSolution
 
 #: A point or a vector (m, or N*m for a moment): x, y, z.
 Vector3Tuple = tuple[float, float, float]
