@@ -6,7 +6,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.requirements-installed
 
-.PHONY: demo test bench env fixtures clean
+.PHONY: demo test test-fast bench env fixtures clean
 
 env: $(STAMP)
 
@@ -20,6 +20,9 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q test
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m "not dds and not colcon and not slow" test
 
 bench: $(STAMP)
 	$(PY) benchmarks/run.py

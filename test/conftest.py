@@ -31,6 +31,58 @@ _CACHE_EXCLUDES = shutil.ignore_patterns(
 colcon_build_seconds = None
 
 
+#: ROS domain ids that the ``ros_domain`` fixtures hand out, one per request and never twice in a
+#: run. No test writes a domain id of its own; the tools and benchmarks take theirs below 100.
+#: Fast DDS puts domain d on UDP ports from 7400 + 250 d, which must stay below 65535: d <= 232.
+ROS_DOMAIN_IDS = range(100, 231)
+
+
+class DomainIds:
+    """Hand out ROS domain ids from ``ROS_DOMAIN_IDS``, each once per test session."""
+
+    def __init__(self, ids=ROS_DOMAIN_IDS):
+        self._ids = iter(ids)
+        self._range = ids
+
+    def take(self):
+        """Return a domain id no one in this session had; fail when the range is used up."""
+        try:
+            return next(self._ids)
+        except StopIteration:
+            raise RuntimeError(
+                f'the {len(self._range)} ROS domain ids {self._range.start}-'
+                f'{self._range.stop - 1} are used up: widen ROS_DOMAIN_IDS in conftest.py '
+                '(at most 232)') from None
+
+
+@pytest.fixture(scope='session')
+def ros_domain_ids():
+    """Return the session's ``DomainIds``: ``take()`` one per node graph that must stay apart."""
+    return DomainIds()
+
+
+@pytest.fixture
+def ros_domain(ros_domain_ids):
+    """Return a ROS domain id of this test's own (marks the test ``dds``)."""
+    return ros_domain_ids.take()
+
+
+#: Fixtures whose users are marked automatically: a test that takes a domain talks over DDS;
+#: one that takes the colcon build needs colcon (and minutes, the first time in a session).
+_MARKS_BY_FIXTURE = {
+    'ros_domain': 'dds', 'ros_domain_ids': 'dds',
+    'colcon_install': 'colcon', 'colcon_install_env': 'colcon',
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark tests ``dds`` and ``colcon`` from the fixtures they use (directly or not)."""
+    for item in items:
+        for fixture, mark in _MARKS_BY_FIXTURE.items():
+            if fixture in getattr(item, 'fixturenames', ()):
+                item.add_marker(mark)
+
+
 def find_colcon():
     """
     Return the path of the colcon executable that belongs to this Python.

@@ -62,9 +62,9 @@ def wait_for_the_turn(probe, middle, end, stamps, timeout=30.0):
         f'front node {answered(middle, stamps)} of {len(stamps)} samples')
 
 
-def test_double_cardan_end_shaft_turns_at_input_speed(start_node):  # noqa: F811
+def test_double_cardan_end_shaft_turns_at_input_speed(start_node, ros_domain):  # noqa: F811
     """Right phasing: end speed = input speed within 1e-6; wrong phasing doubles the ripple."""
-    domain = 28
+    domain = ros_domain
     common = ('-p', f'shaft_angle:={ALPHA}', '-p', 'cross_inertia:=[0.0, 0.0, 0.0]')
     start_node(domain, '-r', '__ns:=/front', '-p', 'yoke_phase:=0.0', *common)
     start_node(domain, '-r', '__ns:=/rear', '-r', 'input_joint_states:=/front/output_joint_states',

@@ -28,15 +28,15 @@ import yaml
 CONSOLE_SCRIPTS = console_scripts()
 # Command-line tools: they must answer --help with exit code 0 (argparse).
 HELP_TOOLS = ['ujoint_replay', 'ujoint_plot', 'ujoint_demo', 'ujoint_identify']
-# rclpy nodes, each with a DDS domain of its own from this file's range (50-59).
-NODE_DOMAINS = {'ujoint_node': 53, 'ujoint_drive': 54}
+# rclpy nodes, each started on a DDS domain of its own.
+NODE_EXECUTABLES = ('ujoint_node', 'ujoint_drive')
 # Generous bounds for a loaded 2-core machine; they only stop a hung test, nothing is timed.
 STARTUP_DEADLINE_S = 60.0
 SHUTDOWN_DEADLINE_S = 30.0
 
 
 def test_setup_py_declares_the_command_line_tools_and_nodes():
-    assert set(HELP_TOOLS) | set(NODE_DOMAINS) <= set(CONSOLE_SCRIPTS)
+    assert set(HELP_TOOLS) | set(NODE_EXECUTABLES) <= set(CONSOLE_SCRIPTS)
 
 
 def test_setup_cfg_puts_scripts_where_ros2_run_looks():
@@ -133,10 +133,10 @@ def _other_node_names(probe):
                   if name != probe.get_name())
 
 
-@pytest.mark.parametrize('executable', sorted(NODE_DOMAINS))
+@pytest.mark.parametrize('executable', NODE_EXECUTABLES)
 def test_node_starts_and_exits_cleanly_on_sigint(
-        colcon_install, colcon_install_env, tmp_path, monkeypatch, executable):
-    domain_id = NODE_DOMAINS[executable]
+        colcon_install, colcon_install_env, tmp_path, monkeypatch, executable, ros_domain):
+    domain_id = ros_domain
     env = child_environment(domain_id, colcon_install_env)
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

@@ -16,14 +16,14 @@ from ujoint_ros.model import CardanJoint
 from ujoint_ros.parameters import check_parameters, defaults
 
 
-def test_demo_summary_agrees_with_the_model(tmp_path):
+def test_demo_summary_agrees_with_the_model(tmp_path, ros_domain):
     """A 2 s sine run: every input answered, ratios in [cos a, 1/cos a], the model's peaks."""
     summary_file = tmp_path / 'summary.json'
     rate, duration, speed = 200.0, 2.0, 3.0
     completed = subprocess.run(
         [sys.executable, '-m', 'ujoint_ros.demo', '--duration', str(duration), '--rate',
          str(rate), '--speed', str(speed), '--summary-json', str(summary_file)],
-        env=ros_env(32), capture_output=True, text=True, timeout=120)
+        env=ros_env(ros_domain), capture_output=True, text=True, timeout=120)
     assert completed.returncode == 0, completed.stdout + completed.stderr
     assert 'Summary' in completed.stdout and 'Traceback' not in completed.stderr
     summary = json.loads(summary_file.read_text())

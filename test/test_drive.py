@@ -215,15 +215,15 @@ class Subscriber:
 
 
 @pytest.fixture
-def ros_domain(monkeypatch):
-    """Return a function that opens a Subscriber on a domain of this file's own (61, 62)."""
+def drive_subscriber(monkeypatch, ros_domain):
+    """Return a function that opens a Subscriber on a domain of the test's own (ROS_DOMAIN_ID)."""
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
     opened = []
 
-    def open_subscriber(domain_id, topic):
-        monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
-        subscriber = Subscriber(domain_id, topic)
+    def open_subscriber(topic):
+        monkeypatch.setenv('ROS_DOMAIN_ID', str(ros_domain))
+        subscriber = Subscriber(ros_domain, topic)
         opened.append(subscriber)
         return subscriber
 
@@ -232,8 +232,9 @@ def ros_domain(monkeypatch):
         subscriber.close()
 
 
-def test_drive_node_rejects_profile_changes_and_bad_values_and_applies_a_new_rate(ros_domain):
-    subscriber = ros_domain(63, 'input_joint_states')
+def test_drive_node_rejects_profile_changes_and_bad_values_and_applies_a_new_rate(
+        drive_subscriber):
+    subscriber = drive_subscriber('input_joint_states')
     with pytest.raises(InvalidParameterValueException, match='profile must be one of'):
         DriveNode(context=subscriber.context,
                   parameter_overrides=[Parameter('profile', value='square')])
@@ -283,10 +284,11 @@ def stamp_ns(message):
     return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
-def test_drive_publishes_the_sine_profile_for_its_duration_then_exits_0(ros_domain, tmp_path):
+def test_drive_publishes_the_sine_profile_for_its_duration_then_exits_0(
+        drive_subscriber, tmp_path):
     rate, duration = 200.0, 1.0
     speed, amplitude, frequency, torque = 3.0, 1.5, 2.0, 4.5
-    subscriber = ros_domain(61, '/rear_axle/input_joint_states')
+    subscriber = drive_subscriber('/rear_axle/input_joint_states')
     process = start_drive(
         tmp_path, '-r', '__ns:=/rear_axle', '-p', f'rate:={rate}', '-p', f'duration:={duration}',
         '-p', 'profile:=sine', '-p', f'speed:={speed}', '-p', f'amplitude:={amplitude}',
@@ -324,10 +326,10 @@ def test_drive_publishes_the_sine_profile_for_its_duration_then_exits_0(ros_doma
         assert list(message.effort) == [torque]
 
 
-def test_drive_exits_0_on_sigint_and_publishes_wrapped_encoder_counts(ros_domain, tmp_path):
+def test_drive_exits_0_on_sigint_and_publishes_wrapped_encoder_counts(drive_subscriber, tmp_path):
     speed, counts = 20.0, 1024
     step = TWO_PI / counts
-    subscriber = ros_domain(62, 'input_joint_states')
+    subscriber = drive_subscriber('input_joint_states')
     process = start_drive(
         tmp_path, '-p', f'speed:={speed}', '-p', f'encoder_counts:={counts}',
         '-p', 'wrap_position:=true', '-p', 'publish_velocity:=false',

@@ -2,12 +2,12 @@
 """
 Regression against the MCAP fixtures in test/fixtures, recorded from the live node.
 
-``make fixtures`` (``python -m ujoint_ros.record_fixtures``) records them; these tests only
+``make fixtures`` (``python tools/record_fixtures.py``) records them; these tests only
 read them. Each fixture is a bag of the scripted input and the node's five outputs, a
 parameters file ``<name>.yaml`` the node ran with, and an entry in ``manifest.yaml`` (namespace,
 input topic, node arguments). Three kinds of tests:
 
-- the live node (the colcon install, over DDS on domains 91-97) and the offline replay
+- the live node (the colcon install, over DDS, a domain per fixture) and the offline replay
   (``ujoint_ros.replay``) fed the recorded input reproduce the recorded outputs message for
   message: same count, same header stamps (log times are receive times and differ), frames and
   names equal, angles, speeds and quaternions within 1e-9, torques within 1e-9 of the peak;
@@ -61,9 +61,6 @@ ANGLE_TOLERANCE = 1e-9
 #: Torques: tolerance relative to the peak magnitude on the topic.
 TORQUE_TOLERANCE = 1e-9
 MAX_FIXTURE_BYTES = 100 * 1024
-#: The live replays run on these domains, one per fixture (90 is the recorder's default).
-LIVE_DOMAINS = {name: 91 + index for index, name in enumerate(NAMES)}
-LIVE_DOMAINS['moving_bend_25deg'] = 6   # 98 is not this test's: the moving bend's own id
 
 
 # -- reading ---------------------------------------------------------------------------------
@@ -305,10 +302,10 @@ def test_fixture_decodes_with_rosbags_anyreader(name):
 
 @pytest.mark.parametrize('name', NAMES)
 def test_live_node_reproduces_the_recorded_outputs(name, colcon_install, colcon_install_env,
-                                                   tmp_path):
+                                                   tmp_path, ros_domain):
     """The installed node, fed the recorded input bytes over DDS, publishes the same outputs."""
     entry = ENTRIES[name]
-    domain = LIVE_DOMAINS[name]
+    domain = ros_domain
     messages = bag_messages(FIXTURES / entry['bag'])
     with BagReader(FIXTURES / entry['bag']) as reader:
         types = {topic: info.msgtype for topic, info in reader.topics().items()}

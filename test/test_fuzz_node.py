@@ -2,7 +2,7 @@
 """
 Fuzzing the live node's message path: drawn JointState messages, random bytes, truncations.
 
-One installed node runs for the whole module (domain 83, configured joint ``drive``,
+One installed node runs for the whole module (a domain of its own, configured joint ``drive``,
 ``max_stamp_gap`` 5 s). Each hypothesis example restarts the node's estimator (a parameter
 change does that), publishes a batch, then a sentinel message whose answer on every output
 topic says that the batch is done. The test then checks that the node is alive, that nothing
@@ -45,7 +45,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 import stress
 
-DOMAIN = 83
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
 JOINT = 'drive'
 MAX_GAP_NS = 5_000_000_000
 BASE_NS = 1_000_000_000 * 1_000_000_000          # 2001-09-09: far from the wall clock
@@ -66,7 +66,7 @@ NAN, INF = float('nan'), float('inf')
 class LiveNode:
     """The installed node and a probe on its domain; restarted if a test example killed it."""
 
-    def __init__(self, colcon_install, env, log_dir):
+    def __init__(self, colcon_install, domain_id, env, log_dir):
         self.command = [
             str(colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'), '--ros-args',
             '--params-file', str(colcon_install / 'share' / 'ujoint_ros' / 'config' /
@@ -77,7 +77,7 @@ class LiveNode:
         self.starts = 0
         self.deaths = []
         self.process = None
-        self.probe = Probe(DOMAIN)
+        self.probe = Probe(domain_id)
         self.outputs = {topic: self.probe.collect(msg_type, topic)
                         for topic, msg_type in OUTPUT_TYPES.items()}
         self.diagnostics = self.probe.collect(DiagnosticArray, '/diagnostics')
@@ -161,9 +161,10 @@ class LiveNode:
 
 
 @pytest.fixture(scope='module')
-def live_node(colcon_install, colcon_install_env, tmp_path_factory):
+def live_node(colcon_install, colcon_install_env, tmp_path_factory, ros_domain_ids):
     """Return the module's :class:`LiveNode`; stop it at the end."""
-    node = LiveNode(colcon_install, ros_env(DOMAIN, colcon_install_env),
+    domain_id = ros_domain_ids.take()
+    node = LiveNode(colcon_install, domain_id, ros_env(domain_id, colcon_install_env),
                     tmp_path_factory.mktemp('fuzz_node'))
     yield node
     node.close()

@@ -24,8 +24,6 @@ import yaml
 T0 = 1_717_000_000_000_000_000   # ns
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 A, BETA = math.radians(25.0), 0.6
-#: ROS domain of the DDS test here (this helper's range is 14-17).
-DOMAIN = 14
 
 
 def motion(duration=10.0, a=A, beta=BETA, sign=1, **profile):
@@ -117,7 +115,7 @@ def test_replay_runs_with_the_written_parameters_file(tmp_path, capsys):
     assert (tmp_path / 'out.mcap').stat().st_size > 0
 
 
-def test_node_loads_the_written_parameters_file(tmp_path, capsys):
+def test_node_loads_the_written_parameters_file(tmp_path, capsys, ros_domain):
     """A UJointNode started with --params-file of the written file has its geometry (DDS)."""
     import rclpy
     from ujoint_ros.node import UJointNode
@@ -128,7 +126,7 @@ def test_node_loads_the_written_parameters_file(tmp_path, capsys):
     assert identify_cli(capsys, *one_topic_args(bag), '-o', params)[0] == 0
     values = yaml.safe_load(params.read_text())['/**']['ros__parameters']
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN,
+    rclpy.init(context=context, domain_id=ros_domain,
                args=['ujoint_node', '--ros-args', '--params-file', str(params)])
     try:
         node = UJointNode(context=context)

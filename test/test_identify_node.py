@@ -19,8 +19,7 @@ from sensor_msgs.msg import JointState
 from test_identify import drive_input, encoders, true_output
 from ujoint_ros.node import StartupError, UJointNode
 
-#: ROS domains of this file (this helper's range is 14-17).
-DOMAIN = 15
+pytestmark = pytest.mark.dds
 A_TRUE, BETA_TRUE = math.radians(25.0), 0.6
 T0_NS = 1_717_000_000_000_000_000
 
@@ -51,8 +50,8 @@ def identify_status(arrays):
 
 
 @pytest.fixture
-def probe_and_node():
-    with Probe(DOMAIN) as probe:
+def probe_and_node(ros_domain):
+    with Probe(ros_domain) as probe:
         node = UJointNode(context=probe.context, parameter_overrides=[
             Parameter('input_joint', value='motor'),
             Parameter('identify_output_joint', value='wheel'),
@@ -103,8 +102,8 @@ def test_node_identifies_warns_of_drift_and_adopts_the_geometry(probe_and_node):
     assert node.pipeline.joint.shaft_angle == got['shaft_angle']
 
 
-def test_identification_needs_the_input_joint_named():
-    with Probe(DOMAIN) as probe:
+def test_identification_needs_the_input_joint_named(ros_domain):
+    with Probe(ros_domain) as probe:
         with pytest.raises(StartupError, match='identify_output_joint needs input_joint'):
             UJointNode(context=probe.context, parameter_overrides=[
                 Parameter('identify_output_joint', value='wheel')])

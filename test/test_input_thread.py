@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from ujoint_ros import input_thread
 from ujoint_ros.input_thread import InputThread
 
-DOMAIN = 32
+pytestmark = pytest.mark.dds
 
 
 def numbered(k):
@@ -29,8 +29,8 @@ def numbered(k):
     return JointState(name=['j'], position=[float(k)])
 
 
-def test_every_message_is_taken_on_the_input_thread_in_order():
-    with Probe(DOMAIN) as probe:
+def test_every_message_is_taken_on_the_input_thread_in_order(ros_domain):
+    with Probe(ros_domain) as probe:
         seen = []
 
         def on_message(message):
@@ -54,8 +54,8 @@ def test_every_message_is_taken_on_the_input_thread_in_order():
         assert taker.error is None
 
 
-def test_a_callback_exception_stops_the_thread_and_is_kept():
-    with Probe(DOMAIN) as probe:
+def test_a_callback_exception_stops_the_thread_and_is_kept(ros_domain):
+    with Probe(ros_domain) as probe:
         def on_message(message):
             raise ZeroDivisionError(f'bad {message.position[0]}')
 
@@ -70,8 +70,8 @@ def test_a_callback_exception_stops_the_thread_and_is_kept():
         assert str(taker.error) == 'bad 7.0'
 
 
-def test_stop_returns_without_any_message_and_can_be_repeated():
-    with Probe(DOMAIN) as probe:
+def test_stop_returns_without_any_message_and_can_be_repeated(ros_domain):
+    with Probe(ros_domain) as probe:
         taker = InputThread(probe.node, JointState, 'in', lambda message: None, RELIABLE_DEEP)
         taker.start()
         assert taker.is_alive()
@@ -83,9 +83,9 @@ def test_stop_returns_without_any_message_and_can_be_repeated():
         taker.stop()   # again: nothing happens (the node's spin and its owner may both stop it)
 
 
-def test_qos_events_are_taken_on_the_input_thread_while_messages_flow():
+def test_qos_events_are_taken_on_the_input_thread_while_messages_flow(ros_domain):
     """An incompatible publisher is reported once per publisher, while the input keeps coming."""
-    with Probe(DOMAIN) as probe:
+    with Probe(ros_domain) as probe:
         seen, events = [], []
 
         def on_incompatible(info):
@@ -112,9 +112,9 @@ def test_qos_events_are_taken_on_the_input_thread_while_messages_flow():
         assert taker.error is None
 
 
-def test_handles_kept_in_use_outlive_their_destruction_until_the_thread_stops():
+def test_handles_kept_in_use_outlive_their_destruction_until_the_thread_stops(ros_domain):
     """A publisher destroyed while the thread runs keeps publishing for it; stop() frees it."""
-    with Probe(DOMAIN) as probe:
+    with Probe(ros_domain) as probe:
         relayed = probe.collect(JointState, 'out')
         relay = probe.node.create_publisher(JointState, 'out', RELIABLE_DEEP)
         handle = relay.handle
@@ -137,10 +137,10 @@ def test_handles_kept_in_use_outlive_their_destruction_until_the_thread_stops():
             handle.publish_raw(b'')   # destroyed once the thread let go of it
 
 
-def test_spin_wakes_when_the_thread_dies_and_raises_its_error(monkeypatch):
+def test_spin_wakes_when_the_thread_dies_and_raises_its_error(monkeypatch, ros_domain):
     """spin() sleeps without polling: the thread's end wakes it, and its error is raised."""
     monkeypatch.setattr(input_thread, 'SPIN_BACKSTOP', 60.0)   # only a wake-up ends it early
-    with Probe(DOMAIN) as probe:
+    with Probe(ros_domain) as probe:
         def on_message(message):
             raise ZeroDivisionError(f'bad {message.position[0]}')
 
@@ -167,10 +167,10 @@ def test_spin_wakes_when_the_thread_dies_and_raises_its_error(monkeypatch):
         assert not taker.is_alive()
 
 
-def test_spin_ends_at_shutdown_and_stops_the_thread(monkeypatch):
+def test_spin_ends_at_shutdown_and_stops_the_thread(monkeypatch, ros_domain):
     """A shutdown of the context (Ctrl-C does one) wakes spin(): it stops the thread, raises."""
     monkeypatch.setattr(input_thread, 'SPIN_BACKSTOP', 60.0)
-    probe = Probe(DOMAIN)
+    probe = Probe(ros_domain)
     try:
         taker = InputThread(probe.node, JointState, 'in', lambda message: None, RELIABLE_DEEP)
         shutdown = threading.Timer(0.5, probe.context.shutdown)

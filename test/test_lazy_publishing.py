@@ -19,7 +19,7 @@ from ujoint_ros import cdr
 from ujoint_ros.model import CardanJoint
 from ujoint_ros.node import SUBSCRIPTION_POLL_PERIOD, UJointNode
 
-DOMAIN = 33
+pytestmark = pytest.mark.dds
 OUTPUTS = ('_encode_state', '_encode_orientation', '_encode_cross_wrench', '_encode_base_wrench')
 
 
@@ -32,8 +32,8 @@ def inputs(count, first_ms):
 
 
 @pytest.fixture
-def node_and_probe():
-    with Probe(DOMAIN) as probe:
+def node_and_probe(ros_domain):
+    with Probe(ros_domain) as probe:
         node = UJointNode(context=probe.context,
                           parameter_overrides=[Parameter('shaft_angle', value=0.4)])
         encodes = dict.fromkeys(OUTPUTS, 0)

@@ -142,9 +142,9 @@ def test_plot_draws_the_bend_as_a_trace(tmp_path):
     assert (tmp_path / 'bend.png').stat().st_size > 10_000
 
 
-def test_live_node_with_a_moving_bend_outputs_the_model(start_node):  # noqa: F811
+def test_live_node_with_a_moving_bend_outputs_the_model(start_node, ros_domain):  # noqa: F811
     """Over DDS: the node fed a bend ramp (velocity given) answers with the model's outputs."""
-    domain = 7
+    domain = ros_domain
     inertia = (2e-3, 3.5e-3, 1.8e-3)
     node = start_node(domain, '-p', 'shaft_angle:=0.4', '-p', f'cross_inertia:={list(inertia)}',
                       '-p', 'input_joint:=shaft', '-p', 'shaft_angle_joint:=bend',

@@ -93,9 +93,9 @@ def publish_all(probe, publisher, messages, period=0.002):
         probe.spin_for(period)
 
 
-def test_outputs_equal_the_model_at_constant_speed_assumption(start_node):
+def test_outputs_equal_the_model_at_constant_speed_assumption(start_node, ros_domain):
     """A sine-speed input with velocity and effort; assume_constant_speed: model with eps = 0."""
-    domain = 21
+    domain = ros_domain
     alpha, beta, inertia = 0.6, 0.2, (2e-3, 3.5e-3, 1.8e-3)
     start_node(domain, '-p', f'shaft_angle:={alpha}', '-p', f'yoke_phase:={beta}',
                '-p', f'cross_inertia:={list(inertia)}', '-p', 'assume_constant_speed:=true',
@@ -135,9 +135,9 @@ def test_outputs_equal_the_model_at_constant_speed_assumption(start_node):
     assert not forces.any(), 'the joint applies pure couples: forces are zero'
 
 
-def test_constant_velocity_input_gives_zero_acceleration_torques(start_node):
+def test_constant_velocity_input_gives_zero_acceleration_torques(start_node, ros_domain):
     """Velocity given and constant: epsilon1 is estimated as 0, torques are the model's."""
-    domain = 22
+    domain = ros_domain
     alpha, inertia = 0.4, (1e-3, 1.9e-3, 1e-3)
     start_node(domain, '-p', f'shaft_angle:={alpha}', '-p', f'cross_inertia:={list(inertia)}')
     with Probe(domain) as probe:
@@ -160,9 +160,9 @@ def test_constant_velocity_input_gives_zero_acceleration_torques(start_node):
                                rtol=0, atol=1e-6 * np.abs(expected.output_torque).max())
 
 
-def test_namespace_and_remap_with_multi_joint_input(start_node):
+def test_namespace_and_remap_with_multi_joint_input(start_node, ros_domain):
     """Under a namespace, input remapped to /joint_states, only the configured joint is used."""
-    domain = 23
+    domain = ros_domain
     start_node(domain, '-r', '__ns:=/rear_axle', '-r', 'input_joint_states:=/joint_states',
                '-p', 'input_joint:=drive_shaft', '-p', 'assume_constant_speed:=true')
     with Probe(domain) as probe:
@@ -182,9 +182,9 @@ def test_namespace_and_remap_with_multi_joint_input(start_node):
     assert all(len(m.effort) == 0 for m in states), 'no effort in, no effort out'
 
 
-def test_parameters_change_at_run_time_and_bad_ones_are_rejected(start_node):
+def test_parameters_change_at_run_time_and_bad_ones_are_rejected(start_node, ros_domain):
     """shaft_angle, yoke_phase, cross_inertia change live; bad values keep the old ones."""
-    domain = 24
+    domain = ros_domain
     start_node(domain, '-p', 'assume_constant_speed:=true')
     with Probe(domain) as probe:
         states = probe.collect(JointState, 'output_joint_states')
@@ -224,9 +224,9 @@ def test_parameters_change_at_run_time_and_bad_ones_are_rejected(start_node):
         assert results[0].successful, results[0].reason
 
 
-def test_every_input_case_is_counted_in_diagnostics(start_node):
+def test_every_input_case_is_counted_in_diagnostics(start_node, ros_domain):
     """Each bad or repaired input is counted by reason; every good one is answered."""
-    domain = 25
+    domain = ros_domain
     start_node(domain, '-p', 'input_joint:=j', '-p', 'max_stamp_gap:=0.5')
     with Probe(domain) as probe:
         states = probe.collect(JointState, 'output_joint_states')
@@ -274,9 +274,9 @@ def test_every_input_case_is_counted_in_diagnostics(start_node):
         'the outputs that lazy publishing serves: those the probe subscribed to')
 
 
-def test_input_without_velocity_warms_up_then_answers(start_node):
+def test_input_without_velocity_warms_up_then_answers(start_node, ros_domain):
     """Positions only: the first sample is warm-up, every later one is answered."""
-    domain = 26
+    domain = ros_domain
     start_node(domain)
     with Probe(domain) as probe:
         states = probe.collect(JointState, 'output_joint_states')
@@ -305,17 +305,17 @@ def test_input_without_velocity_warms_up_then_answers(start_node):
     ('pin_to_cpu:=1000', 'may run on CPUs'),
 ])
 def test_bad_start_up_parameter_exits_with_a_message(colcon_install, colcon_install_env,
-                                                     tmp_path, argument, words):
+                                                     tmp_path, argument, words, ros_domain):
     """A parameter the node cannot run with: one clear line naming it, exit code 1."""
     executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
     code, output = run_to_exit([str(executable), '--ros-args', '-p', argument],
-                               ros_env(27, colcon_install_env), tmp_path / 'bad.log')
+                               ros_env(ros_domain, colcon_install_env), tmp_path / 'bad.log')
     assert_start_refused(code, output, 'cannot start', words)
 
 
-def test_markers_are_published_at_a_bounded_rate(start_node):
+def test_markers_are_published_at_a_bounded_rate(start_node, ros_domain):
     """1 kHz of input, marker_rate 5 Hz: at most five MarkerArrays a second, the joint's parts."""
-    domain = 29
+    domain = ros_domain
     start_node(domain, '-p', 'publish_markers:=true', '-p', 'marker_rate:=5.0',
                '-p', 'base_frame:=axle')
     with Probe(domain) as probe:
@@ -337,9 +337,9 @@ def test_markers_are_published_at_a_bounded_rate(start_node):
     assert len(markers[-1].markers) >= 7
 
 
-def test_zero_stamps_take_the_simulated_clock_with_use_sim_time(start_node):
+def test_zero_stamps_take_the_simulated_clock_with_use_sim_time(start_node, ros_domain):
     """use_sim_time: a zero-stamped input is answered with the /clock time."""
-    domain = 30
+    domain = ros_domain
     start_node(domain, '-p', 'use_sim_time:=true')
     with Probe(domain) as probe:
         states = probe.collect(JointState, 'output_joint_states')
@@ -358,9 +358,9 @@ def test_zero_stamps_take_the_simulated_clock_with_use_sim_time(start_node):
     assert [m.header.stamp.sec for m in states] == [4242, 4243, 4244, 4245, 4246]
 
 
-def test_incompatible_qos_is_reported_and_the_input_still_served(start_node):
+def test_incompatible_qos_is_reported_and_the_input_still_served(start_node, ros_domain):
     """A best-effort publisher cannot reach the reliable input: counted, warned, node goes on."""
-    domain = 31
+    domain = ros_domain
     node = start_node(domain)
     best_effort = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -396,7 +396,7 @@ def event_thread_policies(pid):
 
 @pytest.mark.parametrize('with_profile, batch', [(True, False), (False, False), (False, True)])
 def test_the_fast_dds_profile_and_the_batch_policy_leave_the_outputs_whole(
-        start_node, colcon_install, with_profile, batch):
+        start_node, colcon_install, with_profile, batch, ros_domain):
     """
     The installed Fast DDS profile loads, event_thread_batch sets the policy (doc/tuning.md).
 
@@ -405,7 +405,7 @@ def test_the_fast_dds_profile_and_the_batch_policy_leave_the_outputs_whole(
     often the event thread wakes per sample (what the profile and the policy are for) depends
     on the machine's load: ``benchmarks/threads.py`` reports it (``slept/s`` of ``dds.ev``).
     """
-    domain = 34
+    domain = ros_domain
     profile = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'fastdds_profile.xml'
     node = start_node(domain, '-p', f'event_thread_batch:={str(batch).lower()}',
                       env={'FASTRTPS_DEFAULT_PROFILES_FILE': str(profile)}
@@ -433,7 +433,7 @@ def test_the_fast_dds_profile_and_the_batch_policy_leave_the_outputs_whole(
                                atol=1e-12)
 
 
-def test_event_thread_batch_leaves_a_policy_someone_chose(start_node):
+def test_event_thread_batch_leaves_a_policy_someone_chose(start_node, ros_domain):
     """
     Started under SCHED_BATCH (as ``chrt --batch 0`` starts it), the node finds nothing to do.
 
@@ -444,7 +444,7 @@ def test_event_thread_batch_leaves_a_policy_someone_chose(start_node):
     under_batch = [sys.executable, '-c', 'import os, sys; '
                    'os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0)); '
                    'os.execv(sys.argv[1], sys.argv[1:])']
-    node = start_node(20, prefix=under_batch)
+    node = start_node(ros_domain, prefix=under_batch)
     node.wait_for_output('event_thread_batch: no dds.ev* thread under SCHED_OTHER', 30.0)
     assert event_thread_policies(node.process.pid) == [os.SCHED_BATCH]
 
@@ -462,9 +462,9 @@ def serve_inputs(probe, count):
         f'{len(states)} of {count} inputs answered on output_joint_states in 30 s'
 
 
-def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node):
+def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node, ros_domain):
     """pin_to_cpu:=0: each thread (the input thread, Fast DDS's) may run on CPU 0 alone."""
-    domain = 35
+    domain = ros_domain
     node = start_node(domain, '-p', 'pin_to_cpu:=0')
     node.wait_for_output('every thread of this process runs on CPU 0', 30.0)
     with Probe(domain) as probe:
@@ -476,9 +476,9 @@ def test_pin_to_cpu_runs_every_thread_of_the_node_on_one_core(start_node):
     assert set(allowed.values()) == {'0'}, allowed
 
 
-def test_sigterm_stops_the_node_as_sigint_does(start_node):
+def test_sigterm_stops_the_node_as_sigint_does(start_node, ros_domain):
     """SIGTERM (what launch sends after SIGINT) ends a serving node with exit 0, no traceback."""
-    domain = 36
+    domain = ros_domain
     node = start_node(domain)
     with Probe(domain) as probe:
         serve_inputs(probe, 20)

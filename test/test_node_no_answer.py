@@ -59,18 +59,18 @@ def publish_until_warned(node, domain, names, timeout=30.0):
 
 
 def test_several_joints_and_input_joint_empty_warn_once_naming_the_joints(
-        start_node):  # noqa: F811
-    node = start_node(1)
-    publish_until_warned(node, 1, ROBOT)
+        start_node, ros_domain):  # noqa: F811
+    node = start_node(ros_domain)
+    publish_until_warned(node, ros_domain, ROBOT)
     lines = warn_lines(node)
     assert len(lines) == 1, node.output()
     assert '[WARN]' in lines[0], lines[0]
     assert 'dropped as not_single_joint' in lines[0] and ADVICE in lines[0], lines[0]
 
 
-def test_a_missing_input_joint_warns_once_naming_the_joints(start_node):  # noqa: F811
-    node = start_node(2, '-p', 'input_joint:=propshaft')
-    publish_until_warned(node, 2, ROBOT)
+def test_a_missing_input_joint_warns_once_naming_the_joints(start_node, ros_domain):  # noqa: F811
+    node = start_node(ros_domain, '-p', 'input_joint:=propshaft')
+    publish_until_warned(node, ros_domain, ROBOT)
     lines = warn_lines(node)
     assert len(lines) == 1, node.output()
     assert "dropped as joint_missing (no joint 'propshaft')" in lines[0], lines[0]
@@ -93,10 +93,10 @@ class RecordingLogger:
 
 
 @pytest.fixture
-def fed_node(monkeypatch):
+def fed_node(monkeypatch, ros_domain):
     """Yield (feed, warnings) of an in-process node whose first second is over at once."""
     monkeypatch.setattr(node_module, 'FIRST_SECOND', 0.0)
-    with Probe(3) as probe:
+    with Probe(ros_domain) as probe:
         node = UJointNode(context=probe.context,
                           parameter_overrides=[Parameter('input_joint', value='propshaft_in')])
         logger = RecordingLogger()

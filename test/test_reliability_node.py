@@ -3,7 +3,7 @@
 The live node under stress: a flood of inputs far above what it can answer, and bad YAML.
 
 The node is the installed ``lib/ujoint_ros/ujoint_node``, started as its own process on a
-domain of its own (80-84); the flood comes from a second process (``test/stress.py flood``) so
+domain of its own; the flood comes from a second process (``test/stress.py flood``) so
 that the probe in this process keeps spinning, asking for parameters and counting outputs while
 the flood runs.
 """
@@ -70,10 +70,10 @@ def counts_after(probe, diagnostics, after, timeout=30.0):
     return {k: (int(v) if v.isdigit() else v) for k, v in report().items()}
 
 
-@pytest.mark.parametrize('reliability, domain, dds_profile', [
-    ('reliable', 80, False), ('best_effort', 81, False), ('reliable', 84, True)])
+@pytest.mark.parametrize('reliability, dds_profile', [
+    ('reliable', False), ('best_effort', False), ('reliable', True)])
 def test_flood_leaves_node_responsive_and_every_input_accounted_for(
-        colcon_install, colcon_install_env, tmp_path, reliability, domain, dds_profile):
+        colcon_install, colcon_install_env, tmp_path, reliability, dds_profile, ros_domain):
     """
     A flood of ~3 s as fast as rclpy publishes: parameters answer, /diagnostics keeps coming.
 
@@ -88,6 +88,7 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
     writers ignore NACKs for 5 ms after a send), which must load without an error and must not
     cost a reliable output.
     """
+    domain = ros_domain
     env = ros_env(domain, colcon_install_env)
     node_env = dict(env)
     if dds_profile:
@@ -260,12 +261,13 @@ BAD_YAML = [
 
 @pytest.mark.parametrize('line, words', BAD_YAML, ids=[line for line, _ in BAD_YAML])
 def test_bad_parameter_in_yaml_exits_with_a_message(colcon_install, colcon_install_env,
-                                                    tmp_path, line, words):
+                                                    tmp_path, line, words, ros_domain):
     """A params file the node cannot run with: a message naming the parameter, exit 1."""
     params = tmp_path / 'params.yaml'
     params.write_text(f'ujoint:\n  ros__parameters:\n    {line}\n')
     command = node_command(colcon_install, '--params-file', str(params))
-    code, output = run_to_exit(command, ros_env(82, colcon_install_env), tmp_path / 'bad.log')
+    code, output = run_to_exit(command, ros_env(ros_domain, colcon_install_env),
+                               tmp_path / 'bad.log')
     assert_start_refused(code, output, 'cannot start', words)
 
 
@@ -274,10 +276,11 @@ def test_bad_parameter_in_yaml_exits_with_a_message(colcon_install, colcon_insta
     'ujoint:\n  ros__parameters:\n    shaft_angle: [0.5\n',
 ], ids=['mixed-type list', 'yaml syntax error'])
 def test_unparseable_params_file_exits_with_a_message(colcon_install, colcon_install_env,
-                                                      tmp_path, text):
+                                                      tmp_path, text, ros_domain):
     """A params file that rcl cannot parse: a message naming the file, exit 1, no traceback."""
     params = tmp_path / 'params.yaml'
     params.write_text(text)
     command = node_command(colcon_install, '--params-file', str(params))
-    code, output = run_to_exit(command, ros_env(82, colcon_install_env), tmp_path / 'bad.log')
+    code, output = run_to_exit(command, ros_env(ros_domain, colcon_install_env),
+                               tmp_path / 'bad.log')
     assert_start_refused(code, output, str(params))

@@ -21,8 +21,8 @@ INTERVAL = f'[0.0, {math.pi / 2})'
 
 
 @pytest.fixture(scope='module')
-def node():
-    with Probe(4) as probe:
+def node(ros_domain_ids):
+    with Probe(ros_domain_ids.take()) as probe:
         node = UJointNode(context=probe.context)
         try:
             yield node

@@ -17,8 +17,6 @@ from dds import Probe
 import pytest
 from ujoint_ros.stop_signals import StopSignals
 
-DOMAIN = 171
-
 
 def _interrupt_later(seconds, signum=signal.SIGINT):
     timer = threading.Timer(seconds, os.kill, (os.getpid(), signum))
@@ -27,8 +25,8 @@ def _interrupt_later(seconds, signum=signal.SIGINT):
 
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_wakes_the_executor_and_only_sets_the_flag(signum):
-    probe = Probe(DOMAIN)
+def test_a_signal_wakes_the_executor_and_only_sets_the_flag(signum, ros_domain):
+    probe = Probe(ros_domain)
     stop = StopSignals()
     try:
         stop.wake(probe.node)

@@ -74,8 +74,8 @@ def by_stamp_and_names(messages):
 
 
 def test_on_one_joint_states_the_urdf_follows_the_node_and_its_own_messages_are_ignored(
-        start_node, tmp_path):  # noqa: F811
-    domain = 9
+        start_node, tmp_path, ros_domain):  # noqa: F811
+    domain = ros_domain
     alpha, beta = 0.7, 0.4
     node = start_node(domain, *SHARED, '-p', f'shaft_angle:={alpha}', '-p', f'yoke_phase:={beta}',
                       '-p', 'input_joint:=input_shaft_joint')
@@ -139,17 +139,17 @@ def test_on_one_joint_states_the_urdf_follows_the_node_and_its_own_messages_are_
 
 
 def test_a_urdf_prefix_that_urdf_names_cannot_hold_is_refused_at_start_up(
-        colcon_install, colcon_install_env, tmp_path):
+        colcon_install, colcon_install_env, tmp_path, ros_domain):
     executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
     code, output = run_to_exit([str(executable), '--ros-args', '-p', 'urdf_prefix:=rear axle/'],
-                               ros_env(10, colcon_install_env), tmp_path / 'bad.log')
+                               ros_env(ros_domain, colcon_install_env), tmp_path / 'bad.log')
     assert_start_refused(code, output, 'cannot start', 'urdf_prefix', "'rear axle/'")
 
 
 def test_a_double_cardan_urdf_turns_its_end_shaft_with_the_input_when_both_nodes_run(
-        start_node, tmp_path):  # noqa: F811
+        start_node, tmp_path, ros_domain):  # noqa: F811
     """Both nodes on one /joint_states, prefixes front_ and rear_: end angle = input angle."""
-    domain = 11
+    domain = ros_domain
     alpha, length = 0.5, 0.6
     common = ('-p', f'shaft_angle:={alpha}', '-r', 'cross_joint_states:=/joint_states')
     start_node(domain, '-r', '__ns:=/front', '-r', 'input_joint_states:=/joint_states',
