@@ -207,6 +207,37 @@ def colcon_install_env(colcon_install):
     return installed_env(colcon_install)
 
 
+@pytest.fixture
+def start_node(colcon_install, colcon_install_env, tmp_path):
+    """
+    Start the installed node with extra ``--ros-args``; stop it with SIGINT at the end.
+
+    ``start_node(domain_id, *ros_args, ready='ready:', env=None, prefix=())`` returns the
+    ``dds.NodeProcess``; each node must exit 0 without a traceback on SIGINT.
+    """
+    from dds import NodeProcess, ros_env   # rclpy only for the tests that start a node
+    started = []
+
+    def start(domain_id, *ros_args, ready='ready:', env=None, prefix=()):
+        executable = colcon_install / 'lib' / PACKAGE_NAME / 'ujoint_node'
+        config = colcon_install / 'share' / PACKAGE_NAME / 'config' / 'ujoint.yaml'
+        command = [*prefix, str(executable), '--ros-args', '--params-file', str(config),
+                   *ros_args]
+        node = NodeProcess(command, {**ros_env(domain_id, colcon_install_env), **(env or {})},
+                           ready=ready, log_path=tmp_path / f'node{len(started)}.log')
+        started.append(node)
+        return node
+
+    yield start
+    for node in started:
+        with node:
+            if node.process.poll() is None:
+                code = node.interrupt()
+                output = node.output()
+                assert code == 0, f'exit code {code} after SIGINT:\n{output}'
+                assert 'Traceback' not in output, output
+
+
 def _setup_py_value(node, names):
     """Evaluate a literal setup.py expression; module-level names and ``+`` are allowed."""
     if isinstance(node, ast.Constant):

@@ -16,6 +16,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 from ujoint_ros.child_process import child_environment, ChildProcess, keep_discovery_local
 
 keep_discovery_local(os.environ)
@@ -169,6 +170,44 @@ class Probe:
 def _named(name, value):
     from rcl_interfaces.msg import Parameter as ParameterMsg
     return ParameterMsg(name=name, value=value)
+
+
+def joint_state(t_ns, names, position, velocity=(), effort=()):
+    """Return a JointState stamped ``t_ns`` (int ns)."""
+    message = JointState(name=list(names), position=[float(v) for v in position],
+                         velocity=[float(v) for v in velocity],
+                         effort=[float(v) for v in effort])
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+    return message
+
+
+def stamp_ns(message):
+    """Return a message's header stamp in ns."""
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
+def diagnostics_values(probe, messages, node_name, predicate=None, timeout=15.0):
+    """Wait for a /diagnostics status of ``node_name`` (satisfying ``predicate``); its values."""
+    def latest():
+        for array in reversed(messages):
+            for status in array.status:
+                if status.name == node_name:
+                    values = {kv.key: kv.value for kv in status.values}
+                    values['_level'], values['_message'] = status.level, status.message
+                    if predicate is None or predicate(values):
+                        return values
+        return None
+
+    assert probe.spin_until(lambda: latest() is not None, timeout), (
+        f'no matching /diagnostics from {node_name} in {timeout} s; last: {messages[-1:]}')
+    return latest()
+
+
+def publish_all(probe, publisher, messages, period=0.002):
+    """Publish ``messages`` one by one, spinning between them."""
+    for message in messages:
+        publisher.publish(message)
+        probe.spin_for(period)
 
 
 def torques(messages):

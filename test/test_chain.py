@@ -9,11 +9,10 @@ while the middle shaft fluctuates; with both yokes at 0 the fluctuations add up 
 
 import math
 
-from dds import Probe
+from dds import joint_state, Probe, stamp_ns
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from sensor_msgs.msg import JointState
-from test_node import joint_state, stamp_ns, start_node  # noqa: F401 (start_node: a fixture)
 
 ALPHA = 0.5
 
@@ -62,7 +61,7 @@ def wait_for_the_turn(probe, middle, end, stamps, timeout=30.0):
         f'front node {answered(middle, stamps)} of {len(stamps)} samples')
 
 
-def test_double_cardan_end_shaft_turns_at_input_speed(start_node, ros_domain):  # noqa: F811
+def test_double_cardan_end_shaft_turns_at_input_speed(start_node, ros_domain):
     """Right phasing: end speed = input speed within 1e-6; wrong phasing doubles the ripple."""
     domain = ros_domain
     common = ('-p', f'shaft_angle:={ALPHA}', '-p', 'cross_inertia:=[0.0, 0.0, 0.0]')

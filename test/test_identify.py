@@ -12,44 +12,14 @@ wrong output sign and a = 0 are covered, and every refusal by its message.
 
 import math
 
+from identify_signals import COUNTS, drive_input, encoders, STEP, true_output
+from model_reference import (assembly_frame, brute_force_cross_frames, output_axis,
+                             signed_angle_about)
 import numpy as np
 import pytest
-from test_model_reference import (assembly_frame, brute_force_cross_frames, output_angle_sweep,
-                                  output_axis, signed_angle_about)
-from ujoint_ros.drive import measured_position, profile_state, ProfileSettings
+from ujoint_ros.drive import measured_position
 from ujoint_ros.identify import encoder_resolution, identify, IdentifyError, output_angle
 from ujoint_ros.model import CardanJoint
-
-COUNTS = 4096
-STEP = 2.0 * math.pi / COUNTS
-
-
-def true_output(phi1, a, beta):
-    """
-    Return the output angle (rad) of the pin geometry alone, zero at phi1 = 0.
-
-    The sweep of ``output_angle_sweep`` starts at theta = 0, so it runs from 0 to beta in small
-    steps first, then along beta + phi1 (which must start at 0 and move less than pi a step).
-    """
-    lead_in = np.linspace(0.0, beta, max(2, int(abs(beta) / 0.01) + 1))
-    assert phi1[0] == 0.0
-    sweep = output_angle_sweep(np.concatenate([lead_in, beta + phi1[1:]]), a)
-    return sweep[lead_in.size - 1:] - sweep[lead_in.size - 1]
-
-
-def drive_input(profile='sine', duration=10.0, rate=1000.0, **settings):
-    """Return ``(t, phi1, omega1)`` of a drive profile sampled at ``rate`` (Hz)."""
-    defaults = {'speed': 4.0 * math.pi, 'amplitude': 0.3 * 4.0 * math.pi, 'frequency': 0.3}
-    defaults.update(settings)
-    t = np.arange(int(round(duration * rate))) / rate
-    phi1, omega1, _ = profile_state(profile, t, ProfileSettings(**defaults))
-    return t, phi1, omega1
-
-
-def encoders(phi1, phi2, counts=COUNTS, sign=1, offset=0.0, wrap=True):
-    """Return what two encoders report: quantized (counts > 0) and wrapped into [-pi, pi)."""
-    return (measured_position(phi1, counts, wrap=wrap),
-            measured_position(sign * phi2 + offset, counts, wrap=wrap))
 
 
 def beta_error(estimate, truth):

@@ -11,18 +11,16 @@ written file uses DDS: run it inside ``/tmp/isolated``.
 
 import math
 
+from identify_signals import drive_input, encoders, JOINT_STATE, T0, true_output, write_one_topic
 import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
-from test_identify import drive_input, encoders, true_output
 from ujoint_ros import cdr, replay
 from ujoint_ros.bag import BagWriter
 from ujoint_ros.identify_cli import main
 import yaml
 
-T0 = 1_717_000_000_000_000_000   # ns
-JOINT_STATE = 'sensor_msgs/msg/JointState'
 A, BETA = math.radians(25.0), 0.6
 
 
@@ -31,19 +29,6 @@ def motion(duration=10.0, a=A, beta=BETA, sign=1, **profile):
     t, phi1, omega1 = drive_input(duration=duration, **profile)
     x, y = encoders(phi1, true_output(phi1, a, beta), sign=sign, offset=0.5)
     return t, x, y, omega1
-
-
-def write_one_topic(path, t, x, y, omega=None):
-    """Write both joints in each message of /joint_states; speeds when ``omega`` is given."""
-    with BagWriter(path) as bag:
-        channel = bag.add_topic('/joint_states', JOINT_STATE)
-        for k in range(t.size):
-            stamp = T0 + int(round(t[k] * 1e9))
-            speeds = [] if omega is None else [omega[k], omega[k]]
-            bag.write(channel, cdr.encode_joint_state(
-                stamp // 1_000_000_000, stamp % 1_000_000_000, '', ['motor', 'wheel'],
-                [x[k], y[k]], speeds, []), stamp)
-    return path
 
 
 def write_two_topics(path, t, x, y, skew_ns=0):

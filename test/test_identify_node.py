@@ -13,10 +13,10 @@ import math
 
 from dds import Probe
 from diagnostic_msgs.msg import DiagnosticArray
+from identify_signals import drive_input, encoders, true_output
 import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from test_identify import drive_input, encoders, true_output
 from ujoint_ros.node import StartupError, UJointNode
 
 pytestmark = pytest.mark.dds

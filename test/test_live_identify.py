@@ -9,9 +9,9 @@ output read from the housing), written here from ``shared/design/model.md``.
 
 import math
 
+from identify_signals import drive_input, encoders, true_output, write_one_topic
 import numpy as np
 import pytest
-from test_identify import drive_input, encoders, true_output
 from ujoint_ros.live_identify import closest_yoke_phase, diagnostics_pairs, LiveIdentifier
 
 
@@ -101,7 +101,6 @@ def test_replay_writes_the_identification_the_node_reports(tmp_path, capsys):
     """ujoint_replay with identify_output_joint: /diagnostics with identify.* in its output."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
-    from test_identify_cli import write_one_topic
     from ujoint_ros import replay
 
     a, beta = math.radians(25.0), 0.6

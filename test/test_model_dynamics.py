@@ -10,10 +10,10 @@ paper's Theorem 4 and the classical secondary couples of a massless cross.
 
 import math
 
+from model_reference import (central_difference, E3, output_angle_sweep, pin_frames,
+                             random_rigid_inertia)
 import numpy as np
 from scipy.spatial.transform import Rotation
-from test_model_reference import (
-    central_difference, E3, output_angle_sweep, pin_frames, random_rigid_inertia)
 
 from ujoint_ros.model import CardanJoint, solve
 

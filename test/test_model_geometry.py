@@ -8,10 +8,10 @@ from the pin geometry of ``test_model_reference``; none from the model's own for
 
 import math
 
+from model_reference import (assembly_frame, brute_force_cross_frames, E3, output_axis, pin_frames,
+                             signed_angle_about)
 import numpy as np
 from scipy.spatial.transform import Rotation
-from test_model_reference import (
-    assembly_frame, brute_force_cross_frames, E3, output_axis, pin_frames, signed_angle_about)
 
 from ujoint_ros.model import CardanJoint, solve
 

@@ -10,10 +10,10 @@ the pin geometry of ``test_model_reference`` and the classical results for a Car
 import functools
 import math
 
+from model_reference import central_difference, pin_frames, pin_rates
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
-from test_model_reference import central_difference, pin_frames, pin_rates
 
 from ujoint_ros.model import CardanJoint, solve, speed_ratio_bounds
 

@@ -23,14 +23,13 @@ import importlib.util
 import math
 from pathlib import Path
 
+from model_reference import (assembly_frame, central_difference, pin_frames, pin_residuals,
+                             random_rigid_inertia, signed_angle_about)
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
-from test_model_reference import (
-    assembly_frame, central_difference, pin_frames, pin_residuals, random_rigid_inertia,
-    signed_angle_about)
 
 from ujoint_ros.model import CardanJoint, JointSolution
 

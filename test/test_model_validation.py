@@ -9,9 +9,9 @@ and dynamics files check the values themselves.
 
 import math
 
+from model_reference import random_rigid_inertia
 import numpy as np
 import pytest
-from test_model_reference import random_rigid_inertia
 
 from ujoint_ros import model
 from ujoint_ros.model import CardanJoint, JointSolution, LOCK_ANGLE, solve

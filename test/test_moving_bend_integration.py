@@ -10,16 +10,15 @@ fed the bend; the fixture ``moving_bend_25deg`` against the pin geometry of
 
 import math
 
-from dds import assert_outputs_equal, Probe
+from dds import assert_outputs_equal, diagnostics_values, joint_state, Probe, publish_all
 from diagnostic_msgs.msg import DiagnosticArray
+from fixture_bags import bag_messages, ENTRIES, FIXTURES, recorded
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+from model_reference import pin_frames, signed_angle_about
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
-from test_fixtures import bag_messages, ENTRIES, FIXTURES, recorded
-from test_model_reference import pin_frames, signed_angle_about
-from test_node import diagnostics_values, joint_state, publish_all, start_node  # noqa: F401
 from ujoint_ros import cdr
 from ujoint_ros.estimator import EstimatorSettings, InputEstimator
 from ujoint_ros.model import CardanJoint
@@ -142,7 +141,7 @@ def test_plot_draws_the_bend_as_a_trace(tmp_path):
     assert (tmp_path / 'bend.png').stat().st_size > 10_000
 
 
-def test_live_node_with_a_moving_bend_outputs_the_model(start_node, ros_domain):  # noqa: F811
+def test_live_node_with_a_moving_bend_outputs_the_model(start_node, ros_domain):
     """Over DDS: the node fed a bend ramp (velocity given) answers with the model's outputs."""
     domain = ros_domain
     inertia = (2e-3, 3.5e-3, 1.8e-3)

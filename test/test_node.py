@@ -15,8 +15,8 @@ import signal
 import sys
 import time
 
-from dds import (assert_outputs_equal, assert_start_refused, NodeProcess, Probe, ros_env,
-                 run_to_exit)
+from dds import (assert_outputs_equal, assert_start_refused, diagnostics_values, joint_state,
+                 Probe, publish_all, ros_env, run_to_exit, stamp_ns)
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 import numpy as np
@@ -28,69 +28,6 @@ from ujoint_ros.model import CardanJoint
 from visualization_msgs.msg import MarkerArray
 
 CONFIG = 'config/ujoint.yaml'
-
-
-@pytest.fixture
-def start_node(colcon_install, colcon_install_env, tmp_path, request):
-    """Start the installed node with extra ``--ros-args``; stop it with SIGINT at the end."""
-    started = []
-
-    def start(domain_id, *ros_args, ready='ready:', env=None, prefix=()):
-        executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_node'
-        config = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'ujoint.yaml'
-        command = [*prefix, str(executable), '--ros-args', '--params-file', str(config),
-                   *ros_args]
-        node = NodeProcess(command, {**ros_env(domain_id, colcon_install_env), **(env or {})},
-                           ready=ready, log_path=tmp_path / f'node{len(started)}.log')
-        started.append(node)
-        return node
-
-    yield start
-    for node in started:
-        with node:
-            if node.process.poll() is None:
-                code = node.interrupt()
-                output = node.output()
-                assert code == 0, f'exit code {code} after SIGINT:\n{output}'
-                assert 'Traceback' not in output, output
-
-
-def joint_state(t_ns, names, position, velocity=(), effort=()):
-    """Return a JointState stamped ``t_ns`` (int ns)."""
-    message = JointState(name=list(names), position=[float(v) for v in position],
-                         velocity=[float(v) for v in velocity],
-                         effort=[float(v) for v in effort])
-    message.header.stamp.sec, message.header.stamp.nanosec = divmod(t_ns, 1_000_000_000)
-    return message
-
-
-def stamp_ns(message):
-    """Return a message's header stamp in ns."""
-    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
-
-
-def diagnostics_values(probe, messages, node_name, predicate=None, timeout=15.0):
-    """Wait for a /diagnostics status of ``node_name`` (satisfying ``predicate``); its values."""
-    def latest():
-        for array in reversed(messages):
-            for status in array.status:
-                if status.name == node_name:
-                    values = {kv.key: kv.value for kv in status.values}
-                    values['_level'], values['_message'] = status.level, status.message
-                    if predicate is None or predicate(values):
-                        return values
-        return None
-
-    assert probe.spin_until(lambda: latest() is not None, timeout), (
-        f'no matching /diagnostics from {node_name} in {timeout} s; last: {messages[-1:]}')
-    return latest()
-
-
-def publish_all(probe, publisher, messages, period=0.002):
-    """Publish ``messages`` one by one, spinning between them."""
-    for message in messages:
-        publisher.publish(message)
-        probe.spin_for(period)
 
 
 def test_outputs_equal_the_model_at_constant_speed_assumption(start_node, ros_domain):

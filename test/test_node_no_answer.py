@@ -10,11 +10,10 @@ in-process (domain 3), the first second shortened to nothing.
 
 import time
 
-from dds import Probe
+from dds import joint_state, Probe
 import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from test_node import joint_state, start_node  # noqa: F401 (start_node: a fixture)
 from ujoint_ros import cdr, node as node_module
 from ujoint_ros.node import UJointNode
 
@@ -59,7 +58,7 @@ def publish_until_warned(node, domain, names, timeout=30.0):
 
 
 def test_several_joints_and_input_joint_empty_warn_once_naming_the_joints(
-        start_node, ros_domain):  # noqa: F811
+        start_node, ros_domain):
     node = start_node(ros_domain)
     publish_until_warned(node, ros_domain, ROBOT)
     lines = warn_lines(node)
@@ -68,7 +67,7 @@ def test_several_joints_and_input_joint_empty_warn_once_naming_the_joints(
     assert 'dropped as not_single_joint' in lines[0] and ADVICE in lines[0], lines[0]
 
 
-def test_a_missing_input_joint_warns_once_naming_the_joints(start_node, ros_domain):  # noqa: F811
+def test_a_missing_input_joint_warns_once_naming_the_joints(start_node, ros_domain):
     node = start_node(ros_domain, '-p', 'input_joint:=propshaft')
     publish_until_warned(node, ros_domain, ROBOT)
     lines = warn_lines(node)

@@ -7,11 +7,11 @@ import shutil
 import struct
 import zlib
 
+from model_reference import pin_frames
 import numpy as np
 from PIL import Image
 import pytest
 
-from test_model_reference import pin_frames
 from ujoint_ros import cdr
 from ujoint_ros.bag import BagReader, BagWriter
 from ujoint_ros.plot import cross_roll, estimate_shaft_angle, main, plot

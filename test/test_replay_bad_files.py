@@ -18,9 +18,9 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 import numpy as np
 import pytest
-from test_replay import (assert_outputs_match, default_values, joint_state, OUTPUTS,
-                         read_with_anyreader, read_with_mcap, reference, run_replay,
-                         single_joint_bag, T0, write_bag)
+from replay_helpers import (assert_outputs_match, default_values, joint_state, OUTPUTS,
+                            read_with_anyreader, read_with_mcap, reference, run_replay,
+                            single_joint_bag, T0, write_bag)
 from ujoint_ros import bag as bag_module, replay
 from ujoint_ros.bag import BagReader, BagWriter
 import yaml

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from mcap.reader import make_reader
 from mcap.writer import Writer
-from test_replay import joint_state, run_replay
+from replay_helpers import joint_state, run_replay
 import yaml
 
 FIXTURE = Path(__file__).resolve().parent / 'fixtures' / 'aligned_0deg.mcap'

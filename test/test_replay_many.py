@@ -23,8 +23,8 @@ import time
 from mcap.reader import make_reader
 import numpy as np
 import pytest
+from replay_helpers import assert_three_decoders_agree, plain_fields, read_with_mcap_ros2
 from rosbags.highlevel import AnyReader
-from test_replay import assert_three_decoders_agree, plain_fields, read_with_mcap_ros2
 from ujoint_ros import cdr, replay, replay_many
 from ujoint_ros.bag import BagReader, BagWriter
 from ujoint_ros.replay import replay_file

@@ -11,7 +11,7 @@ exit 0, a silent empty result.
 from pathlib import Path
 
 import pytest
-from test_replay import joint_state, params_file, run_replay, write_bag
+from replay_helpers import joint_state, params_file, run_replay, write_bag
 from ujoint_ros import cdr
 
 T0 = 1_700_000_000 * 1_000_000_000

@@ -12,16 +12,16 @@ shaft where the node's other outputs say. Domains 9-13.
 
 import math
 
-from dds import assert_start_refused, Probe, ros_env, run_to_exit
+from dds import (assert_start_refused, diagnostics_values, joint_state, Probe, ros_env,
+                 run_to_exit, stamp_ns)
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped
 import numpy as np
 from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import JointState
-from test_node import diagnostics_values, joint_state, stamp_ns, start_node  # noqa: F401
-from test_urdf import (angle_about_z, double_cardan_xacro, EXAMPLE, expand, load, rotation, rx,
-                       TOLERANCE, wrapped)
 from ujoint_ros.urdf_joints import joint_names
+from urdf_helpers import (angle_about_z, double_cardan_xacro, EXAMPLE, expand, load, rotation, rx,
+                          TOLERANCE, wrapped)
 
 SHARED = ('-r', 'input_joint_states:=/joint_states', '-r', 'cross_joint_states:=/joint_states')
 
@@ -74,7 +74,7 @@ def by_stamp_and_names(messages):
 
 
 def test_on_one_joint_states_the_urdf_follows_the_node_and_its_own_messages_are_ignored(
-        start_node, tmp_path, ros_domain):  # noqa: F811
+        start_node, tmp_path, ros_domain):
     domain = ros_domain
     alpha, beta = 0.7, 0.4
     node = start_node(domain, *SHARED, '-p', f'shaft_angle:={alpha}', '-p', f'yoke_phase:={beta}',
@@ -147,7 +147,7 @@ def test_a_urdf_prefix_that_urdf_names_cannot_hold_is_refused_at_start_up(
 
 
 def test_a_double_cardan_urdf_turns_its_end_shaft_with_the_input_when_both_nodes_run(
-        start_node, tmp_path, ros_domain):  # noqa: F811
+        start_node, tmp_path, ros_domain):
     """Both nodes on one /joint_states, prefixes front_ and rear_: end angle = input angle."""
     domain = ros_domain
     alpha, length = 0.5, 0.6
