@@ -28,7 +28,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/run.py
 
 fixtures: $(STAMP)
-	$(PY) -m ujoint_ros.record_fixtures
+	$(PY) tools/record_fixtures.py
 
 clean:
 	rm -rf $(VENV) build install log

@@ -35,11 +35,11 @@ import time
 
 import numpy as np
 import psutil
-import rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from ujoint_ros import cdr
+from ujoint_ros.listener import Listener
 
 _unpack_stamp = struct.Struct('<iI').unpack_from
 #: Speed (rad/s) and effort (N*m) of every input: a shaft turning at constant speed under load.
@@ -103,14 +103,14 @@ def encode_inputs(phases, total, joint):
 class Driver:
     """The driver's rclpy node: a publisher, a raw subscription, receipt bookkeeping."""
 
-    def __init__(self, context, qos, receive_qos, stamps):
-        self.node = rclpy.create_node('ujoint_bench_driver', context=context)
-        self.publisher = self.node.create_publisher(JointState, 'input_joint_states', qos)
+    def __init__(self, listener, qos, receive_qos, stamps):
+        self.node = listener.node
+        self.publisher = listener.publisher(JointState, 'input_joint_states', qos)
         # No message_lost callback (outputs that never come are counted by stamp): in
         # rmw_fastrtps 8.4.3 taking that event while Fast DDS reports a lost sample deadlocks
         # (ros2/rmw_fastrtps#890), as it did here in the flood against the relay with
         # config/fastdds_profile.xml.
-        self.subscription = self.node.create_subscription(
+        self.subscription = listener.subscribe(
             JointState, 'output_joint_states', self._on_output, receive_qos, raw=True)
         self.index_of = {int(stamp): index for index, stamp in enumerate(stamps)}
         self.sent_ns = array('q', bytes(8 * len(stamps)))
@@ -244,14 +244,11 @@ def run(args):
     # Two threads share the GIL: a short switch interval keeps a receipt from waiting up to
     # the default 5 ms for the sending thread to let go.
     sys.setswitchinterval(0.0002)
-    context = rclpy.Context()
-    rclpy.init(args=[], context=context, domain_id=args.domain)
     from rclpy.experimental import EventsExecutor
-    executor = EventsExecutor(context=context)
-    driver = Driver(context, qos, receive_qos, stamps)
-    executor.add_node(driver.node)
+    listener = Listener(args.domain, 'ujoint_bench_driver', EventsExecutor, args=[])
+    driver = Driver(listener, qos, receive_qos, stamps)
     stop = threading.Event()
-    thread = spin_in_thread(executor, stop)
+    thread = spin_in_thread(listener.executor, stop)
     subject = psutil.Process(args.pid) if args.pid else None
     me = psutil.Process()
     results = {'subject': args.subject, 'rates': {}, 'windows': []}
@@ -329,9 +326,7 @@ def run(args):
     finally:
         stop.set()
         thread.join(timeout=2.0)
-        executor.shutdown(timeout_sec=1.0)
-        driver.node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        listener.close(timeout_sec=1.0)
     return results
 
 

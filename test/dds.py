@@ -7,22 +7,16 @@ domain of its test's own, so tests neither see each other nor send traffic off t
 """
 
 import os
-import threading
 import time
 
 import numpy as np
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from ujoint_ros.child_process import child_environment, ChildProcess, keep_discovery_local
+from ujoint_ros.listener import Listener, RELIABLE_DEEP  # noqa: F401 (RELIABLE_DEEP: for tests)
 
 keep_discovery_local(os.environ)
-
-RELIABLE_DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                           reliability=ReliabilityPolicy.RELIABLE)
 
 
 def ros_env(domain_id, base=None):
@@ -66,41 +60,11 @@ def assert_start_refused(code, output, *words):
     assert 'Traceback' not in output, output
 
 
-class Probe:
+class Probe(Listener):
     """An in-process rclpy node of the test's own, in its own context and domain."""
 
     def __init__(self, domain_id, name='probe'):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._lock = threading.Lock()
-
-    def collect(self, msg_type, topic, qos=RELIABLE_DEEP):
-        """Subscribe to ``topic`` and return the list that its messages are appended to."""
-        received = []
-        self.node.create_subscription(msg_type, topic, received.append, qos)
-        return received
-
-    def publisher(self, msg_type, topic, qos=RELIABLE_DEEP):
-        """Return a publisher on ``topic``."""
-        return self.node.create_publisher(msg_type, topic, qos)
-
-    def spin_for(self, seconds):
-        """Process callbacks for ``seconds``."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_until(self, predicate, timeout=10.0):
-        """Process callbacks until ``predicate()`` is true; return whether it became true."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
+        super().__init__(domain_id, name)
 
     def publish_until(self, publish, answered, what, timeout=30.0, period=0.05):
         """
@@ -153,18 +117,6 @@ class Probe:
         return {name: Parameter.from_parameter_msg(
                     _named(name, value)).value
                 for name, value in zip(names, future.result().values)}
-
-    def close(self):
-        """Destroy the node and shut the context down."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 def _named(name, value):

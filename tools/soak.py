@@ -39,9 +39,6 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import psutil
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
@@ -50,6 +47,7 @@ sys.path.insert(0, str(REPO_ROOT))
 
 from ujoint_ros.child_process import (  # noqa: E402
     child_environment, ChildProcess, keep_discovery_local)
+from ujoint_ros.listener import Listener, RELIABLE_DEEP, reliable_qos  # noqa: E402
 _POSITION_MARK = 1.2345678901234567e-123
 _SEC_MARK = 0x5A5A1234
 _pack_stamp = struct.Struct('<iI').pack_into
@@ -104,31 +102,24 @@ def slope_per_minute(samples):
     return 60.0 * sum((t - t_mean) * (v - v_mean) for t, v in zip(ts, vs)) / denominator
 
 
-class Soak:
+class Soak(Listener):
     """The publisher, the answer counter and the sampler of one soak run."""
 
     def __init__(self, args, pid):
+        super().__init__(args.domain, 'soak')
         self.args = args
         self.node_process = psutil.Process(pid)
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=args.domain)
-        self.node = rclpy.create_node('soak', context=self.context)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=args.depth,
-                         reliability=ReliabilityPolicy.RELIABLE)
-        self.publisher = self.node.create_publisher(JointState, 'input_joint_states', qos)
+        self.input_publisher = self.publisher(JointState, 'input_joint_states',
+                                              reliable_qos(args.depth))
         self.answers = 0
         self.answered = bytearray()        # 1 at the index of each message answered
         self.t0_ns = time.time_ns()
         self.step_ns = round(1e9 / args.rate)
         # A deep queue on the measuring side: a stall of this process must not lose answers.
-        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                          reliability=ReliabilityPolicy.RELIABLE)
-        self.node.create_subscription(JointState, 'output_joint_states', self._on_answer, deep,
-                                      raw=True)
+        self.answer_subscription = self.subscribe(JointState, 'output_joint_states',
+                                                  self._on_answer, RELIABLE_DEEP, raw=True)
         self.diagnostics = {}
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        self.subscribe(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
         self.samples = []         # (t s since the start of publishing, rss bytes, cpu %)
         self.max_backlog = 0      # most messages this process was behind its schedule
 
@@ -156,23 +147,11 @@ class Soak:
                 start = None
         return ranges[:limit]
 
-    def spin_for(self, seconds):
-        """Process callbacks for ``seconds`` s."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def wait_for_match(self, timeout=20.0):
+    def wait_for_answers_matched(self, timeout=20.0):
         """Wait until the node's subscription and publisher are matched with ours."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if (self.publisher.get_subscription_count() >= 1
-                    and self.node.count_publishers('output_joint_states') >= 1):
-                # The reader accepts the writer a moment after the writer sees the reader.
-                self.spin_for(0.5)
-                return
-            self.executor.spin_once(timeout_sec=0.05)
-        raise RuntimeError('the node did not match the soak publisher and subscription')
+        if not self.wait_for_match([(self.input_publisher, 1)], [(self.answer_subscription, 1)],
+                                   timeout):
+            raise RuntimeError('the node did not match the soak publisher and subscription')
 
     def sample(self, t):
         """Record the node's RSS (bytes) and CPU percent since the last sample at ``t`` s."""
@@ -187,7 +166,7 @@ class Soak:
         messages = JointStateBytes()
         t0_ns, step_ns = self.t0_ns, self.step_ns
         self.answered = bytearray(int(args.duration * args.rate) + 1)
-        publish = self.publisher.publish
+        publish = self.input_publisher.publish
         spin_once = self.executor.spin_once
         self.node_process.cpu_percent(None)
         sent = 0
@@ -226,12 +205,6 @@ class Soak:
         deadline = time.monotonic() + timeout
         while self.answers < sent and time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.05)
-
-    def close(self):
-        """Destroy the soak node and its context."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def report(args, sent, answers, samples, code_at_stop, log_text, counts, missing, backlog):
@@ -314,7 +287,7 @@ def main(argv=None):
     try:
         node.wait_for_output('ready:', 30.0)
         soak = Soak(args, process.pid)
-        soak.wait_for_match()
+        soak.wait_for_answers_matched()
         sent = soak.run()
         soak.drain(sent)
         # One more /diagnostics report, after the last input.

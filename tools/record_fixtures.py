@@ -35,8 +35,9 @@ about 150 to 200 bytes once zstd-compressed, plus 96 bytes of message index, whi
 reader needs), on top of about 13 KiB of schemas and rosbag2 metadata: hence 200 inputs
 (60 to 70 KiB) each.
 
-Run ``make fixtures`` (or ``python -m ujoint_ros.record_fixtures``) from the repository root;
-``--only NAME`` records some of them. Tests never record; they replay these files.
+Run ``make fixtures`` (or ``python tools/record_fixtures.py``) from the repository root;
+``--only NAME`` records some of them. Tests never record; they replay these files. A developer's
+tool, so not installed with the package; it records the node of this source tree.
 """
 
 import argparse
@@ -44,15 +45,19 @@ import math
 import os
 from pathlib import Path
 import sys
-import time
 from typing import Callable, NamedTuple, Tuple
 
 import numpy as np
 
-from ujoint_ros.bag import BagWriter
-from ujoint_ros.child_process import child_environment, ChildProcess, keep_discovery_local
-from ujoint_ros.parameters import defaults
-from ujoint_ros.topics import OUTPUTS
+_REPO_ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(_REPO_ROOT))   # the package of this tree, installed or not
+
+from ujoint_ros.bag import BagWriter  # noqa: E402
+from ujoint_ros.child_process import (  # noqa: E402
+    child_environment, ChildProcess, keep_discovery_local)
+from ujoint_ros.listener import Listener, reliable_qos  # noqa: E402
+from ujoint_ros.parameters import defaults  # noqa: E402
+from ujoint_ros.topics import OUTPUTS  # noqa: E402
 
 #: Output topics of the node, relative to its namespace, with their message types.
 OUTPUT_TOPICS = OUTPUTS
@@ -67,8 +72,6 @@ DEFAULT_DOMAIN_ID = 90
 DEFAULT_PERIOD = 0.002
 MANIFEST = 'manifest.yaml'
 COUNTS_PER_REV = 4096
-
-_REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 class Sample(NamedTuple):
@@ -337,7 +340,7 @@ def parameters_text(scenario):
     lines = [
         '# SPDX-License-Identifier: Apache-2.0',
         f'# Parameters the fixture {scenario.name}.mcap was recorded with; written by',
-        '# `make fixtures` (python -m ujoint_ros.record_fixtures). Replays must use this file.',
+        '# `make fixtures` (python tools/record_fixtures.py). Replays must use this file.',
         f'# {scenario.description}',
         '/**:',
         '  ros__parameters:',
@@ -371,7 +374,7 @@ def write_manifest(directory, entries):
     lines = [
         '# SPDX-License-Identifier: Apache-2.0',
         '# The regression fixtures: how each was recorded from the live node. Written by',
-        '# `make fixtures` (python -m ujoint_ros.record_fixtures); do not edit by hand.',
+        '# `make fixtures` (python tools/record_fixtures.py); do not edit by hand.',
         '# namespace / node_arguments: the node ran as `python -m ujoint_ros.node --ros-args',
         '# --params-file <params_file> <node_arguments>`; outputs are <namespace>/<topic>.',
         'fixtures:',
@@ -430,7 +433,7 @@ def _message_class(msgtype):
             'geometry_msgs/msg/WrenchStamped': WrenchStamped}[msgtype]
 
 
-class _Recorder:
+class _Recorder(Listener):
     """
     The in-process rclpy node that plays a scenario's input and keeps everything it receives.
 
@@ -440,40 +443,22 @@ class _Recorder:
     """
 
     def __init__(self, domain_id, input_topics, output_topics):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('ujoint_fixture_recorder', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-                         reliability=ReliabilityPolicy.RELIABLE)
+        super().__init__(domain_id, 'ujoint_fixture_recorder')
+        qos = reliable_qos(DEPTH)
         self.received = []
         self.counts = dict.fromkeys([*input_topics, *output_topics], 0)
         self.subscriptions = {
-            topic: self.node.create_subscription(_message_class(msgtype), topic,
-                                                 self._keeper(topic), qos, raw=True)
+            topic: self.subscribe(_message_class(msgtype), topic, self._keeper(topic), qos,
+                                  raw=True)
             for topic, msgtype in [*input_topics.items(), *output_topics.items()]}
-        self.publishers = {
-            topic: self.node.create_publisher(_message_class(msgtype), topic, qos)
-            for topic, msgtype in input_topics.items()}
+        self.publishers = {topic: self.publisher(_message_class(msgtype), topic, qos)
+                           for topic, msgtype in input_topics.items()}
 
     def _keeper(self, topic):
         def keep(data, info):
             self.received.append((topic, data, info['received_timestamp']))
             self.counts[topic] += 1
         return keep
-
-    def spin_until(self, predicate, timeout):
-        """Process callbacks until ``predicate()`` holds or ``timeout`` (s) passes."""
-        deadline = time.monotonic() + timeout
-        while not predicate() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
-        return predicate()
 
     def wait_for_matches(self, input_topic, timeout=20.0):
         """
@@ -483,12 +468,9 @@ class _Recorder:
         node's on the input topic), each subscription by exactly one publisher; then half a
         second lets the far side of every match accept it too.
         """
-        def matched():
-            return (all(p.get_subscription_count() >= (2 if t == input_topic else 1)
-                        for t, p in self.publishers.items())
-                    and all(s.get_publisher_count() >= 1 for s in self.subscriptions.values()))
-
-        if not self.spin_until(matched, timeout):
+        publishers = [(p, 2 if t == input_topic else 1) for t, p in self.publishers.items()]
+        subscriptions = [(s, 1) for s in self.subscriptions.values()]
+        if not self.wait_for_match(publishers, subscriptions, timeout, settle=0.0):
             raise RecordingError(
                 f'discovery incomplete after {timeout} s: '
                 + ', '.join(f'{t}: {p.get_subscription_count()} subscribers'
@@ -499,21 +481,14 @@ class _Recorder:
         if crowded:
             raise RecordingError(f'more than one publisher on {crowded}: another process uses '
                                  'this domain; pick another with --domain-id')
-        self.spin_until(lambda: False, 0.5)
+        self.spin_for(0.5)
 
     def play(self, samples, period):
         """Publish the samples in order, processing callbacks for ``period`` s after each."""
         messages = [(self.publishers[s.topic], _message(s.msgtype, s)) for s in samples]
         for publisher, message in messages:
             publisher.publish(message)
-            self.spin_until(lambda: False, period)
-
-    def close(self):
-        """Destroy the node and shut its context down."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
-
+            self.spin_for(period)
 
 def _topics(scenario, samples):
     """Return ({input topic: type}, {output topic: type}, {topic: expected message count})."""
@@ -548,7 +523,7 @@ def play_and_record(scenario, params_file, domain_id, period=DEFAULT_PERIOD):
         recorder.wait_for_matches(scenario.input_topic)
         recorder.play(samples, period)
         recorder.spin_until(lambda: all(recorder.counts[t] >= n for t, n in want.items()), 15.0)
-        recorder.spin_until(lambda: False, 0.3)   # anything extra would show up now
+        recorder.spin_for(0.3)   # anything extra would show up now
         if recorder.counts != want:
             raise RecordingError(f'received {recorder.counts}, expected {want}:\n'
                                  f'{node_process.output()}')
@@ -596,9 +571,9 @@ def record(scenario, directory, domain_id, period=DEFAULT_PERIOD, log=print):
 
 
 def build_parser():
-    """Return the command-line parser of ``python -m ujoint_ros.record_fixtures``."""
+    """Return the command-line parser of ``python tools/record_fixtures.py``."""
     parser = argparse.ArgumentParser(
-        prog='python -m ujoint_ros.record_fixtures',
+        prog='python tools/record_fixtures.py',
         description='Record the MCAP regression fixtures from the live node (make fixtures).')
     parser.add_argument('--output-dir', type=Path, default=_REPO_ROOT / 'test' / 'fixtures',
                         help='where the .mcap, .yaml and manifest.yaml go (default: '
