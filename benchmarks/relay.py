@@ -29,6 +29,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from ujoint_ros import rclpy_private
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread, SPIN_BACKSTOP
 
 
@@ -41,12 +42,13 @@ class Relay(Node):
         self._publisher = self.create_publisher(JointState, 'output_joint_states', qos)
         self.input = None
         if loop == 'own':
-            # As the node: bytes out through the publisher's handle, held by the input thread.
-            self._publish = self._publisher.handle.publish_raw
+            # As the node: bytes out through the publisher's handle, held by the input thread
+            # (each the private rclpy path unless UJOINT_RCLPY_PUBLIC says otherwise).
+            self._publish = rclpy_private.bytes_publisher(self._publisher)
             self.input = InputThread(self, JointState, 'input_joint_states', self._on_input, qos,
                                      raw=True, keep_in_use=[self._publisher.handle])
         else:
-            self._publish = (self._publisher.handle.publish_raw if loop == 'events'
+            self._publish = (rclpy_private.bytes_publisher(self._publisher) if loop == 'events'
                              else self._publisher.publish)
             self.create_subscription(JointState, 'input_joint_states', self._on_input, qos,
                                      raw=True)

@@ -21,6 +21,11 @@ lock, so every message sees one consistent state.
 :func:`spin` serves such a node: the executor sleeps until it has work, as the thread wakes it
 when it ends, instead of waking every 0.1 s to look whether it still runs (each wake of a
 ``SingleThreadedExecutor`` rebuilds its wait set, a cost measured in benchmarks/NOTES.md).
+
+The thread's wait set is a private rclpy API (:mod:`ujoint_ros.rclpy_private`). Without it (a
+future rclpy, or ``UJOINT_RCLPY_PUBLIC=wait``) the subscription goes to the node's executor
+instead, as in a plain rclpy node: the same callbacks under the same lock, an exception ends it
+the same way, at the executor's cost per message.
 """
 
 from contextlib import ExitStack
@@ -29,7 +34,7 @@ import time
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.guard_condition import GuardCondition
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from ujoint_ros import rclpy_private
 
 #: Longest wait (ns) before the thread looks at its stop flag again even without a wake-up.
 _WAIT_NS = 200_000_000
@@ -76,9 +81,18 @@ class InputThread:
 
     def __init__(self, node, msg_type, topic, callback, qos, *, raw=False, event_callbacks=None,
                  keep_in_use=()):
-        self.subscription = node.create_subscription(
-            msg_type, topic, callback, qos, raw=raw, event_callbacks=event_callbacks,
-            callback_group=_NotForTheExecutor())
+        self._wait_set_class = rclpy_private.wait_set_class()
+        #: Whether a thread of its own takes the messages (else the node's executor does).
+        self.own_thread = self._wait_set_class is not None
+        self._started = False
+        if self.own_thread:
+            self.subscription = node.create_subscription(
+                msg_type, topic, callback, qos, raw=raw, event_callbacks=event_callbacks,
+                callback_group=_NotForTheExecutor())
+        else:
+            self.subscription = node.create_subscription(
+                msg_type, topic, self._on_executor(callback), qos, raw=raw,
+                event_callbacks=self._events_on_executor(event_callbacks))
         self._callback = callback
         self._raw = raw
         self._keep_in_use = tuple(keep_in_use)
@@ -93,13 +107,48 @@ class InputThread:
         self._thread = threading.Thread(
             target=self._run, name=f'input {self.subscription.topic_name}', daemon=True)
 
+    def _on_executor(self, callback):
+        """Wrap ``callback`` for the executor: under the lock, an error kept and ending it."""
+        def on_message(message):
+            if self._stopping:
+                return   # after stop() or an error: left untaken, as the thread leaves it
+            try:
+                with self.lock:
+                    callback(message)
+            except BaseException as error:   # kept for spin(), which re-raises it
+                self.error = error
+                self._stopping = True
+                self._ended_condition.trigger()
+        return on_message
+
+    def _events_on_executor(self, event_callbacks):
+        """Return ``event_callbacks`` with each of its callbacks run under the lock."""
+        if event_callbacks is None:
+            return None
+        for name in ('deadline', 'incompatible_qos', 'liveliness', 'message_lost',
+                     'incompatible_type', 'matched'):
+            function = getattr(event_callbacks, name, None)
+            if function is not None:
+                setattr(event_callbacks, name, self._locked(function))
+        return event_callbacks
+
+    def _locked(self, function):
+        def locked(info):
+            with self.lock:
+                function(info)
+        return locked
+
     def start(self):
         """Start taking messages."""
-        self._thread.start()
+        self._started = True
+        if self.own_thread:
+            self._thread.start()
 
     def is_alive(self):
         """Return whether the thread still runs (False after :meth:`stop` or an error)."""
-        return self._thread.is_alive()
+        if self.own_thread:
+            return self._thread.is_alive()
+        return self._started and not self._stopping
 
     def stop(self):
         """Stop the thread and wait for it; messages still queued stay untaken. Idempotent."""
@@ -123,8 +172,8 @@ class InputThread:
             with handle, stop_handle, self._context.handle, ExitStack() as in_use:
                 for held in events + list(self._keep_in_use):
                     in_use.enter_context(held)
-                wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, self._context.handle)
-                event_wait_set = _rclpy.WaitSet(
+                wait_set = self._wait_set_class(1, 1, 0, 0, 0, 0, self._context.handle)
+                event_wait_set = self._wait_set_class(
                     0, 0, 0, 0, 0, len(events), self._context.handle) if events else None
                 while not self._stopping and self._context.ok():
                     # rcl_wait clears the entries that are not ready, so they go back each time.

@@ -43,7 +43,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from ujoint_ros import cdr, topics
+from ujoint_ros import cdr, rclpy_private, topics
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.live_identify import closest_yoke_phase, diagnostics_pairs, LiveIdentifier
 from ujoint_ros.os_tuning import check_cpu, tune_process
@@ -150,14 +150,15 @@ class UJointNode(Node):
         # remapped to one /joint_states): ignored, neither answered nor counted as received.
         self.cross_joint_states_ignored = 0
         self._seen_names, self._seen_is_cross = None, False
-        # The hot path publishes its bytes through the publishers' handles: rclpy's
-        # Publisher.publish wraps each call in Python and a handle context (measured:
-        # benchmarks/NOTES.md); the input thread holds the handles in use for as long as it runs.
+        # The hot path publishes its bytes through the publishers' handles (a private rclpy
+        # API, in rclpy_private): rclpy's Publisher.publish wraps each call in Python and a
+        # handle context (measured: benchmarks/NOTES.md); the input thread holds the handles in
+        # use for as long as it runs.
         hot = (self._pub_state, self._pub_orientation, self._pub_cross_wrench,
                self._pub_input_wrench, self._pub_output_wrench, self._pub_cross_states)
         (self._publish_state, self._publish_orientation, self._publish_cross_wrench,
          self._publish_input_wrench, self._publish_output_wrench,
-         self._publish_cross_states) = (publisher.handle.publish_raw for publisher in hot)
+         self._publish_cross_states) = (rclpy_private.bytes_publisher(p) for p in hot)
         # Lazy publishing: an output that no subscription matches is neither encoded nor
         # published (a volatile sample with no reader goes nowhere), which saves CPU for each
         # output nobody reads (benchmarks/NOTES.md). Which outputs have a subscription is looked at
