@@ -25,7 +25,7 @@ test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not dds and not colcon and not slow" test
 
 bench: $(STAMP)
-	$(PY) benchmarks/run.py
+	$(PY) -m benchmarks.run
 
 fixtures: $(STAMP)
 	$(PY) tools/record_fixtures.py

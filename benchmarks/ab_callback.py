@@ -14,7 +14,7 @@ with velocity and effort, no DDS delivery). ``--subscribed`` picks the outputs t
 subscribed: ``state`` (``output_joint_states`` alone, as the DDS benchmark runs the node),
 ``none`` or ``all``.
 
-Run as ``python benchmarks/ab_callback.py BEFORE_TREE AFTER_TREE --domain 76``, for example
+Run as ``python -m benchmarks.ab_callback BEFORE_TREE AFTER_TREE --domain 76``, for example
 ``git worktree add /tmp/before HEAD~1`` and ``.`` as the after tree; prints one JSON object.
 """
 
@@ -26,14 +26,11 @@ import os
 from pathlib import Path
 import re
 import shutil
-import statistics
 import sys
 import tempfile
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
-
-from hotpath import inputs, per_call_us  # noqa: E402
+from benchmarks.hotpath import inputs, per_call_us
+from benchmarks.pairing import alternate, compare
 
 # As many flags as the node has lazy outputs (the first is output_joint_states); the number
 # differs between trees.
@@ -79,22 +76,18 @@ def main(argv=None):
                 node._next_subscription_poll = math.inf   # no looking at the matches
                 node._set_subscribed(SUBSCRIBED[args.subscribed](len(node._hot_handles)))
                 nodes[key] = node
-            times = {'a': [], 'b': []}
-            run = 0
-            for pair in range(args.pairs):
-                for key in (('a', 'b') if pair % 2 == 0 else ('b', 'a')):
-                    run += 1   # fresh stamps for every run: the estimator sees no repeats
-                    times[key].append(per_call_us(nodes[key]._on_input,
-                                                  inputs(args.count, 1_700_000_000 + 100 * run)))
+            # Fresh stamps for every run: the estimator sees no repeats.
+            times = alternate(lambda key, run: per_call_us(
+                nodes[key]._on_input, inputs(args.count, 1_700_000_000 + 100 * (run + 1))),
+                args.pairs)
             for node in nodes.values():
                 node.destroy_node()
         finally:
             rclpy.try_shutdown()
-    ratios = [b / a for a, b in zip(times['a'], times['b'])]
+    pair = compare(times['a'], times['b'])
     print(json.dumps({
-        'subscribed': args.subscribed, 'a_us': statistics.median(times['a']),
-        'b_us': statistics.median(times['b']), 'b_over_a': statistics.median(ratios),
-        'b_over_a_range': [min(ratios), max(ratios)], 'runs_us': times}))
+        'subscribed': args.subscribed, 'a_us': pair['baseline'], 'b_us': pair['subject'],
+        'b_over_a': pair['ratio'], 'b_over_a_range': pair['ratio_range'], 'runs_us': times}))
     return 0
 
 

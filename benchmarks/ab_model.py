@@ -2,7 +2,7 @@
 """
 Two versions of ``model.py`` in one process, interleaved: what a change to the model costs.
 
-``python benchmarks/ab_model.py BEFORE.py AFTER.py`` (for example
+``python -m benchmarks.ab_model BEFORE.py AFTER.py`` (for example
 ``git show 4d99e22:ujoint_ros/model.py > /tmp/model_before.py`` and ``ujoint_ros/model.py``)
 imports both files and times, in alternating runs (A then B, then B then A, ...):
 ``CardanJoint.solve`` on one float sample with torque and ``check=False`` (the node's call),
@@ -14,10 +14,10 @@ bytecodes one float call executes (``sys.settrace``), a figure no busy machine m
 
 import argparse
 import importlib.util
-import statistics
 import sys
 import timeit
 
+from benchmarks.pairing import alternate, compare
 import numpy as np
 
 
@@ -56,13 +56,9 @@ def paired(a, b, pairs, measure, best=min):
     ``best`` is ``min`` for times and ``max`` for rates: the run least disturbed by the rest of
     a busy machine, the other estimate of what the code itself costs.
     """
-    times = ([], [])
-    for k in range(pairs):
-        for side in ((0, 1) if k % 2 == 0 else (1, 0)):
-            times[side].append(measure((a, b)[side]))
-    ratios = [y / x for x, y in zip(*times)]
-    return (statistics.median(times[0]), statistics.median(times[1]), statistics.median(ratios),
-            best(times[1]) / best(times[0]))
+    runs = alternate(lambda side, run: measure((a, b)[side]), pairs, (0, 1))
+    pair = compare(runs[0], runs[1], best)
+    return pair['baseline'], pair['subject'], pair['ratio'], pair['best_ratio']
 
 
 def main(argv=None):

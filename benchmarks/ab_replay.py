@@ -2,7 +2,7 @@
 """
 The replay of two source trees on one bag, alternating: what a change costs the replay.
 
-``python benchmarks/ab_replay.py BEFORE_TREE AFTER_TREE --pairs 5`` writes a bag of 100k 1 kHz
+``python -m benchmarks.ab_replay BEFORE_TREE AFTER_TREE --pairs 5`` writes a bag of 100k 1 kHz
 inputs with velocity and effort (``run.write_bag``, once, into a temporary folder), then runs
 ``python -m ujoint_ros.replay`` from each tree (its own ``PYTHONPATH``) in alternating order
 (A then B, then B then A, ...) and prints the median process wall times and the median of the
@@ -15,13 +15,14 @@ compressed by default since issue 23, uncompressed before).
 import argparse
 import os
 from pathlib import Path
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
 
-HERE = Path(__file__).resolve().parent
+from benchmarks.pairing import alternate, compare
+
+REPO = Path(__file__).resolve().parent.parent
 MESSAGES = 100_000
 
 
@@ -37,24 +38,27 @@ def main(argv=None):
     trees = [str(Path(tree).resolve()) for tree in (args.before, args.after)]
     with tempfile.TemporaryDirectory(prefix='ujoint_ab_replay_') as folder:
         bag = Path(folder) / 'input.mcap'
-        subprocess.run([sys.executable, '-c', 'import sys; sys.path.insert(0, sys.argv[1]); '
-                        'import run; run.write_bag(sys.argv[2], int(sys.argv[3]))',
-                        str(HERE), str(bag), str(MESSAGES)], cwd=HERE.parent, check=True)
-        times = ([], [])
-        for k in range(args.pairs):
-            for side in ((0, 1) if k % 2 == 0 else (1, 0)):
-                output = Path(folder) / f'output_{side}.mcap'
-                start = time.perf_counter()
-                subprocess.run([sys.executable, '-m', 'ujoint_ros.replay', str(bag), '-o',
-                                str(output), '--force'] + (args.after_arg if side else []),
-                               cwd=trees[side],
-                               env=dict(os.environ, PYTHONPATH=trees[side]), check=True,
-                               capture_output=True)
-                times[side].append(time.perf_counter() - start)
-    ratios = [a / b for a, b in zip(*times)]   # throughput after / before
-    print(f'replay of {MESSAGES} messages, wall s: before {statistics.median(times[0]):.3f}, '
-          f'after {statistics.median(times[1]):.3f}; throughput after / before (median of '
-          f'pairs) {statistics.median(ratios):.3f}, pairs {min(ratios):.3f}-{max(ratios):.3f}')
+        subprocess.run([sys.executable, '-c', 'import sys; from benchmarks.run import write_bag; '
+                        'write_bag(sys.argv[1], int(sys.argv[2]))',
+                        str(bag), str(MESSAGES)], cwd=REPO, check=True)
+
+        def replay_rate(side, run):
+            """Replay with tree ``side`` (0 before, 1 after); return messages per wall s."""
+            output = Path(folder) / f'output_{side}.mcap'
+            start = time.perf_counter()
+            subprocess.run([sys.executable, '-m', 'ujoint_ros.replay', str(bag), '-o',
+                            str(output), '--force'] + (args.after_arg if side else []),
+                           cwd=trees[side],
+                           env=dict(os.environ, PYTHONPATH=trees[side]), check=True,
+                           capture_output=True)
+            return MESSAGES / (time.perf_counter() - start)
+
+        rates = alternate(replay_rate, args.pairs, (0, 1))
+    pair = compare(rates[0], rates[1], best=max)
+    low, high = pair['ratio_range']
+    print(f'replay of {MESSAGES} messages, wall s: before {MESSAGES / pair["baseline"]:.3f}, '
+          f'after {MESSAGES / pair["subject"]:.3f}; throughput after / before (median of '
+          f'pairs) {pair["ratio"]:.3f}, pairs {low:.3f}-{high:.3f}')
     return 0
 
 

@@ -12,7 +12,7 @@ received bytes). Medians of ``--repeats`` runs of ``--count`` calls each, in us 
 With ``--profile`` (needs ``pip install pyinstrument==5.1.3``, not a requirement of the
 package) it also prints pyinstrument's call tree of the callback to stderr.
 
-Run as ``python benchmarks/hotpath.py --domain 76``; prints one JSON object.
+Run as ``python -m benchmarks.hotpath --domain 76``; prints one JSON object.
 """
 
 import argparse

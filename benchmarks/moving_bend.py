@@ -9,21 +9,17 @@ Alternating runs of ``--count`` calls (A then B, then B then A, ...); the result
 the per-pair ratios moving / fixed, for the outputs taken as subscribed (``--subscribed``, as in
 ``ab_callback.py``). No DDS delivery: the callback is called directly, as ``hotpath.py`` does.
 
-Run as ``python benchmarks/moving_bend.py --domain 8``; prints one JSON object.
+Run as ``python -m benchmarks.moving_bend --domain 8``; prints one JSON object.
 """
 
 import argparse
 import json
 import math
 import os
-from pathlib import Path
-import statistics
 import sys
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent))
-
-from hotpath import per_call_us  # noqa: E402
+from benchmarks.hotpath import per_call_us
+from benchmarks.pairing import alternate, compare
 
 SUBSCRIBED = {'state': (True,) + (False,) * 4, 'none': (False,) * 5, 'all': (True,) * 5}
 
@@ -69,13 +65,9 @@ def main(argv=None):
             node._next_subscription_poll = math.inf
             node._set_subscribed(SUBSCRIBED[args.subscribed])
             nodes[key] = node
-        times = {key: [] for key in nodes}
-        run = 0
-        for pair in range(args.pairs):
-            for key in (('fixed', 'moving') if pair % 2 == 0 else ('moving', 'fixed')):
-                run += 1   # fresh stamps for every run
-                messages = two_joint_inputs(args.count, 1_700_000_000 + 100 * run)
-                times[key].append(per_call_us(nodes[key]._on_input, messages))
+        times = alternate(lambda key, run: per_call_us(   # fresh stamps for every run
+            nodes[key]._on_input, two_joint_inputs(args.count, 1_700_000_000 + 100 * (run + 1))),
+            args.pairs, ('fixed', 'moving'))
         accepted = {key: node.pipeline.accepted for key, node in nodes.items()}
         for node in nodes.values():
             node.destroy_node()
@@ -83,12 +75,11 @@ def main(argv=None):
         rclpy.try_shutdown()
     if accepted['moving'] < args.pairs * args.count - 1:
         raise SystemExit(f'moving_bend: the moving node answered {accepted}, not every input')
-    ratios = [m / f for f, m in zip(times['fixed'], times['moving'])]
+    pair = compare(times['fixed'], times['moving'])
     print(json.dumps({
-        'subscribed': args.subscribed, 'fixed_us': statistics.median(times['fixed']),
-        'moving_us': statistics.median(times['moving']),
-        'moving_over_fixed': statistics.median(ratios),
-        'moving_over_fixed_range': [min(ratios), max(ratios)], 'accepted': accepted}))
+        'subscribed': args.subscribed, 'fixed_us': pair['baseline'], 'moving_us': pair['subject'],
+        'moving_over_fixed': pair['ratio'], 'moving_over_fixed_range': pair['ratio_range'],
+        'accepted': accepted}))
     return 0
 
 

@@ -19,29 +19,24 @@ first, or in other setups the second, took more, a bias as large as the differen
 ``b_over_a`` is the geometric mean of the two passes' ratios (each the median over its
 windows), in which the order's factor cancels.
 
-Run as ``python benchmarks/paired.py --domain 78 --a node --b node --b-param pin_to_cpu:=1``
+Run as ``python -m benchmarks.paired --domain 78 --a node --b node --b-param pin_to_cpu:=1``
 (``node`` is ``python -m ujoint_ros.node``, ``relay`` is ``benchmarks/relay.py``,
 ``relay_events`` the same relay on rclpy's ``EventsExecutor``); prints one JSON object.
 """
 
 import argparse
 import json
-import math
 import os
-from pathlib import Path
 import statistics
 import sys
 import time
 
-HERE = Path(__file__).resolve().parent
-REPO = HERE.parent
-sys.path.insert(0, str(REPO))
-
-from hotpath import inputs  # noqa: E402
-import psutil  # noqa: E402
+from benchmarks.hotpath import inputs
+from benchmarks.pairing import both_orders, geometric_mean
 # The subjects' command lines and the QoS depth of the DDS benchmark, so both run the same ones.
-from run import node_command, QOS_DEPTH, relay_command  # noqa: E402
-from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
+from benchmarks.run import node_command, QOS_DEPTH, relay_command, REPO
+import psutil
+from ujoint_ros.child_process import child_environment, ChildProcess
 
 #: The relays by subject name; ``node`` is run.node_command's.
 RELAY_COMMANDS = {'relay': relay_command(), 'relay_events': relay_command('events')}
@@ -61,13 +56,13 @@ def subject_command(kind, namespace, parameters):
 
 def run(args):
     """Measure the pair in both orders; return both passes and their geometric mean."""
-    passes = [run_pass(args, ('a', 'b')), run_pass(args, ('b', 'a'))]
+    passes = both_orders(lambda order: run_pass(args, order))
     return {
         'a': {'kind': args.a, 'parameters': args.a_param,
               'cpu_percent': statistics.median(p['a']['cpu_percent'] for p in passes)},
         'b': {'kind': args.b, 'parameters': args.b_param,
               'cpu_percent': statistics.median(p['b']['cpu_percent'] for p in passes)},
-        'b_over_a': math.sqrt(passes[0]['b_over_a'] * passes[1]['b_over_a']),
+        'b_over_a': geometric_mean(p['b_over_a'] for p in passes),
         'passes': passes,
     }
 

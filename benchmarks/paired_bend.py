@@ -13,8 +13,8 @@ geometric mean of the median window ratios b / a):
   -C /tmp/before``, its ``ujoint_ros`` first on ``sys.path``), b today's, both at a fixed bend
   on paired.py's usual one-joint inputs. Issue 19's target: b / a at most 1.05.
 
-Run inside ``/tmp/isolated``: ``python benchmarks/paired_bend.py --domain 41 moving`` or
-``python benchmarks/paired_bend.py --domain 42 tree /tmp/before``; prints one JSON object.
+Run inside ``/tmp/isolated``: ``python -m benchmarks.paired_bend --domain 41 moving`` or
+``python -m benchmarks.paired_bend --domain 42 tree /tmp/before``; prints one JSON object.
 """
 
 import argparse
@@ -22,11 +22,7 @@ import json
 from pathlib import Path
 import sys
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-
-import moving_bend  # noqa: E402
-import paired  # noqa: E402
+from benchmarks import moving_bend, paired
 
 #: A pseudo-parameter that names the source tree a subject's node runs from.
 TREE = 'source_tree:='

@@ -16,7 +16,7 @@ and dispatch in C++, woken by the subscription's new-message callback), and publ
 through the publisher's handle: whether the node's own input loop is as cheap as the best that
 rclpy offers.
 
-Run as ``python benchmarks/relay.py [--depth N] [--best-effort] [--loop own|executor|events]``;
+Run as ``python -m benchmarks.relay [--depth N] [--best-effort] [--loop own|executor|events]``;
 prints ``ready:`` once its topics exist and stops on SIGINT.
 """
 

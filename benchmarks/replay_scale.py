@@ -9,8 +9,8 @@ turn, ``--repeats`` rounds; prints each choice's output size and median wall and
 ``jobs``: ``--logs`` such logs replayed with ``-j 1`` and with ``-j 2`` in turn; prints the
 median wall times and their ratio (the throughput of ``-j 2`` against one process).
 
-    .venv/bin/python benchmarks/replay_scale.py compression --messages 200000
-    .venv/bin/python benchmarks/replay_scale.py jobs --logs 4 --messages 100000
+    .venv/bin/python -m benchmarks.replay_scale compression --messages 200000
+    .venv/bin/python -m benchmarks.replay_scale jobs --logs 4 --messages 100000
 
 Figures are wall-clock times of whole processes on a shared machine: read them as ratios of
 runs made in the same minute.
@@ -26,11 +26,8 @@ import sys
 import tempfile
 import time
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / 'benchmarks'))
-
-from run import write_bag  # noqa: E402
+from benchmarks.pairing import alternate
+from benchmarks.run import REPO, write_bag
 
 
 def timed(command):
@@ -53,11 +50,9 @@ def bench_compression(args, directory):
     log = directory / 'log.mcap'
     write_bag(log, args.messages)
     print(f'input: {args.messages} messages, {log.stat().st_size} bytes (zstd)')
-    runs = {name: [] for name in ('zstd', 'lz4', 'none')}
-    for _ in range(args.repeats):
-        for name, times in runs.items():
-            times.append(timed(replay_command(log, '-o', directory / f'{name}.mcap',
-                                              '--compression', name)))
+    runs = alternate(lambda name, run: timed(replay_command(
+        log, '-o', directory / f'{name}.mcap', '--compression', name)),
+        args.repeats, ('zstd', 'lz4', 'none'))
     print('| --compression | output bytes | output / input | wall s (median) | CPU s (median) |')
     print('| --- | ---: | ---: | ---: | ---: |')
     for name, times in runs.items():
@@ -72,17 +67,18 @@ def bench_jobs(args, directory):
     logs.mkdir()
     for k in range(args.logs):
         write_bag(logs / f'log{k}.mcap', args.messages)
-    runs = {1: [], 2: []}
-    cpu = {1: [], 2: []}
     loads = []   # the 1-minute load average after each run: how busy the machine was
-    for _ in range(args.repeats):
-        for jobs, times in runs.items():
-            out = directory / f'out{jobs}'
-            out.mkdir(exist_ok=True)
-            wall, cpu_s = timed(replay_command(logs, '--output-dir', out, '-j', jobs))
-            times.append(wall)
-            cpu[jobs].append(cpu_s)
-            loads.append(os.getloadavg()[0])
+
+    def replay_jobs(jobs, run):
+        out = directory / f'out{jobs}'
+        out.mkdir(exist_ok=True)
+        figures = timed(replay_command(logs, '--output-dir', out, '-j', jobs))
+        loads.append(os.getloadavg()[0])
+        return figures
+
+    timings = alternate(replay_jobs, args.repeats, (1, 2))
+    runs = {jobs: [wall for wall, _ in t] for jobs, t in timings.items()}
+    cpu = {jobs: [cpu_s for _, cpu_s in t] for jobs, t in timings.items()}
     one, two = (statistics.median(runs[j]) for j in (1, 2))
     total = args.logs * args.messages
     print(f'{args.logs} logs of {args.messages} messages, {args.repeats} rounds, '

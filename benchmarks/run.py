@@ -50,14 +50,14 @@ import tempfile
 import time
 import timeit
 
+import numpy as np
+
+from benchmarks.pairing import alternate
+from ujoint_ros import model
+from ujoint_ros.child_process import child_environment, ChildProcess
+
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
-sys.path.insert(0, str(REPO))
-
-import numpy as np  # noqa: E402
-
-from ujoint_ros import model  # noqa: E402
-from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
 
 #: ROS domains of this suite (70-79): one per subject, so a leftover never crosses a run.
 DOMAINS = {'relay': 71, 'node': 72, 'relay_executor': 73, 'relay_profile': 74,
@@ -155,10 +155,10 @@ def bench_model(args):
     }
     number = 20000
     progress(f'model: one-sample path, {len(cases)} cases x {args.repeats} runs of {number}')
-    for _ in range(args.repeats):   # interleaved, so that a noisy moment hits every case
-        for name, call in cases.items():
-            seconds = timeit.timeit(call, number=number)
-            raw['one_sample_us'].setdefault(name, []).append(seconds / number * 1e6)
+    # Interleaved (benchmarks.pairing), so that a noisy moment hits every case.
+    raw['one_sample_us'] = alternate(
+        lambda name, run: timeit.timeit(cases[name], number=number) / number * 1e6,
+        args.repeats, tuple(cases))
     one = {name: statistics.median(v) for name, v in raw['one_sample_us'].items()}
 
     count = args.samples
@@ -196,11 +196,13 @@ def bench_model(args):
     }
     progress(f'model: vectorized over {count:.0e} samples, {len(vector_cases)} cases x '
              f'{args.repeats} runs')
-    for _ in range(args.repeats):
-        for name, call in vector_cases.items():
-            start = time.perf_counter()
-            call()
-            raw['vector'].setdefault(name, []).append(count / (time.perf_counter() - start))
+
+    def rate(name, run):
+        start = time.perf_counter()
+        vector_cases[name]()
+        return count / (time.perf_counter() - start)
+
+    raw['vector'] = alternate(rate, args.repeats, tuple(vector_cases))
     # The same work on one block of samples solved again and again into the same outputs:
     # inputs and outputs stay in cache and no memory is taken, so this is the arithmetic alone.
     block = slice(0, model._BLOCK)
@@ -248,7 +250,7 @@ def bench_hotpath(args):
     env = environment()
     env['ROS_DOMAIN_ID'] = str(DOMAINS['hotpath'])
     completed = subprocess.run(
-        [sys.executable, str(HERE / 'hotpath.py'), '--domain', str(DOMAINS['hotpath']),
+        [*module_command('hotpath'), '--domain', str(DOMAINS['hotpath']),
          '--repeats', str(args.repeats)],
         env=env, cwd=REPO, capture_output=True, text=True, timeout=300, check=False)
     if completed.returncode != 0:
@@ -268,6 +270,11 @@ def bench_hotpath(args):
 # The live node over DDS
 
 
+def module_command(name):
+    """Return the command line that runs ``benchmarks/<name>.py`` (from the repository root)."""
+    return [sys.executable, '-m', f'benchmarks.{name}']
+
+
 def node_command(parameters=()):
     """Return the command line of the node as the suite runs it, with extra ``NAME:=VALUE``."""
     command = [sys.executable, '-m', 'ujoint_ros.node', '--ros-args']
@@ -277,8 +284,8 @@ def node_command(parameters=()):
 
 
 def relay_command(loop='own', best_effort=False):
-    """Return the command line of ``benchmarks/relay.py`` on input ``loop``, at the suite's QoS."""
-    return [sys.executable, str(HERE / 'relay.py'), '--loop', loop, '--depth', str(QOS_DEPTH)] + (
+    """Return the command line of ``benchmarks.relay`` on input ``loop``, at the suite's QoS."""
+    return [*module_command('relay'), '--loop', loop, '--depth', str(QOS_DEPTH)] + (
         ['--best-effort'] if best_effort else [])
 
 
@@ -303,7 +310,7 @@ def drive(name, args, workdir, rates):
     subject.wait_for_output('ready:', 30.0)
     result_path = workdir / f'{name}.json'
     try:
-        driver = [sys.executable, str(HERE / 'driver.py'), '--subject', name,
+        driver = [*module_command('driver'), '--subject', name,
                   '--domain', str(domain), '--pid', str(subject.process.pid),
                   '--depth', str(QOS_DEPTH), '--cpu-duration', str(args.cpu_duration),
                   '--step-duration', str(args.step_duration), '--json', str(result_path),
@@ -476,7 +483,7 @@ def bench_paired(args):
     raw, rows = {}, []
     for name, (a, a_parameters, b, b_parameters) in PAIRS.items():
         progress(f'paired: {name}, {args.cpu_duration:g} s at 1 kHz')
-        command = [sys.executable, str(HERE / 'paired.py'), '--domain',
+        command = [*module_command('paired'), '--domain',
                    str(DOMAINS['paired']), '--a', a, '--b', b,
                    '--duration', str(args.cpu_duration)]
         for parameter in a_parameters:
@@ -742,7 +749,7 @@ def main(argv=None):
             rows += section_rows
     report = {
         'date': date,
-        'command': shlex.join(['python', 'benchmarks/run.py', *(argv or sys.argv[1:])]),
+        'command': shlex.join(['python', '-m', 'benchmarks.run', *(argv or sys.argv[1:])]),
         'duration_s': time.monotonic() - _started,
         'machine': machine(),
         'load_average': [load_start, os.getloadavg()[0]],

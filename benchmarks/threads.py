@@ -9,9 +9,9 @@ switches (the thread slept: it waits for a message, or for a lock) and involunta
 preempted, mostly by a thread it had just woken). The psutil figures of the dds section say how
 much; these say why. Then the driver's own figures for the run.
 
-    python benchmarks/threads.py node --domain 74 [--param event_thread_batch:=false]
-    python benchmarks/threads.py node --domain 74 --dds-profile --param event_thread_batch:=false
-    python benchmarks/threads.py relay --domain 74
+    python -m benchmarks.threads node --domain 74 [--param event_thread_batch:=false]
+    python -m benchmarks.threads node --domain 74 --dds-profile --param event_thread_batch:=false
+    python -m benchmarks.threads relay --domain 74
 
 The last column, wake-ups per input sample (voluntary switches / 1000 per s), is the figure
 test_node.py once asserted for Fast DDS's event thread (``dds.ev``): about three by default,
@@ -24,16 +24,11 @@ import json
 import os
 from pathlib import Path
 import subprocess
-import sys
 import tempfile
 import time
 
-HERE = Path(__file__).resolve().parent
-REPO = HERE.parent
-sys.path.insert(0, str(REPO))
-
-from run import node_command, QOS_DEPTH, relay_command  # noqa: E402
-from ujoint_ros.child_process import child_environment, ChildProcess  # noqa: E402
+from benchmarks.run import module_command, node_command, QOS_DEPTH, relay_command, REPO
+from ujoint_ros.child_process import child_environment, ChildProcess
 
 
 def thread_counters(pid):
@@ -83,7 +78,7 @@ def main():
             pid = subject.process.pid
             result_path = Path(workdir) / 'driver.json'
             driver = subprocess.Popen(
-                [sys.executable, str(HERE / 'driver.py'), '--subject', arguments.subject,
+                [*module_command('driver'), '--subject', arguments.subject,
                  '--domain', str(arguments.domain), '--pid', str(pid),
                  '--depth', str(QOS_DEPTH), '--cpu-duration', str(arguments.seconds + 6),
                  '--windows', '2', '--rates', '1000', '--step-duration', '1',

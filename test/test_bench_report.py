@@ -6,19 +6,14 @@ The dds section is fed made-up driver results: a subject whose driver sent late 
 busy machine, and a target it misses says so; one whose driver sent on time says "MISSED".
 """
 
-import importlib.util
+import importlib
 
-from conftest import REPO_ROOT
 import pytest
 
 
 @pytest.fixture(scope='module')
 def run():
-    spec = importlib.util.spec_from_file_location(
-        'bench_run', REPO_ROOT / 'benchmarks' / 'run.py')
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return importlib.import_module('benchmarks.run')
 
 
 def test_row_verdicts(run):
@@ -85,7 +80,7 @@ def test_results_md_says_which_runs_were_busy(run, monkeypatch):
     late = dict.fromkeys(SUBJECTS, 0.2)
     late['relay'] = late['node'] = 0.9
     _, raw = _dds_section(run, monkeypatch, late)
-    report = {'date': '2026-12-13T09:00:00+00:00', 'command': 'python benchmarks/run.py',
+    report = {'date': '2026-12-13T09:00:00+00:00', 'command': 'python -m benchmarks.run',
               'duration_s': 1.0, 'load_average': [0.0, 0.0], 'rows': [], 'raw': {'dds': raw},
               'machine': {'nproc': 2, 'cpu': 'x', 'python': '3', 'numpy': '2'}}
     text = run.markdown(report)

@@ -148,9 +148,8 @@ def two_joint_inputs(count, start_s):
 
 def cpu_table(domain, duration):
     """Print the paired CPU ratio of the node with identification on over off."""
-    benchmarks = Path(__file__).resolve().parents[1] / 'benchmarks'
-    sys.path.insert(0, str(benchmarks))
-    import paired
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # benchmarks: not installed
+    from benchmarks import paired
 
     paired.inputs = two_joint_inputs   # the same driver, on two-joint messages
     args = argparse.Namespace(
