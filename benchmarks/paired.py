@@ -76,13 +76,15 @@ def run_pass(args, order):
     from sensor_msgs.msg import JointState
 
     roles = {'a': (args.a, args.a_param), 'b': (args.b, args.b_param)}
+    extra_env = {'a': getattr(args, 'a_env', []), 'b': getattr(args, 'b_env', [])}
     namespaces = dict(zip(order, ('first', 'second')))
     subjects = {}
     try:
         for key in order:
             kind, parameters = roles[key]
+            subject_env = dict(env, **dict(item.split('=', 1) for item in extra_env[key]))
             subjects[key] = ChildProcess(subject_command(kind, namespaces[key], parameters),
-                                         env, cwd=REPO, name=f'subject {key} ({kind})')
+                                         subject_env, cwd=REPO, name=f'subject {key} ({kind})')
         for subject in subjects.values():
             subject.wait_for_output('ready:', 30.0)
         rclpy.init(args=[])   # not sys.argv: its NAME:=VALUE would be taken as remaps
@@ -162,6 +164,10 @@ def main(argv=None):
                         help='a parameter of a (repeatable)')
     parser.add_argument('--b-param', action='append', default=[], metavar='NAME:=VALUE',
                         help='a parameter of b (repeatable)')
+    parser.add_argument('--a-env', action='append', default=[], metavar='NAME=VALUE',
+                        help='an environment variable of a alone (repeatable)')
+    parser.add_argument('--b-env', action='append', default=[], metavar='NAME=VALUE',
+                        help='an environment variable of b alone (repeatable)')
     parser.add_argument('--duration', type=float, default=24.0, help='s of 1 kHz input')
     parser.add_argument('--window', type=float, default=3.0, help='s per CPU window')
     args = parser.parse_args(argv)

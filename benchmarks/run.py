@@ -29,8 +29,9 @@ Sections (``--only`` picks some):
   beside a plain read of the same file with the ``mcap`` reader; skipped while the replay or
   the bag module does not exist.
 
-Prints one table on stdout, progress on stderr; writes ``benchmarks/results.json`` (raw) and
-``benchmarks/results.md`` (readable) unless ``--no-write``.
+Prints one table on stdout, progress on stderr; writes ``benchmarks/results.md`` (the table
+the README and NOTES.md quote, with every rate step) unless ``--no-write``, and the raw results
+of every run to ``--json PATH`` when asked (not kept in the repository: 2,200 lines a run).
 """
 
 import argparse
@@ -735,7 +736,9 @@ def main(argv=None):
     parser.add_argument('--replay-repeats', type=int, default=3, help='replay runs')
     parser.add_argument('--replay-args', default='', help='extra arguments for the replay')
     parser.add_argument('--no-write', action='store_true',
-                        help='print only; leave results.json and results.md alone')
+                        help='print only; leave results.md alone')
+    parser.add_argument('--json', type=Path, default=None, metavar='PATH',
+                        help='also write the raw results of every run here')
     args = parser.parse_args(argv)
 
     load_start = os.getloadavg()[0]
@@ -759,10 +762,12 @@ def main(argv=None):
     }
     print(table(rows))
     progress(f'done in {report["duration_s"]:.0f} s')
+    if args.json is not None:
+        args.json.write_text(json.dumps(report, indent=1) + '\n')
+        progress(f'wrote {args.json}')
     if not args.no_write:
-        (HERE / 'results.json').write_text(json.dumps(report, indent=1) + '\n')
         (HERE / 'results.md').write_text(markdown(report))
-        progress(f'wrote {HERE / "results.json"} and {HERE / "results.md"}')
+        progress(f'wrote {HERE / "results.md"}')
     return 0
 
 
