@@ -10,14 +10,15 @@ ask for the public path; the benchmarks set that variable to measure one against
 
 - **publish**: ``Publisher.handle.publish_raw(bytes)``, the C binding that ``Publisher.publish``
   calls for serialized bytes (Jazzy's ``Publisher.publish`` takes ``bytes`` too) after a type
-  check and a handle context of its own. Kept because it is measurably faster: about half of
-  ``Publisher.publish``'s cost per call (``benchmarks/private_rclpy.py``, figures in
-  benchmarks/NOTES.md, 2026-12-22), and the node publishes up to six outputs per input.
+  check and a handle context of its own. Kept because it is measurably faster: the public call
+  took 1.65-1.77 x as long (``benchmarks/private_rclpy.py``), the node's CPU 1.05 x (paired),
+  figures in benchmarks/NOTES.md, 2026-12-22; the node publishes up to six outputs per input.
 - **wait**: ``rclpy.impl.implementation_singleton.rclpy_implementation.WaitSet`` with the
   subscription handle's ``take_message``, which let :class:`ujoint_ros.input_thread.InputThread`
   wait on one subscription on a thread of its own. rclpy 7.1 has no public wait set; the public
   path is the executor (the subscription served by the node's ``SingleThreadedExecutor``, as a
-  plain rclpy node does), which costs more CPU per message (paired figures in NOTES.md).
+  plain rclpy node does), which cost 2.1 x the node's CPU and 2.9 x the bare relay's (paired,
+  NOTES.md, 2026-12-22).
 """
 
 from importlib import metadata
