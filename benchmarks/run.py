@@ -51,9 +51,8 @@ import tempfile
 import time
 import timeit
 
-import numpy as np
-
 from benchmarks.pairing import alternate
+import numpy as np
 from ujoint_ros import model
 from ujoint_ros.child_process import child_environment, ChildProcess
 

@@ -1,7 +1,9 @@
 # SPDX-License-Identifier: Apache-2.0
 """
-ujoint_ros.rclpy_private: the private rclpy calls, the versions they were checked on, and the
-public fallbacks (the input served by the executor when rclpy has no wait set for it).
+ujoint_ros.rclpy_private: the private rclpy calls and their public fallbacks.
+
+The rclpy versions they were checked on, the choice of path, and the input served by the
+executor when rclpy has no wait set for it.
 """
 
 import threading

@@ -490,6 +490,7 @@ class _Recorder(Listener):
             publisher.publish(message)
             self.spin_for(period)
 
+
 def _topics(scenario, samples):
     """Return ({input topic: type}, {output topic: type}, {topic: expected message count})."""
     inputs = {}
