@@ -9,25 +9,42 @@ against hostile chunks are in :func:`check_chunk_header`: doc/bag_reading.md.
 """
 
 import io
+import mmap
 import struct
-from typing import Dict, List, NamedTuple, Optional, Tuple
+from typing import Container, Dict, List, NamedTuple, Optional, Tuple, Union
 import zlib
 
 from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, Schema
 from ujoint_ros.bag.decompress import Decompressor, DECOMPRESSORS
 from ujoint_ros.bag.mcap_format import (CHUNK, CHUNK_RECORD_OPCODES, Corrupt,
-                                        FIRST_PRIVATE_OPCODE, MESSAGE, misplaced, OP_CHANNEL,
-                                        OP_CHUNK, OP_MESSAGE, OP_SCHEMA, RECORD, Refused, U64)
+                                        FIRST_PRIVATE_OPCODE, INDEX_HEADER, MESSAGE, misplaced,
+                                        OP_CHANNEL, OP_CHUNK, OP_MESSAGE, OP_MESSAGE_INDEX,
+                                        OP_SCHEMA, RECORD, Refused, U64)
 from ujoint_ros.bag.storage import BagMessage, Wanted
 
-#: Uncompressed over compressed size above which a chunk is refused as corrupt. The most
-#: compressible JointState stream (a robot standing still) reaches 16:1 with zstd; zeros reach
-#: 21000:1, which is what a decompression bomb is made of (doc/bag_reading.md).
-MAX_COMPRESSION_RATIO = 1000
+#: The most a codec can expand its data, uncompressed over compressed size; a chunk declaring
+#: more cannot be intact, and is refused before it is decompressed. zstd: an RLE block, 3 bytes
+#: of header and 1 byte, is at most 128 KiB (RFC 8878, Block_Maximum_Size), and no block type
+#: does better; lz4: a match length grows by at most 255 a byte; none: what is stored. Real logs
+#: come close: an empty 4000x4000 occupancy grid compresses 29,000:1 (doc/bag_reading.md).
+CODEC_MAX_RATIO = {'zstd': 32768, 'lz4': 256, '': 1}
+#: Records (of any kind) a chunk may hold per byte of its compressed data. Each message's
+#: times and sequence differ from the last one's: the densest stream measured (empty messages
+#: 1 ns apart, zstd level 19) takes 3.1 compressed bytes a record, at 1 kHz 5.3-7.6, while
+#: identical records, what a record bomb is made of, take almost none, and would each cost the
+#: replay a message, or a pass of its loop (doc/bag_reading.md).
+MAX_RECORDS_PER_BYTE = 4
+#: The smallest record (an opcode and a length of 0), bytes. A chunk that expands less than
+#: this times MAX_RECORDS_PER_BYTE cannot hold too many records, and is not counted: that
+#: spares the count to every chunk of JointStates (at most 16:1).
+_SMALLEST_RECORD = 9
+#: The records a chunk may hold: messages, schemas, channels and private records.
+_COUNTED_OPCODES = CHUNK_RECORD_OPCODES | {OP_MESSAGE} | frozenset(
+    range(FIRST_PRIVATE_OPCODE, 0x100))
 
 #: What the reader's chunk parsing is handed: the mapped file, or bytes of records.
-Buffer = bytes   # an mmap.mmap passes too: it supports the buffer protocol and slicing
+Buffer = Union[bytes, mmap.mmap]
 
 
 class ChunkHeader(NamedTuple):
@@ -64,12 +81,36 @@ def parse_chunk_header(buf: Buffer, offset: int, file_size: int) -> ChunkHeader:
     return ChunkHeader(offset, stop, raw_size, crc, compression, pos, data_length)
 
 
+def indexed_counts(buf: Buffer, at: int,
+                   file_size: int) -> Optional[Tuple[Dict[int, int], int]]:
+    """
+    Return the messages per channel that the message index records at ``at`` list, and their end.
+
+    Writers put a chunk's message indexes, one record per channel, right after it: they say
+    which channels the chunk holds without decompressing it. None when there are none, or when
+    one is cut off or malformed (the chunk is then decompressed to learn what it holds).
+    """
+    counts: Dict[int, int] = {}
+    pos = at
+    while pos + INDEX_HEADER.size <= file_size:
+        opcode, length, channel_id, entries_length = INDEX_HEADER.unpack_from(buf, pos)
+        if opcode != OP_MESSAGE_INDEX:
+            break
+        if (length != 6 + entries_length or entries_length % 16 or channel_id in counts
+                or pos + 9 + length > file_size):
+            return None
+        counts[channel_id] = entries_length // 16
+        pos += 9 + length
+    return (counts, pos) if counts else None
+
+
 def check_chunk_header(header: ChunkHeader, max_chunk_size: int) -> Decompressor:
     """
     Refuse a chunk before anything is allocated for its records; return its decompressor.
 
-    The guards: a declared size within ``max_chunk_size``, a known compression, a ratio of
-    declared to compressed size below :data:`MAX_COMPRESSION_RATIO`.
+    The guards: a declared size within ``max_chunk_size`` (what a chunk may cost in memory), a
+    known compression, and a ratio of declared to compressed size that its codec can reach
+    (:data:`CODEC_MAX_RATIO`).
     """
     raw_size, data_length = header.raw_size, header.data_length
     if raw_size > max_chunk_size:
@@ -80,9 +121,11 @@ def check_chunk_header(header: ChunkHeader, max_chunk_size: int) -> Decompressor
     if decompress is None:
         raise Refused(f'uses compression {header.compression[:40]!r}; only zstd, lz4 and none '
                       '(an empty name) can be read')
-    if raw_size > MAX_COMPRESSION_RATIO * max(data_length, 1):
+    bound = CODEC_MAX_RATIO[header.compression]
+    if raw_size > bound * data_length:
+        codec = header.compression or 'storing it uncompressed'
         raise Corrupt(f'it declares {raw_size} bytes from {data_length} compressed, a ratio '
-                      f'above {MAX_COMPRESSION_RATIO}:1 that no real log reaches')
+                      f'above the {bound}:1 that {codec} can reach')
     return decompress
 
 
@@ -94,7 +137,31 @@ def decompress_chunk(data: bytes, header: ChunkHeader, decompress: Decompressor)
         raise Corrupt(f'it decompresses to {len(raw)} bytes instead of {raw_size}')
     if header.crc and zlib.crc32(raw) != header.crc:
         raise Corrupt('CRC mismatch')
+    if raw_size > _SMALLEST_RECORD * MAX_RECORDS_PER_BYTE * header.data_length:
+        check_record_count(raw, MAX_RECORDS_PER_BYTE * header.data_length)
     return raw
+
+
+def check_record_count(raw: bytes, limit: int) -> None:
+    """
+    Refuse a chunk whose records ``raw`` are more than ``limit``, before any is parsed.
+
+    Walks the record lengths only, and stops at record ``limit`` + 1: what this costs is
+    bounded by the chunk's compressed size. A record that overruns the chunk, or one that a
+    chunk may not hold (zeros among them), ends the count: the parse says what is wrong.
+    """
+    unpack_record = RECORD.unpack_from
+    allowed = _COUNTED_OPCODES
+    pos, size, count = 0, len(raw) - RECORD.size, 0
+    while pos <= size:
+        opcode, length = unpack_record(raw, pos)
+        if opcode not in allowed:
+            return
+        count += 1
+        if count > limit:
+            raise Corrupt(f'it holds more than {limit} records, {MAX_RECORDS_PER_BYTE} a byte '
+                          'of its compressed data, which no recorder writes')
+        pos += 9 + length
 
 
 def scan_records(buf: Buffer, schemas: Dict[int, Schema], channels: Dict[int, Channel],
@@ -142,7 +209,7 @@ def scan_records(buf: Buffer, schemas: Dict[int, Schema], channels: Dict[int, Ch
 
 
 def chunk_messages(raw: bytes, wanted: Wanted,
-                   known: Dict[int, object]) -> Tuple[List[BagMessage], bool]:
+                   known: Container[int]) -> Tuple[List[BagMessage], bool]:
     """
     Return the messages of the ``wanted`` channels in a chunk's records ``raw``, in file order.
 
