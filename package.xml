@@ -38,6 +38,9 @@
   <exec_depend>python3-pil</exec_depend>
   <exec_depend>python3-psutil</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
+  <exec_depend>python3-pyarrow-pip</exec_depend>
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
@@ -46,8 +49,9 @@
   <test_depend>python3-catkin-pkg</test_depend>
   <test_depend>python3-yourdfpy-pip</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
-  <test_depend>python3-dask</test_depend>
-  <test_depend>python3-distributed</test_depend>
+  <test_depend>python3-pandas</test_depend>
+  <test_depend>python3-polars-pip</test_depend>
+  <test_depend>python3-duckdb-pip</test_depend>
   <test_depend>python3-mujoco-pip</test_depend>
   <test_depend>rosgraph_msgs</test_depend>
 
