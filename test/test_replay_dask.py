@@ -1,0 +1,164 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+Many logs on a Dask cluster (``ujoint_ros.replay_dask``): the rows and outputs of ``-j``.
+
+The cluster is a ``distributed.LocalCluster`` of two worker processes on 127.0.0.1 (no
+dashboard); the logs are fixtures copied into ``tmp_path`` beside a truncated copy, a file that
+is no MCAP and a log none of whose inputs is answered. Each row must equal the row of the same
+log replayed in this process (``replay_many`` with one job), and each output its messages,
+read back with the mcap reader with CRCs checked.
+"""
+
+from pathlib import Path
+import shutil
+import signal
+import socket
+import threading
+import time
+
+from mcap.reader import make_reader
+import numpy as np
+import pytest
+from ujoint_ros import cdr, replay_many
+from ujoint_ros.bag import BagWriter
+
+distributed = pytest.importorskip('distributed')
+replay_dask = pytest.importorskip('ujoint_ros.replay_dask')
+
+FIXTURES = Path(__file__).resolve().parent / 'fixtures'
+PARAMS = FIXTURES / 'constant_speed_30deg.yaml'
+LOGS = ('constant_speed_30deg', 'reversal_40deg', 'encoder_4096cpr', 'multi_joint_remap')
+
+
+@pytest.fixture(scope='module')
+def cluster():
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address=None, host='127.0.0.1') as local:
+        yield local
+
+
+def copy_logs(folder):
+    """Copy the fixtures into ``folder`` beside a truncated copy and a non-MCAP file."""
+    folder.mkdir(parents=True)
+    for name in LOGS:
+        shutil.copy(FIXTURES / f'{name}.mcap', folder)
+    data = (FIXTURES / 'steep_60deg.mcap').read_bytes()
+    (folder / 'cut.mcap').write_bytes(data[:len(data) // 2])
+    (folder / 'notes.mcap').write_text('not a bag\n')
+    return replay_many.expand_logs([folder])
+
+
+def messages(path):
+    """Return [(topic, log_time, publish_time, data)] of an MCAP, CRCs checked."""
+    with open(path, 'rb') as stream:
+        reader = make_reader(stream, validate_crcs=True)
+        return [(c.topic, m.log_time, m.publish_time, m.data)
+                for _, c, m in reader.iter_messages(log_time_order=False)]
+
+
+def comparable(row):
+    """A row without what differs between two runs into two folders (times, output path)."""
+    return {key: value for key, value in row.items() if key not in ('elapsed', 'output')}
+
+
+def test_rows_and_outputs_on_the_cluster_are_those_of_one_process(tmp_path, cluster):
+    logs = copy_logs(tmp_path / 'logs')
+    options = {'params': PARAMS}
+    here, there = tmp_path / 'here', tmp_path / 'there'
+    here.mkdir()
+    there.mkdir()
+    local_rows, local_interrupted = replay_many.replay_many(
+        logs, replay_many.output_paths(logs, here), options, jobs=1)
+    rows, interrupted = replay_dask.replay_on_cluster(
+        cluster.scheduler_address, logs, replay_many.output_paths(logs, there), options)
+    assert not interrupted and not local_interrupted
+    assert [comparable(row) for row in rows] == [comparable(row) for row in local_rows]
+    statuses = {Path(row['input']).name: row['status'] for row in rows}
+    assert statuses == {'constant_speed_30deg.mcap': 'ok', 'cut.mcap': 'failed',
+                        'encoder_4096cpr.mcap': 'ok', 'multi_joint_remap.mcap': 'failed',
+                        'notes.mcap': 'failed', 'reversal_40deg.mcap': 'ok'}
+    for row, local in zip(rows, local_rows):
+        if row['status'] == 'ok':
+            assert Path(row['output']).parent == there
+            assert messages(row['output']) == messages(local['output'])
+            assert len(messages(row['output'])) == row['outputs'] > 0
+        else:
+            assert not Path(row['output']).exists()
+    # The table the command prints is made of these rows: the same text but for the times.
+    assert (replay_many.table([dict(row, elapsed=0.0) for row in rows])
+            == replay_many.table([dict(row, elapsed=0.0) for row in local_rows]))
+
+
+def test_an_open_client_is_used_and_left_open(tmp_path, cluster):
+    logs = copy_logs(tmp_path / 'logs')[:1]
+    with distributed.Client(cluster, set_as_default=False) as client:
+        rows, _ = replay_dask.replay_on_cluster(None, logs, [tmp_path / 'out.mcap'],
+                                                {'params': PARAMS}, client=client)
+        assert client.status == 'running'
+        assert replay_dask.workers(client) == 2
+    assert rows[0]['status'] == 'ok' and rows[0]['answered'] == 200
+
+
+def free_port():
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
+
+
+def test_an_unreachable_scheduler_is_one_line_naming_it():
+    address = f'tcp://127.0.0.1:{free_port()}'   # nothing listens there
+    with pytest.raises(replay_dask.ClusterError) as raised:
+        replay_dask.connect(address, timeout=2.0)
+    message = str(raised.value)
+    assert address in message and 'cannot reach the Dask scheduler' in message
+    assert '\n' not in message
+
+
+def write_long_log(path, count):
+    """Write ``count`` 1 kHz JointStates with velocity and effort, in one call."""
+    index = np.arange(count)
+    stamps = 1_700_000_000 * 10**9 + index * 1_000_000
+    datas = cdr.JointStateEncoder('', 'input_shaft').encode_many(
+        stamps // 10**9, stamps % 10**9, np.mod(0.01 * index, 2 * np.pi) - np.pi,
+        np.full(count, 10.0), np.full(count, 1.5))
+    with BagWriter(path) as bag:
+        channel = bag.add_topic('/input_joint_states', 'sensor_msgs/msg/JointState')
+        bag.write_many([channel] * count, datas, stamps.tolist())
+
+
+def test_ctrl_c_stops_the_running_tasks_and_leaves_their_outputs_valid(tmp_path, cluster):
+    """SIGINT to this process while two long replays run on the cluster's two workers."""
+    folder = tmp_path / 'logs'
+    folder.mkdir()
+    count = 600_000
+    for k in range(4):
+        write_long_log(folder / f'long_{k}.mcap', count)
+    logs = replay_many.expand_logs([folder])
+    outputs = replay_many.output_paths(logs, None)
+
+    def interrupt_once_running():
+        # Both workers have opened their outputs: the first two replays are under way.
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and sum(o.exists() for o in outputs) < 2:
+            time.sleep(0.05)
+        # As Ctrl-C: to the main thread, so that its wait for the tasks is interrupted.
+        signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+
+    interrupter = threading.Thread(target=interrupt_once_running, daemon=True)
+    previous = signal.getsignal(signal.SIGINT)
+    interrupter.start()
+    rows, interrupted = replay_dask.replay_on_cluster(cluster.scheduler_address, logs, outputs,
+                                                      {'params': PARAMS})
+    interrupter.join()
+    assert signal.getsignal(signal.SIGINT) is previous   # given back
+    assert interrupted
+    stopped = [row for row in rows if row['status'] == 'interrupted' and row['messages']]
+    not_started = [row for row in rows if row['error'] == replay_many.NOT_STARTED]
+    # The replays running when Ctrl-C came stopped part-way; the others never read their log.
+    assert len(stopped) + len(not_started) + sum(row['status'] == 'ok' for row in rows) == 4
+    assert stopped, [row['status'] for row in rows]
+    for row in stopped:
+        assert 0 < row['answered'] < count
+        assert len(messages(row['output'])) == row['outputs']   # a complete MCAP
+    for row in not_started:
+        assert not Path(row['output']).exists()
