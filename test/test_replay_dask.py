@@ -9,24 +9,30 @@ log replayed in this process (``replay_many`` with one job), and each output its
 read back with the mcap reader with CRCs checked.
 """
 
+import json
+import os
 from pathlib import Path
 import shutil
 import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 
 from mcap.reader import make_reader
 import numpy as np
 import pytest
-from ujoint_ros import cdr, replay_many
+from ujoint_ros import cdr, replay, replay_engine, replay_many, replay_summary
 from ujoint_ros.bag import BagWriter
 
 distributed = pytest.importorskip('distributed')
 replay_dask = pytest.importorskip('ujoint_ros.replay_dask')
+pq = pytest.importorskip('pyarrow.parquet')
 
 FIXTURES = Path(__file__).resolve().parent / 'fixtures'
 PARAMS = FIXTURES / 'constant_speed_30deg.yaml'
+REPO = Path(__file__).resolve().parents[1]
 LOGS = ('constant_speed_30deg', 'reversal_40deg', 'encoder_4096cpr', 'multi_joint_remap')
 
 
@@ -57,7 +63,7 @@ def messages(path):
 
 
 def comparable(row):
-    """A row without what differs between two runs into two folders (times, output path)."""
+    """Return a row without what differs between runs into two folders (time, output)."""
     return {key: value for key, value in row.items() if key not in ('elapsed', 'output')}
 
 
@@ -85,8 +91,8 @@ def test_rows_and_outputs_on_the_cluster_are_those_of_one_process(tmp_path, clus
         else:
             assert not Path(row['output']).exists()
     # The table the command prints is made of these rows: the same text but for the times.
-    assert (replay_many.table([dict(row, elapsed=0.0) for row in rows])
-            == replay_many.table([dict(row, elapsed=0.0) for row in local_rows]))
+    assert (replay_summary.table([dict(row, elapsed=0.0) for row in rows])
+            == replay_summary.table([dict(row, elapsed=0.0) for row in local_rows]))
 
 
 def test_an_open_client_is_used_and_left_open(tmp_path, cluster):
@@ -162,3 +168,96 @@ def test_ctrl_c_stops_the_running_tasks_and_leaves_their_outputs_valid(tmp_path,
         assert len(messages(row['output'])) == row['outputs']   # a complete MCAP
     for row in not_started:
         assert not Path(row['output']).exists()
+
+
+def run_main(capsys, *argv):
+    code = replay.main([str(arg) for arg in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_the_command_on_the_cluster_prints_and_exits_as_with_jobs(tmp_path, capsys, cluster):
+    logs = copy_logs(tmp_path / 'logs')
+    for name in ('jobs', 'dask'):
+        (tmp_path / name).mkdir()
+    common = ['--params-file', PARAMS, '--format', 'parquet']
+    code_jobs, out_jobs, err_jobs = run_main(capsys, tmp_path / 'logs', '-j', 2, '--output-dir',
+                                             tmp_path / 'jobs', '--summary',
+                                             tmp_path / 'jobs.json', *common)
+    code_dask, out_dask, err_dask = run_main(capsys, tmp_path / 'logs', '--dask',
+                                             cluster.scheduler_address, '--output-dir',
+                                             tmp_path / 'dask', '--summary',
+                                             tmp_path / 'dask.json', *common)
+    assert code_dask == code_jobs == 1   # the bad logs fail alone, as with -j
+    assert err_dask == err_jobs.replace(str(tmp_path / 'jobs'), str(tmp_path / 'dask'))
+    table_rows = len(logs) + 1
+    assert ([line.rsplit(None, 1)[0] for line in out_dask.splitlines()[:table_rows]]
+            == [line.rsplit(None, 1)[0] for line in out_jobs.splitlines()[:table_rows]])
+    assert out_dask.splitlines()[table_rows:-1] == out_jobs.splitlines()[table_rows:-1]
+    assert f'on the Dask cluster at {cluster.scheduler_address} (2 workers)' in out_dask
+    rows_jobs = json.loads((tmp_path / 'jobs.json').read_text())
+    rows_dask = json.loads((tmp_path / 'dask.json').read_text())
+    assert [comparable(row) for row in rows_dask] == [comparable(row) for row in rows_jobs]
+    assert sorted(p.name for p in (tmp_path / 'dask').iterdir()) == sorted(
+        p.name for p in (tmp_path / 'jobs').iterdir()) == [
+        'constant_speed_30deg_ujoint.parquet', 'encoder_4096cpr_ujoint.parquet',
+        'reversal_40deg_ujoint.parquet']
+    for path in (tmp_path / 'dask').iterdir():
+        assert pq.read_table(path).equals(pq.read_table(tmp_path / 'jobs' / path.name))
+
+
+def test_the_command_names_an_unreachable_cluster_and_replays_nothing(tmp_path, capsys):
+    address = f'tcp://127.0.0.1:{free_port()}'
+    logs = copy_logs(tmp_path / 'logs')
+    code, stdout, stderr = run_main(capsys, tmp_path / 'logs', '--dask', address)
+    assert code == 1 and address in stderr and stdout == ''
+    assert not any(replay_engine.default_output_path(log).exists() for log in logs)
+
+
+def test_a_scheduler_and_workers_started_as_the_readme_says(tmp_path):
+    """``dask scheduler`` and ``dask worker`` as processes on 127.0.0.1, then the command."""
+    dask_command = Path(sys.executable).parent / 'dask'
+    if not dask_command.is_file():
+        pytest.skip(f'no dask command beside {sys.executable}')
+    copy_logs(tmp_path / 'logs')
+    (tmp_path / 'out').mkdir()
+    scheduler_file = tmp_path / 'scheduler.json'
+    environment = dict(os.environ, PYTHONPATH=str(REPO))
+    started = []
+    try:
+        started.append(subprocess.Popen(
+            [dask_command, 'scheduler', '--host', '127.0.0.1', '--port', '0',
+             '--no-dashboard', '--scheduler-file', scheduler_file], cwd=tmp_path,
+            env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        deadline = time.monotonic() + 60.0
+        while not scheduler_file.is_file() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())['address']
+        assert address.startswith('tcp://127.0.0.1:')
+        started.append(subprocess.Popen(
+            [dask_command, 'worker', address, '--host', '127.0.0.1', '--nworkers', '2',
+             '--nthreads', '1', '--no-dashboard', '--death-timeout', '60'], cwd=tmp_path,
+            env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        with distributed.Client(address, set_as_default=False, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+        done = subprocess.run(
+            [sys.executable, '-m', 'ujoint_ros.replay', tmp_path / 'logs', '--dask', address,
+             '--output-dir', tmp_path / 'out', '--params-file', PARAMS,
+             '--summary', tmp_path / 's.json'],
+            cwd=REPO, env=environment, capture_output=True, text=True, timeout=300)
+    finally:
+        for process in reversed(started):
+            process.terminate()
+        for process in reversed(started):
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+    assert done.returncode == 1, done.stderr   # the three bad logs
+    assert f'on the Dask cluster at {address} (2 workers)' in done.stdout
+    rows = json.loads((tmp_path / 's.json').read_text())
+    assert [row['status'] for row in rows].count('ok') == 3
+    for row in rows:
+        if row['status'] == 'ok':
+            assert len(messages(row['output'])) == row['outputs'] > 0

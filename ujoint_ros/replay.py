@@ -22,8 +22,8 @@ import time
 from ujoint_ros import replay_many
 from ujoint_ros.bag import add_max_chunk_size_option, BagError, DEFAULT_CHUNK_SIZE
 from ujoint_ros.replay_engine import (COMPRESSIONS, default_output_path, failed_summary,
-                                      normalize_namespace, one_line, replay, replay_file,
-                                      ReplayError, ReplaySettings)
+                                      FORMATS, normalize_namespace, one_line, replay,
+                                      replay_file, ReplayError, ReplaySettings)
 from ujoint_ros.replay_summary import INTERRUPTED, PROG, summary_format, table, write_summary
 
 #: Exit status of an interrupted replay (128 + SIGINT, as a shell reports it).
@@ -71,10 +71,19 @@ def build_parser():
     parser.add_argument('-j', '--jobs', type=_positive_int, default=os.cpu_count() or 1,
                         help='worker processes for many logs (default: the number of CPUs, '
                              f'{os.cpu_count() or 1} here)')
+    parser.add_argument('--dask', metavar='ADDRESS',
+                        help='replay the logs on the Dask cluster whose scheduler is at '
+                             'ADDRESS (e.g. tcp://127.0.0.1:8786) instead of in -j worker '
+                             'processes; the paths must be the same on every worker')
     parser.add_argument('--summary', type=Path, metavar='FILE',
                         help='also write the summary, one row per log, to FILE (.csv or .json)')
+    parser.add_argument('--format', choices=FORMATS, default=FORMATS[0], dest='output_format',
+                        help="the output: the node's messages as an MCAP bag, or a Parquet "
+                             'table of one row per answered input, <input stem>_ujoint.parquet '
+                             '(default: %(default)s)')
     parser.add_argument('--compression', choices=COMPRESSIONS, default=COMPRESSIONS[0],
-                        help='chunk compression of the output (default: %(default)s)')
+                        help='chunk compression of the output, or column compression of the '
+                             'table (default: %(default)s)')
     parser.add_argument('--chunk-size', type=_positive_int, default=DEFAULT_CHUNK_SIZE,
                         metavar='BYTES',
                         help='uncompressed chunk size of the output (default: %(default)s, '
@@ -113,20 +122,23 @@ def main(argv=None) -> int:
     if args.output_dir is not None and not args.output_dir.is_dir():
         print(f'{PROG}: {args.output_dir}: no such directory (--output-dir)', file=sys.stderr)
         return 1
-    if len(args.input) > 1 or replay_many.is_folder_of_logs(args.input[0]):
+    if args.output_format != 'mcap' and args.copy_input:
+        return _usage_error(parser, f'--copy-input writes into an MCAP; not with --format '
+                                    f'{args.output_format}')
+    if len(args.input) > 1 or replay_many.is_folder_of_logs(args.input[0]) or args.dask:
         if args.output is not None:
             return _usage_error(parser, '-o/--output names the output of one log; with many '
                                         'use --output-dir')
         return _main_many(args)
     output = args.output
     if output is None and args.output_dir is not None:
-        output = args.output_dir / default_output_path(args.input[0]).name
+        output = args.output_dir / default_output_path(args.input[0], args.output_format).name
     settings = ReplaySettings(
         input_path=args.input[0], output_path=output, params_file=args.params_file,
         input_topic=args.input_topic, namespace=args.namespace, copy_input=args.copy_input,
         force=args.force, progress=not args.quiet and sys.stderr.isatty(),
         compression=args.compression, chunk_size=args.chunk_size,
-        max_chunk_size=args.max_chunk_size)
+        max_chunk_size=args.max_chunk_size, output_format=args.output_format)
     started = time.monotonic()
     try:
         summary = replay(settings)
@@ -159,23 +171,36 @@ def _main_many(args):
     """Replay many logs (``main`` with several LOGs or a folder); return the exit status."""
     logs = replay_many.expand_logs(args.input)
     try:
-        outputs = replay_many.output_paths(logs, args.output_dir)
+        outputs = replay_many.output_paths(logs, args.output_dir, args.output_format)
     except ValueError as error:
         print(f'{PROG}: {error}', file=sys.stderr)
         return 1
     options = {'params': args.params_file, 'input_topic': args.input_topic,
                'namespace': args.namespace, 'copy_input': args.copy_input,
                'force': args.force, 'compression': args.compression,
-               'chunk_size': args.chunk_size, 'max_chunk_size': args.max_chunk_size}
+               'chunk_size': args.chunk_size, 'max_chunk_size': args.max_chunk_size,
+               'output_format': args.output_format}
     started = time.monotonic()
-    rows, interrupted = replay_many.replay_many(logs, outputs, options, args.jobs)
+    if args.dask:
+        from ujoint_ros import replay_dask   # distributed is imported for --dask only
+        try:
+            with replay_dask.connect(args.dask) as client:
+                where = (f'on the Dask cluster at {args.dask} '
+                         f'({replay_dask.workers(client)} workers)')
+                rows, interrupted = replay_dask.replay_on_cluster(args.dask, logs, outputs,
+                                                                  options, client=client)
+        except replay_dask.ClusterError as error:
+            print(f'{PROG}: {error}', file=sys.stderr)
+            return 1
+    else:
+        where = f'with {min(args.jobs, len(logs))} worker processes'
+        rows, interrupted = replay_many.replay_many(logs, outputs, options, args.jobs)
     elapsed = time.monotonic() - started
     if args.summary is not None:
         write_summary(args.summary, rows)
     if not args.quiet:
         print(table(rows))
-        print(f'{PROG}: {len(rows)} logs in {elapsed:.2f} s with {min(args.jobs, len(rows))} '
-              'worker processes')
+        print(f'{PROG}: {len(rows)} logs in {elapsed:.2f} s {where}')
     failed = [row for row in rows if row['status'] in ('failed', 'damaged')]
     for row in failed:
         print(f'{PROG}: {row["error"]}', file=sys.stderr)

@@ -2,8 +2,8 @@
 """
 ``ujoint_replay LOG [LOG ...] --dask ADDRESS``: many logs on an existing Dask cluster.
 
-Each log is one task, :func:`ujoint_ros.replay.replay_file` on one worker, submitted through
-``distributed.Client(ADDRESS)``; the rows come back in the order of the logs, the same rows
+Each log is one task, :func:`ujoint_ros.replay_engine.replay_file` on one worker, submitted
+through ``distributed.Client(ADDRESS)``; the rows come back in the order of the logs, the same rows
 ``-j N`` gives (:func:`ujoint_ros.replay_many.replay_many`), so the summary table, the
 ``--summary`` file and the exit status are the same. Nothing of ours schedules, queues or
 retries: the cluster does (a task whose worker dies is retried by Dask's own rules, and a
@@ -25,6 +25,9 @@ import signal
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
 import uuid
+
+from ujoint_ros.replay_engine import failed_summary, replay_file, ReplaySettings
+from ujoint_ros.replay_many import NOT_STARTED
 
 #: Seconds between two questions of a running task to the scheduler: has Ctrl-C been pressed?
 STOP_POLL_S = 0.5
@@ -76,8 +79,6 @@ def replay_on_worker(log: str, output: str, options: Dict, stop_event: str) -> D
 
     Returns the replay_file dict; 'interrupted before it started' if Ctrl-C came first.
     """
-    from ujoint_ros.replay import failed_summary, replay_file, ReplaySettings
-    from ujoint_ros.replay_many import NOT_STARTED
     stop = _ClusterStop(stop_event)
     if stop():
         return failed_summary(ReplaySettings(Path(log), Path(output)), NOT_STARTED,
@@ -160,7 +161,6 @@ def _run(client, logs, outputs, options):
 
 def _row_of(future, job):
     """Return a finished task's row; a task that failed (its worker died) gives a failed row."""
-    from ujoint_ros.replay import failed_summary, ReplaySettings
     try:
         return future.result()
     except Exception as error:  # noqa: B902 - KilledWorker, a lost scheduler, or a bug

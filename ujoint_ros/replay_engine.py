@@ -78,6 +78,10 @@ COMPRESSIONS = ('zstd', 'lz4', 'none')
 
 #: What every output file's name ends in (``<input stem>_ujoint.mcap``).
 OUTPUT_SUFFIX = '_ujoint.mcap'
+#: Output formats, the default first: the node's messages as an MCAP bag, or a Parquet table of
+#: one row per answered input (:mod:`ujoint_ros.table`); each with the suffix of its file.
+OUTPUT_SUFFIXES = {'mcap': OUTPUT_SUFFIX, 'parquet': '_ujoint.parquet'}
+FORMATS = tuple(OUTPUT_SUFFIXES)
 
 _NAMESPACE_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
@@ -131,12 +135,16 @@ def normalize_namespace(namespace):
     return '/' + '/'.join(tokens)
 
 
-def default_output_path(input_path):
-    """Return ``<input stem>_ujoint.mcap`` beside the input (a file or a rosbag2 directory)."""
+def default_output_path(input_path, output_format='mcap'):
+    """
+    Return ``<input stem>_ujoint.mcap`` beside the input (a file or a rosbag2 directory).
+
+    ``<input stem>_ujoint.parquet`` for the ``output_format`` 'parquet'.
+    """
     path = Path(input_path)
     resolved = path.resolve()
     stem = resolved.name if path.is_dir() else path.stem
-    return resolved.parent / f'{stem}{OUTPUT_SUFFIX}'
+    return resolved.parent / f'{stem}{OUTPUT_SUFFIXES[output_format]}'
 
 
 class ReplaySettings(NamedTuple):
@@ -154,6 +162,8 @@ class ReplaySettings(NamedTuple):
     compression: str = 'zstd'
     chunk_size: int = DEFAULT_CHUNK_SIZE
     max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE
+    #: 'mcap' (the node's messages) or 'parquet' (a table, one row per answered input)
+    output_format: str = 'mcap'
 
 
 # -- set-up: parameters, input, output ---------------------------------------------------------
@@ -309,8 +319,12 @@ def copy_plan(input_path, topics, outputs):
 class _Replayer:
     """One pass over the input: the pipeline message by message, the model per block."""
 
-    def __init__(self, writer, summary, joint, settings, values, input_topic, copy_topics):
+    def __init__(self, writer, summary, joint, settings, values, input_topic, copy_topics,
+                 table=None):
         self.writer = writer
+        #: a ujoint_ros.table.TableWriter that takes each block's values instead of the
+        #: writer's messages (--format parquet); the writer is then None
+        self.table = table
         self.summary = summary
         self.joint = joint
         self.input_topic = input_topic
@@ -321,8 +335,27 @@ class _Replayer:
         # The model's outputs, kept from block to block (out=): taking 10 MB fresh for each
         # block of 50,000 inputs costs the model time (benchmarks/NOTES.md).
         self._solution_arrays = None
+        self.cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
+        self.channel_topics, self.copy_channels, self.copy = {}, {}, False
+        self.identification = summary.identification = None
+        if writer is not None:
+            self._add_channels(writer, values, copy_topics)
+        # identify_output_joint: what the node reports of it, on /diagnostics (live_identify).
+        if values['identify_output_joint']:
+            # Imported here: live_identify imports scipy.optimize, 1.0-1.4 s of every replay's
+            # start-up (a fifth of a 100k-message replay) that a replay without it never uses.
+            from ujoint_ros.live_identify import ReplayIdentification
+            status_name = summary.topics.state.rsplit('/', 1)[0] + '/' + NODE_NAME
+            self.identification = summary.identification = ReplayIdentification(
+                values, status_name)
+            if writer is not None:
+                self.channel_diagnostics = writer.add_topic(
+                    '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', 10)
+
+    def _add_channels(self, writer, values, copy_topics):
+        """Add the output topics, their encoders and the copied topics to the MCAP writer."""
         qos, depth = values['qos_reliability'], values['qos_depth']
-        topics = summary.topics
+        topics = self.summary.topics
         self.channel_state = writer.add_topic(topics.state, JOINT_STATE, qos, depth)
         self.channel_orientation = writer.add_topic(topics.orientation, QUATERNION_STAMPED,
                                                     qos, depth)
@@ -341,22 +374,10 @@ class _Replayer:
         self.encode_base = cdr.WrenchStampedEncoder(values['base_frame']).encode_many
         self.encode_cross_states = cdr.JointStatesEncoder(
             '', joint_names(values['urdf_prefix'])).encode_many
-        self.cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
         # Copied topics keep their names; their channels come from the same writer.
         self.copy_channels = {topic: writer.add_topic(topic, msgtype, **keywords)
                               for topic, msgtype, keywords in copy_topics}
         self.copy = bool(copy_topics)
-        # identify_output_joint: what the node reports of it, on /diagnostics (live_identify).
-        self.identification = summary.identification = None
-        if values['identify_output_joint']:
-            # Imported here: live_identify imports scipy.optimize, 1.0-1.4 s of every replay's
-            # start-up (a fifth of a 100k-message replay) that a replay without it never uses.
-            from ujoint_ros.live_identify import ReplayIdentification
-            status_name = topics.state.rsplit('/', 1)[0] + '/' + NODE_NAME
-            self.identification = summary.identification = ReplayIdentification(
-                values, status_name)
-            self.channel_diagnostics = writer.add_topic(
-                '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', 10)
 
     def run(self, messages, progress=None, stop=None):
         """
@@ -429,7 +450,7 @@ class _Replayer:
 
     def _identify(self, layout, sec, nanosec, values, log_time):
         due = self.identification.record_read(layout, sec, nanosec, values, log_time)
-        if due is not None:
+        if due is not None and self.writer is not None:
             self.writer.write(self.channel_diagnostics, due[1], due[0])
 
     def _flush(self, rows, positions, log_times, copied):
@@ -485,11 +506,21 @@ class _Replayer:
         bend = {} if bends[0] is None else dict(zip(
             ('shaft_angle', 'shaft_angle_rate', 'shaft_angle_acceleration'),
             np.array(bends, dtype=np.float64).T))
-        solution = self.joint.solve(phi1, omega1,
-                                    np.array(epsilon1, dtype=np.float64), torque, check=False,
+        epsilon1 = np.array(epsilon1, dtype=np.float64)
+        solution = self.joint.solve(phi1, omega1, epsilon1, torque, check=False,
                                     out=JointSolution(*(v[:count] for v in self._solution_arrays)),
                                     **bend)
         self.summary.add_solutions(omega1, torque, has_torque, solution)
+        if self.table is not None:   # --format parquet: the block's row group, no messages
+            position, velocity = self.cross_joints.of(phi1, solution, bend.get('shaft_angle'),
+                                                      bend.get('shaft_angle_rate', 0.0))
+            self.table.write(sec=sec, nanosec=nanosec, log_time=log_times, phi1=phi1,
+                             omega1=omega1, epsilon1=epsilon1, torque1=torque,
+                             has_torque=has_torque, solution=solution,
+                             cross_position=position, cross_velocity=velocity,
+                             bend=bend or None)
+            self.summary.table_rows += count
+            return []
         keys = np.array(positions, dtype=np.int64) * 8
         angle, speed = solution.output_angle, solution.output_speed
         zeros = np.zeros(count)
@@ -570,7 +601,20 @@ def replay(settings, warn=None, stop=None):
         warn(f'{params_file}: ignoring parameters the node does not declare: '
              f'{", ".join(ignored)}')
     input_path = Path(settings.input_path)
-    output_path = Path(settings.output_path or default_output_path(input_path))
+    output_format = settings.output_format
+    if output_format not in FORMATS:
+        raise ReplayError(f'unknown output format {output_format!r}; one of: '
+                          f'{", ".join(FORMATS)}')
+    if output_format == 'parquet':
+        try:
+            import pyarrow.parquet  # noqa: F401 - only to say now, not half-way, if it is missing
+        except ImportError as error:
+            raise ReplayError(f'--format parquet needs pyarrow ({error}); pip install '
+                              'pyarrow') from None
+    if output_format != 'mcap' and settings.copy_input:
+        raise ReplayError('--copy-input copies the input messages into the output MCAP; a '
+                          f'{output_format} table has no place for them')
+    output_path = Path(settings.output_path or default_output_path(input_path, output_format))
     topics_out = output_topics(namespace)
     with BagReader(input_path, settings.max_chunk_size) as bag:
         topics = bag.topics()
@@ -597,11 +641,19 @@ def replay(settings, warn=None, stop=None):
         # collector would only rescan the block held in memory, again and again.
         gc.disable()
         try:
-            with BagWriter(output_path, compression=settings.compression,
-                           chunk_size=settings.chunk_size, overwrite=settings.force) as writer:
-                replayer = _Replayer(writer, summary, joint, estimator, values, input_topic,
-                                     copy_topics)
-                error = replayer.run(messages, progress, stop)
+            if output_format == 'mcap':
+                with BagWriter(output_path, compression=settings.compression,
+                               chunk_size=settings.chunk_size,
+                               overwrite=settings.force) as writer:
+                    replayer = _Replayer(writer, summary, joint, estimator, values,
+                                         input_topic, copy_topics)
+                    error = replayer.run(messages, progress, stop)
+            else:
+                summary.table_rows = 0
+                with _open_table(output_path, settings, values, joint, input_topic) as table:
+                    replayer = _Replayer(None, summary, joint, estimator, values, input_topic,
+                                         copy_topics, table=table)
+                    error = replayer.run(messages, progress, stop)
         finally:
             if gc_was_enabled:
                 gc.enable()
@@ -622,16 +674,30 @@ def replay(settings, warn=None, stop=None):
     return summary
 
 
+def _open_table(output_path, settings, values, joint, input_topic):
+    """Return the TableWriter of a --format parquet replay (pyarrow is imported only here)."""
+    from ujoint_ros import table
+    return table.TableWriter(
+        output_path, log=table.log_name(settings.input_path), parameters=values,
+        shaft_angle=joint.shaft_angle, yoke_phase=joint.yoke_phase,
+        cross_joints=joint_names(values['urdf_prefix']), namespace=settings.namespace,
+        source={'input': str(settings.input_path), 'input_topic': input_topic},
+        compression=settings.compression, overwrite=settings.force)
+
+
 def replay_file(input_path, output_path=None, params=None, *, input_topic=None, namespace='',
                 copy_input=False, force=False, compression='zstd',
-                chunk_size=DEFAULT_CHUNK_SIZE, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE, stop=None):
+                chunk_size=DEFAULT_CHUNK_SIZE, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE, stop=None,
+                output_format='mcap'):
     """
     Replay one log; return its summary as a plain dict (:meth:`ReplaySummary.as_dict`).
 
     ``input_path`` is a ``.mcap`` file or a rosbag2 directory; ``output_path`` the ``.mcap`` to
     write (default: ``<input stem>_ujoint.mcap`` beside the input); ``params`` a
     ``ros__parameters`` YAML file of the node (default: the package's ``config/ujoint.yaml``).
-    The keywords are the command line's options; ``stop``: see :func:`replay`.
+    The keywords are the command line's options (``output_format`` is ``--format``: 'mcap'
+    or 'parquet', whose default output is ``<input stem>_ujoint.parquet``); ``stop``: see
+    :func:`replay`.
 
     Never raises for a bad log: a log that cannot be replayed gives a dict with ``status``
     'failed', ``error`` its one-line reason (naming the file) and no output; a damaged one
@@ -645,7 +711,8 @@ def replay_file(input_path, output_path=None, params=None, *, input_topic=None, 
         output_path=Path(output_path) if output_path is not None else None,
         params_file=Path(params) if params is not None else None, input_topic=input_topic,
         namespace=normalize_namespace(namespace), copy_input=copy_input, force=force,
-        compression=compression, chunk_size=chunk_size, max_chunk_size=max_chunk_size)
+        compression=compression, chunk_size=chunk_size, max_chunk_size=max_chunk_size,
+        output_format=output_format)
     started = time.monotonic()
     warnings = []
     try:
@@ -661,7 +728,8 @@ def replay_file(input_path, output_path=None, params=None, *, input_topic=None, 
 
 def failed_summary(settings, reason, elapsed=0.0, status='failed'):
     """Return the :func:`replay_file` dict of a log that gave no output, for ``reason``."""
-    output = settings.output_path or default_output_path(settings.input_path)
+    output = settings.output_path or default_output_path(settings.input_path,
+                                                         settings.output_format)
     return {
         'input': str(settings.input_path), 'output': str(output), 'input_topic': None,
         'status': status, 'error': reason, 'messages': 0, 'inputs': 0, 'answered': 0,

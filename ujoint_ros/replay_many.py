@@ -81,15 +81,16 @@ def expand_logs(paths):
     return logs
 
 
-def output_paths(logs, output_dir):
+def output_paths(logs, output_dir, output_format='mcap'):
     """
     Return each log's output: ``<stem>_ujoint.mcap`` in ``output_dir`` (None: beside the log).
 
-    Raises ValueError if two logs would write the same file.
+    ``<stem>_ujoint.parquet`` for the ``output_format`` 'parquet'. Raises ValueError if two
+    logs would write the same file.
     """
     outputs = []
     for log in logs:
-        beside = default_output_path(log)
+        beside = default_output_path(log, output_format)
         outputs.append(beside if output_dir is None else Path(output_dir) / beside.name)
     taken = {}
     for log, output in zip(logs, outputs):

@@ -67,10 +67,14 @@ class ReplaySummary:
         self.error = None
         #: a ReplayIdentification when identify_output_joint is set
         self.identification = None
+        #: rows written to the table with --format parquet (one per answered input), else None
+        self.table_rows = None
 
     @property
     def outputs_written(self):
-        """Return the number of output messages written (copied inputs not counted)."""
+        """Return the output messages written (copied inputs not counted), or table rows."""
+        if self.table_rows is not None:
+            return self.table_rows
         return sum(self.written[topic] for topic in self.topics)
 
     @property
@@ -140,11 +144,13 @@ class ReplaySummary:
         lines = [
             f'{PROG}: {self.input_path} -> {self.output_path}',
             f'  read      {self.read} messages, {self.inputs} inputs on {self.input_topic}',
-            f'  answered  {self.accepted} inputs; wrote {self.outputs_written} outputs'
+            f'  answered  {self.accepted} inputs; wrote {self.outputs_written} '
+            + ('outputs' if self.table_rows is None else 'table rows')
             + (f' and copied {self.copied} input messages' if self.copied else ''),
         ]
-        for topic in self.topics:
-            lines.append(f'    {topic}: {self.written[topic]}')
+        if self.table_rows is None:
+            for topic in self.topics:
+                lines.append(f'    {topic}: {self.written[topic]}')
         lines.append('  dropped   ' + _counts(self.drops, DROP_REASONS))
         lines.append('  repaired  ' + _counts(self.repairs, REPAIR_REASONS))
         if self.ratio_min <= self.ratio_max:
