@@ -242,3 +242,14 @@ def test_many_tables_in_one_folder_read_as_one_dataset(tmp_path):
     assert duck == sizes
     assert [path.name for path in table.dataset_files(tmp_path)] == [
         f'{log}_ujoint.parquet' for log in sorted(sizes)]
+
+
+def test_floats_are_byte_stream_split_and_stamps_deltas(tmp_path):
+    path = tmp_path / 'enc.parquet'
+    write(path, [block(np.random.default_rng(4), 500, 0)])
+    row_group = pq.ParquetFile(path).metadata.row_group(0)
+    encodings = {row_group.column(k).path_in_schema: set(row_group.column(k).encodings)
+                 for k in range(row_group.num_columns)}
+    assert 'BYTE_STREAM_SPLIT' in encodings['output_speed']
+    assert 'DELTA_BINARY_PACKED' in encodings['stamp']
+    assert 'RLE_DICTIONARY' in encodings['log']

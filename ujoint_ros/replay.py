@@ -56,7 +56,8 @@ def build_parser():
     parser = argparse.ArgumentParser(
         prog=PROG,
         description='Compute offline, from a recorded bag, the outputs ujoint_node would have '
-                    'published for its JointState input, and write them to a new MCAP bag. '
+                    'published for its JointState input, and write them to a new MCAP bag '
+                    '(or, with --format parquet, a table of one row per answered input). '
                     'Exit 1, with one line saying why and no output file, if no input is '
                     'answered (for one, input_joint names no joint of the input).')
     parser.add_argument('input', type=Path, nargs='+', metavar='LOG',
@@ -64,10 +65,11 @@ def build_parser():
                              'holding them (each .mcap and rosbag2 directory directly in it, '
                              'outputs *_ujoint.mcap skipped)')
     parser.add_argument('-o', '--output', type=Path,
-                        help='the .mcap to write, for one log (default: <input stem>_ujoint.mcap '
-                             'beside the input, or in --output-dir)')
+                        help='the .mcap (.parquet) to write, for one log (default: <input '
+                             'stem>_ujoint.mcap beside the input, or in --output-dir)')
     parser.add_argument('--output-dir', type=Path,
-                        help='write each output, <input stem>_ujoint.mcap, into this directory')
+                        help='write each output, <input stem>_ujoint.mcap (.parquet), into this '
+                             'directory')
     parser.add_argument('-j', '--jobs', type=_positive_int, default=os.cpu_count() or 1,
                         help='worker processes for many logs (default: the number of CPUs, '
                              f'{os.cpu_count() or 1} here)')

@@ -233,10 +233,18 @@ class TableWriter:
         # Opened exclusively, as BagWriter opens its MCAP: an existing file is never truncated
         # by mistake; pyarrow writes into the stream it is given.
         self._stream = open(self.path, 'wb' if overwrite else 'xb')
+        # Floats as BYTE_STREAM_SPLIT (their bytes regrouped by place: the exponents and high
+        # mantissa bytes of neighbouring samples compress together), the stamps as deltas (a
+        # steady rate is a run of equal numbers): 25 % smaller than PLAIN under zstd for 1 M
+        # inputs (doc/table.md). Every reader tested (pyarrow, polars, DuckDB) reads both.
+        encodings = {column.name: ('DELTA_BINARY_PACKED' if column.type == _NS_UTC
+                                   else 'BYTE_STREAM_SPLIT')
+                     for column in self.columns if column.name != 'log'}
         try:
             self._writer = pq.ParquetWriter(self._stream, self.schema,
                                             compression=PARQUET_COMPRESSION[compression],
-                                            use_dictionary=['log'], write_statistics=True)
+                                            use_dictionary=['log'], column_encoding=encodings,
+                                            write_statistics=True)
         except BaseException:
             self._stream.close()
             raise
