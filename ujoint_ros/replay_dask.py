@@ -31,8 +31,9 @@ from ujoint_ros.replay_many import NOT_STARTED
 
 #: Seconds between two questions of a running task to the scheduler: has Ctrl-C been pressed?
 STOP_POLL_S = 0.5
-#: Seconds to wait for the scheduler when connecting.
-CONNECT_TIMEOUT_S = 30.0
+#: Seconds to wait for the scheduler when connecting (a scheduler answers in milliseconds; a
+#: wrong address should not keep the command for long).
+CONNECT_TIMEOUT_S = 10.0
 
 
 class ClusterError(Exception):

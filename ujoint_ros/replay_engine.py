@@ -39,6 +39,10 @@ summary's ``error`` names the file and the problem.
 An input of which no message is answered (every one dropped: a joint that is not there, or
 messages that are no JointState) is no result: :class:`NoAnswerError` says why and names the
 joints the input holds, and no output file is left.
+
+With ``output_format`` 'parquet' (``--format parquet``) the same values go, instead of
+messages, into a Parquet table of one row per answered input
+(:class:`ujoint_ros.table.TableWriter`, a row group per block); the rules above hold for it too.
 """
 
 import collections
