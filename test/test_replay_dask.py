@@ -261,3 +261,33 @@ def test_a_scheduler_and_workers_started_as_the_readme_says(tmp_path):
     for row in rows:
         if row['status'] == 'ok':
             assert len(messages(row['output'])) == row['outputs'] > 0
+
+
+def test_ctrl_c_to_the_command_on_the_cluster_exits_130_with_the_summary(tmp_path, cluster):
+    folder = tmp_path / 'logs'
+    folder.mkdir()
+    for k in range(3):
+        write_long_log(folder / f'long_{k}.mcap', 600_000)
+    outputs = replay_many.output_paths(replay_many.expand_logs([folder]), None)
+    command = subprocess.Popen(
+        [sys.executable, '-m', 'ujoint_ros.replay', folder, '--dask', cluster.scheduler_address,
+         '--params-file', PARAMS, '--summary', tmp_path / 's.json'],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and sum(o.exists() for o in outputs) < 2:
+            time.sleep(0.05)
+        command.send_signal(signal.SIGINT)
+        stdout, stderr = command.communicate(timeout=120)
+    finally:
+        if command.poll() is None:
+            command.kill()
+            command.wait()
+    assert command.returncode == 130, stderr
+    assert 'interrupted; every output written is complete' in stderr
+    assert 'long_0.mcap' in stdout and 'interrupted' in stdout   # the table is printed
+    rows = json.loads((tmp_path / 's.json').read_text())
+    assert [row['status'] for row in rows].count('interrupted') >= 2
+    for row in rows:
+        if Path(row['output']).exists():
+            assert len(messages(row['output'])) == row['outputs']
