@@ -20,11 +20,9 @@ import sys
 import threading
 import time
 
-from mcap.reader import make_reader
-import numpy as np
+from log_helpers import messages, without_times, write_long_log
 import pytest
-from ujoint_ros import cdr, replay, replay_engine, replay_many, replay_summary
-from ujoint_ros.bag import BagWriter
+from ujoint_ros import replay, replay_engine, replay_many, replay_summary
 
 distributed = pytest.importorskip('distributed')
 replay_dask = pytest.importorskip('ujoint_ros.replay_dask')
@@ -54,19 +52,6 @@ def copy_logs(folder):
     return replay_many.expand_logs([folder])
 
 
-def messages(path):
-    """Return [(topic, log_time, publish_time, data)] of an MCAP, CRCs checked."""
-    with open(path, 'rb') as stream:
-        reader = make_reader(stream, validate_crcs=True)
-        return [(c.topic, m.log_time, m.publish_time, m.data)
-                for _, c, m in reader.iter_messages(log_time_order=False)]
-
-
-def comparable(row):
-    """Return a row without what differs between runs into two folders (time, output)."""
-    return {key: value for key, value in row.items() if key not in ('elapsed', 'output')}
-
-
 def test_rows_and_outputs_on_the_cluster_are_those_of_one_process(tmp_path, cluster):
     logs = copy_logs(tmp_path / 'logs')
     options = {'params': PARAMS}
@@ -78,7 +63,7 @@ def test_rows_and_outputs_on_the_cluster_are_those_of_one_process(tmp_path, clus
     rows, interrupted = replay_dask.replay_on_cluster(
         cluster.scheduler_address, logs, replay_many.output_paths(logs, there), options)
     assert not interrupted and not local_interrupted
-    assert [comparable(row) for row in rows] == [comparable(row) for row in local_rows]
+    assert [without_times(row) for row in rows] == [without_times(row) for row in local_rows]
     statuses = {Path(row['input']).name: row['status'] for row in rows}
     assert statuses == {'constant_speed_30deg.mcap': 'ok', 'cut.mcap': 'failed',
                         'encoder_4096cpr.mcap': 'ok', 'multi_joint_remap.mcap': 'failed',
@@ -118,18 +103,6 @@ def test_an_unreachable_scheduler_is_one_line_naming_it():
     message = str(raised.value)
     assert address in message and 'cannot reach the Dask scheduler' in message
     assert '\n' not in message
-
-
-def write_long_log(path, count):
-    """Write ``count`` 1 kHz JointStates with velocity and effort, in one call."""
-    index = np.arange(count)
-    stamps = 1_700_000_000 * 10**9 + index * 1_000_000
-    datas = cdr.JointStateEncoder('', 'input_shaft').encode_many(
-        stamps // 10**9, stamps % 10**9, np.mod(0.01 * index, 2 * np.pi) - np.pi,
-        np.full(count, 10.0), np.full(count, 1.5))
-    with BagWriter(path) as bag:
-        channel = bag.add_topic('/input_joint_states', 'sensor_msgs/msg/JointState')
-        bag.write_many([channel] * count, datas, stamps.tolist())
 
 
 def test_ctrl_c_stops_the_running_tasks_and_leaves_their_outputs_valid(tmp_path, cluster):
@@ -197,7 +170,7 @@ def test_the_command_on_the_cluster_prints_and_exits_as_with_jobs(tmp_path, caps
     assert f'on the Dask cluster at {cluster.scheduler_address} (2 workers)' in out_dask
     rows_jobs = json.loads((tmp_path / 'jobs.json').read_text())
     rows_dask = json.loads((tmp_path / 'dask.json').read_text())
-    assert [comparable(row) for row in rows_dask] == [comparable(row) for row in rows_jobs]
+    assert [without_times(row) for row in rows_dask] == [without_times(row) for row in rows_jobs]
     assert sorted(p.name for p in (tmp_path / 'dask').iterdir()) == sorted(
         p.name for p in (tmp_path / 'jobs').iterdir()) == [
         'constant_speed_30deg_ujoint.parquet', 'encoder_4096cpr_ujoint.parquet',

@@ -20,13 +20,14 @@ import subprocess
 import sys
 import time
 
+from log_helpers import messages, without_times, write_long_log
 from mcap.reader import make_reader
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 from test_replay import assert_three_decoders_agree, plain_fields, read_with_mcap_ros2
-from ujoint_ros import cdr, replay, replay_many
-from ujoint_ros.bag import BagReader, BagWriter
+from ujoint_ros import replay, replay_many
+from ujoint_ros.bag import BagReader
 from ujoint_ros.replay import replay_file
 from ujoint_ros.topics import OUTPUT_NAMES
 
@@ -49,19 +50,6 @@ def copy_logs(folder, names=GOOD + (UNANSWERED,), bad=True):
         (folder / 'cut.mcap').write_bytes(data[:len(data) // 2])
         (folder / 'notes.mcap').write_text('not a bag\n')
     return folder
-
-
-def messages(path):
-    """Return [(topic, log_time, publish_time, data)] of a file, CRCs checked, in file order."""
-    with open(path, 'rb') as stream:
-        reader = make_reader(stream, validate_crcs=True)
-        return [(c.topic, m.log_time, m.publish_time, m.data)
-                for _, c, m in reader.iter_messages(log_time_order=False)]
-
-
-def without_times(row):
-    """Return a summary row without what differs between two runs (elapsed, output path)."""
-    return {key: value for key, value in row.items() if key not in ('elapsed', 'output')}
 
 
 def run_main(capsys, *argv):
@@ -208,18 +196,6 @@ def test_replay_file_on_a_dask_cluster_equals_the_sequential_replays(tmp_path):
     for log, row in zip(logs, sequential):
         if row['status'] == 'ok':
             assert messages(tmp_path / 'dask' / log.name) == messages(tmp_path / 'seq' / log.name)
-
-
-def write_long_log(path, count):
-    """Write a log of ``count`` 1 kHz JointStates with velocity and effort, in one call."""
-    index = np.arange(count)
-    stamps = 1_700_000_000 * 10**9 + index * 1_000_000
-    datas = cdr.JointStateEncoder('', 'input_shaft').encode_many(
-        stamps // 10**9, stamps % 10**9, np.mod(0.01 * index, 2 * np.pi) - np.pi,
-        np.full(count, 10.0), np.full(count, 1.5))
-    with BagWriter(path) as bag:
-        channel = bag.add_topic('/input_joint_states', 'sensor_msgs/msg/JointState')
-        bag.write_many([channel] * count, datas, stamps.tolist())
 
 
 @pytest.mark.parametrize('to_group, jobs', [(True, 2), (False, 2), (True, 1)],
