@@ -681,12 +681,16 @@ def replay(settings, warn=None, stop=None):
 def _open_table(output_path, settings, values, joint, input_topic):
     """Return the TableWriter of a --format parquet replay (pyarrow is imported only here)."""
     from ujoint_ros import table
-    return table.TableWriter(
-        output_path, log=table.log_name(settings.input_path), parameters=values,
-        shaft_angle=joint.shaft_angle, yoke_phase=joint.yoke_phase,
-        cross_joints=joint_names(values['urdf_prefix']), namespace=settings.namespace,
-        source={'input': str(settings.input_path), 'input_topic': input_topic},
-        compression=settings.compression, overwrite=settings.force)
+    try:
+        return table.TableWriter(
+            output_path, log=table.log_name(settings.input_path), parameters=values,
+            shaft_angle=joint.shaft_angle, yoke_phase=joint.yoke_phase,
+            cross_joints=joint_names(values['urdf_prefix']), namespace=settings.namespace,
+            source={'input': str(settings.input_path), 'input_topic': input_topic},
+            compression=settings.compression, overwrite=settings.force)
+    except OSError as error:   # appeared since check_output_path, or cannot be created
+        raise ReplayError(f'{output_path}: cannot write the table: '
+                          f'{error.strerror or error}') from None
 
 
 def replay_file(input_path, output_path=None, params=None, *, input_topic=None, namespace='',

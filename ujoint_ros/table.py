@@ -178,11 +178,6 @@ def columns(*, moving_bend: bool, base_frame: str, cross_frame: str, output_join
     return tuple(table)
 
 
-def table_path(output_path) -> Path:
-    """Return ``output_path`` with the table's suffix (``x_ujoint.mcap`` -> ``.parquet``)."""
-    return Path(output_path).with_suffix(SUFFIX)
-
-
 def log_name(input_path) -> str:
     """Return a log's name for the ``log`` column: the stem of a file, a directory's name."""
     path = Path(input_path)
