@@ -31,6 +31,58 @@ _CACHE_EXCLUDES = shutil.ignore_patterns(
 colcon_build_seconds = None
 
 
+#: ROS domain ids that the ``ros_domain`` fixtures hand out, one per request and never twice in a
+#: run. No test writes a domain id of its own; the tools and benchmarks take theirs below 100.
+#: Fast DDS puts domain d on UDP ports from 7400 + 250 d, which must stay below 65535: d <= 232.
+ROS_DOMAIN_IDS = range(100, 231)
+
+
+class DomainIds:
+    """Hand out ROS domain ids from ``ROS_DOMAIN_IDS``, each once per test session."""
+
+    def __init__(self, ids=ROS_DOMAIN_IDS):
+        self._ids = iter(ids)
+        self._range = ids
+
+    def take(self):
+        """Return a domain id no one in this session had; fail when the range is used up."""
+        try:
+            return next(self._ids)
+        except StopIteration:
+            raise RuntimeError(
+                f'the {len(self._range)} ROS domain ids {self._range.start}-'
+                f'{self._range.stop - 1} are used up: widen ROS_DOMAIN_IDS in conftest.py '
+                '(at most 232)') from None
+
+
+@pytest.fixture(scope='session')
+def ros_domain_ids():
+    """Return the session's ``DomainIds``: ``take()`` one per node graph that must stay apart."""
+    return DomainIds()
+
+
+@pytest.fixture
+def ros_domain(ros_domain_ids):
+    """Return a ROS domain id of this test's own (marks the test ``dds``)."""
+    return ros_domain_ids.take()
+
+
+#: Fixtures whose users are marked automatically: a test that takes a domain talks over DDS;
+#: one that takes the colcon build needs colcon (and minutes, the first time in a session).
+_MARKS_BY_FIXTURE = {
+    'ros_domain': 'dds', 'ros_domain_ids': 'dds',
+    'colcon_install': 'colcon', 'colcon_install_env': 'colcon',
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark tests ``dds`` and ``colcon`` from the fixtures they use (directly or not)."""
+    for item in items:
+        for fixture, mark in _MARKS_BY_FIXTURE.items():
+            if fixture in getattr(item, 'fixturenames', ()):
+                item.add_marker(mark)
+
+
 def find_colcon():
     """
     Return the path of the colcon executable that belongs to this Python.
@@ -153,6 +205,37 @@ def installed_env(prefix, base=None):
 def colcon_install_env(colcon_install):
     """Return ``installed_env(colcon_install)``: the environment to run installed executables."""
     return installed_env(colcon_install)
+
+
+@pytest.fixture
+def start_node(colcon_install, colcon_install_env, tmp_path):
+    """
+    Start the installed node with extra ``--ros-args``; stop it with SIGINT at the end.
+
+    ``start_node(domain_id, *ros_args, ready='ready:', env=None, prefix=())`` returns the
+    ``dds.NodeProcess``; each node must exit 0 without a traceback on SIGINT.
+    """
+    from dds import NodeProcess, ros_env   # rclpy only for the tests that start a node
+    started = []
+
+    def start(domain_id, *ros_args, ready='ready:', env=None, prefix=()):
+        executable = colcon_install / 'lib' / PACKAGE_NAME / 'ujoint_node'
+        config = colcon_install / 'share' / PACKAGE_NAME / 'config' / 'ujoint.yaml'
+        command = [*prefix, str(executable), '--ros-args', '--params-file', str(config),
+                   *ros_args]
+        node = NodeProcess(command, {**ros_env(domain_id, colcon_install_env), **(env or {})},
+                           ready=ready, log_path=tmp_path / f'node{len(started)}.log')
+        started.append(node)
+        return node
+
+    yield start
+    for node in started:
+        with node:
+            if node.process.poll() is None:
+                code = node.interrupt()
+                output = node.output()
+                assert code == 0, f'exit code {code} after SIGINT:\n{output}'
+                assert 'Traceback' not in output, output
 
 
 def _setup_py_value(node, names):

@@ -52,9 +52,9 @@ def latest_status(diagnostics):
     return status, {value.key: value.value for value in status.values}
 
 
-def test_commands_are_converted_bad_ones_counted_and_sigint_exits_0(tmp_path):
-    with Probe(50) as probe, start_command_node(
-            50, tmp_path, '-p', 'command_interface:=position') as process:
+def test_commands_are_converted_bad_ones_counted_and_sigint_exits_0(tmp_path, ros_domain):
+    with Probe(ros_domain) as probe, start_command_node(
+            ros_domain, tmp_path, '-p', 'command_interface:=position') as process:
         commands = probe.collect(JointState, 'input_command')
         arrays = probe.collect(Float64MultiArray, 'input_command_array')
         diagnostics = probe.collect(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
@@ -115,10 +115,10 @@ def test_commands_are_converted_bad_ones_counted_and_sigint_exits_0(tmp_path):
     assert status.level == b'\x01'   # WARN: drops
 
 
-def test_trajectory_is_converted_within_tolerance_between_points(tmp_path):
+def test_trajectory_is_converted_within_tolerance_between_points(tmp_path, ros_domain):
     tolerance = 1e-5
-    with Probe(51) as probe, start_command_node(
-            51, tmp_path, '-p', f'trajectory_tolerance:={tolerance}') as process:
+    with Probe(ros_domain) as probe, start_command_node(
+            ros_domain, tmp_path, '-p', f'trajectory_tolerance:={tolerance}') as process:
         received = probe.collect(JointTrajectory, 'input_trajectory')
         diagnostics = probe.collect(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         publisher = probe.publisher(JointTrajectory, 'output_trajectory')
@@ -173,29 +173,30 @@ def test_trajectory_is_converted_within_tolerance_between_points(tmp_path):
     assert int(values['trajectory.points_out']) == len(t)
 
 
-def test_help_prints_parameters_without_starting_a_participant():
+def test_help_prints_parameters_without_starting_a_participant(ros_domain):
     # No ROS_DOMAIN_ID and no network namespace needed: --help must not start DDS at all.
     completed = subprocess.run(
         [sys.executable, '-m', 'ujoint_ros.command_node', '--help'], capture_output=True,
-        text=True, timeout=60, env=ros_env(52))
+        text=True, timeout=60, env=ros_env(ros_domain))
     assert completed.returncode == 0, completed.stderr
     for name in ('command_interface', 'trajectory_tolerance', 'shaft_angle_joint',
                  'output_command', 'input_trajectory'):
         assert name in completed.stdout
 
 
-def test_a_bad_parameter_is_refused_with_a_reason(tmp_path):
+def test_a_bad_parameter_is_refused_with_a_reason(tmp_path, ros_domain):
     completed = subprocess.run(
         [sys.executable, '-m', 'ujoint_ros.command_node', '--ros-args',
          '-p', 'input_joint:=output_shaft'], capture_output=True, text=True, timeout=60,
-        env=ros_env(53))
+        env=ros_env(ros_domain))
     assert completed.returncode == 1
     assert 'input_joint and output_joint' in completed.stderr + completed.stdout
     assert 'Traceback' not in completed.stderr
 
 
-def test_parameters_change_at_run_time_and_bad_values_are_refused_with_a_reason(tmp_path):
-    with Probe(56) as probe, start_command_node(56, tmp_path) as process:
+def test_parameters_change_at_run_time_and_bad_values_are_refused_with_a_reason(
+        tmp_path, ros_domain):
+    with Probe(ros_domain) as probe, start_command_node(ros_domain, tmp_path) as process:
         arrays = probe.collect(Float64MultiArray, 'input_command_array')
         publisher = probe.publisher(JointState, 'output_command')
         probe.wait_for_subscribers(publisher)

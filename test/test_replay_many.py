@@ -24,8 +24,8 @@ from log_helpers import messages, without_times, write_long_log
 from mcap.reader import make_reader
 import numpy as np
 import pytest
+from replay_helpers import assert_three_decoders_agree, plain_fields, read_with_mcap_ros2
 from rosbags.highlevel import AnyReader
-from test_replay import assert_three_decoders_agree, plain_fields, read_with_mcap_ros2
 from ujoint_ros import replay, replay_many
 from ujoint_ros.bag import BagReader
 from ujoint_ros.replay import replay_file
