@@ -196,7 +196,9 @@ def run_live(args):
     os.environ.update(env)
     import rclpy
     from geometry_msgs.msg import WrenchStamped
+    from rclpy.executors import ExternalShutdownException
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
 
     config = config_path()
@@ -212,22 +214,28 @@ def run_live(args):
                  '-p', 'torque:=2.0', '-p', 'wait_for_subscribers:=2']
     print(f'config {config}\nstarting: {" ".join(node_cmd[1:])}\nstarting: '
           f'{" ".join(drive_cmd[1:])}', flush=True)
-    rclpy.init()
-    listener = rclpy.create_node('ujoint_demo')
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                     reliability=ReliabilityPolicy.RELIABLE)
-    listener.create_subscription(JointState, 'input_joint_states', summary.on_input, qos)
-    outputs = [
-        listener.create_subscription(JointState, 'output_joint_states', summary.on_output, qos),
-        listener.create_subscription(WrenchStamped, 'cross_wrench', summary.on_cross, qos),
-        listener.create_subscription(WrenchStamped, 'input_shaft_wrench',
-                                     summary.on_input_wrench, qos),
-        listener.create_subscription(WrenchStamped, 'output_shaft_wrench',
-                                     summary.on_output_wrench, qos)]
-    node = ChildProcess(node_cmd, env, name='ujoint_node')
-    processes = [node]
+    # Python's own SIGINT handler, not rclpy's: rclpy's shuts the context down under whatever
+    # runs (creating the listener, a spin_once), which then raised RCLError or
+    # ExternalShutdownException with a traceback, exit 1; Ctrl-C is how a user ends the demo.
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    processes = []
     code = 0
+    listener = None
     try:
+        listener = rclpy.create_node('ujoint_demo')
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        listener.create_subscription(JointState, 'input_joint_states', summary.on_input, qos)
+        outputs = [
+            listener.create_subscription(JointState, 'output_joint_states', summary.on_output,
+                                         qos),
+            listener.create_subscription(WrenchStamped, 'cross_wrench', summary.on_cross, qos),
+            listener.create_subscription(WrenchStamped, 'input_shaft_wrench',
+                                         summary.on_input_wrench, qos),
+            listener.create_subscription(WrenchStamped, 'output_shaft_wrench',
+                                         summary.on_output_wrench, qos)]
+        node = ChildProcess(node_cmd, env, name='ujoint_node')
+        processes.append(node)
         # The drive starts once this listener has found every output of the node: with
         # volatile QoS, what the node publishes before its writers have matched the listener
         # never reaches it, and a drive started beside the node lost the listener up to its
@@ -240,20 +248,23 @@ def run_live(args):
         else:
             processes.insert(0, ChildProcess(drive_cmd, env, name='ujoint_drive'))
             code = _read_out(rclpy, listener, summary, node.process, processes[0].process)
-    except KeyboardInterrupt:
-        pass
+    except (KeyboardInterrupt, ExternalShutdownException):
+        interrupted = True
+    else:
+        interrupted = False
     finally:
         for process in processes:
             process.interrupt(timeout=10.0)
             process.close()
             if args.verbose or code:
                 _print_log(process)
-        listener.destroy_node()
+        if listener is not None:
+            listener.destroy_node()
         rclpy.try_shutdown()
     summary.report()
     if args.summary_json:
         Path(args.summary_json).write_text(json.dumps(summary.as_dict(), indent=2) + '\n')
-    if summary.counts['outputs'] == 0:
+    if summary.counts['outputs'] == 0 and not interrupted:
         print('no outputs arrived: is DDS working on this machine?', file=sys.stderr)
         code = 1
     return code

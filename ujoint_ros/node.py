@@ -49,6 +49,7 @@ from ujoint_ros.live_identify import closest_yoke_phase, diagnostics_pairs, Live
 from ujoint_ros.os_tuning import check_cpu, tune_process
 from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARAMETERS,
                                    estimator_settings, JOINT_PARAMETERS, NODE_NAME, SPECS)
+from ujoint_ros.parameters import _type_name as type_name
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
                                  no_answer_reason, REPAIR_REASONS)
 from ujoint_ros.stop_signals import StopSignals
@@ -531,14 +532,49 @@ def _check_cpu(cpu):
         raise StartupError(str(error)) from None
 
 
+def help_text():
+    """Return what ``ujoint_node --help`` prints: how to run it, and every parameter."""
+    lines = ['usage: ros2 run ujoint_ros ujoint_node [--help] [--ros-args --params-file FILE '
+             '-p NAME:=VALUE -r FROM:=TO ...]',
+             '',
+             'The Cardan joint on live ROS 2 topics: the input shaft\'s JointState in, the '
+             'cross and the output shaft out.',
+             f'Node {NODE_NAME}; subscribes {topics.INPUT_JOINT_STATES}, publishes '
+             + ', '.join(topics.OUTPUT_NAMES) + f', {topics.MARKERS}, {topics.DIAGNOSTICS}.',
+             '',
+             'parameters (name, type, default: description; range; read-only ones are set at '
+             'start, the others at run time too):']
+    for spec in SPECS:
+        limits = []
+        if spec.bounds is not None:
+            limits.append('range ' + bounds_text(spec))
+        if spec.choices is not None:
+            limits.append('one of: ' + ', '.join(spec.choices))
+        extra = '; '.join(limits + (['read-only'] if spec.read_only else []))
+        lines.append(f'  {spec.name} ({type_name(spec.default)}, {spec.default!r}): '
+                     f'{spec.description}' + (f' [{extra}]' if extra else ''))
+    return '\n'.join(lines)
+
+
+def wants_help(argv):
+    """Return whether ``argv`` (``sys.argv`` style) asks for ``--help`` or ``-h``, anywhere."""
+    # rcl knows no --help among --ros-args (it refused it: "cannot start: ['--help']"), and
+    # none of its own options is spelt -h or --help, so either is the user's, wherever it is.
+    return any(word in ('--help', '-h') for word in argv[1:])
+
+
 def main(args=None):
     """
     Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with.
 
-    SIGINT and SIGTERM stop it in order, exit 0: the input thread stopped and joined, then the
-    node destroyed, then the context shut down (:mod:`ujoint_ros.stop_signals` says why rclpy's
-    own signal handlers are not installed).
+    ``--help`` or ``-h`` prints :func:`help_text` and exits 0 before ROS is initialised: no
+    context, no DDS participant. SIGINT and SIGTERM stop it in order, exit 0: the input thread
+    stopped and joined, then the node destroyed, then the context shut down
+    (:mod:`ujoint_ros.stop_signals` says why rclpy's own signal handlers are not installed).
     """
+    if wants_help(sys.argv if args is None else args):
+        print(help_text())
+        return 0
     stop = StopSignals()
     try:
         try:

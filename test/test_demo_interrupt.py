@@ -1,0 +1,52 @@
+# SPDX-License-Identifier: Apache-2.0
+"""Ctrl-C during ``ujoint_demo``: exit 0, a summary, no traceback (issue 28, item 2)."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from dds import ros_env
+import pytest
+
+pytestmark = pytest.mark.dds
+
+DOMAIN_ID = 40
+
+
+def interrupt_like_ctrl_c(command, env, ready, log_path, timeout=90.0, cwd=None):
+    """
+    Run ``command`` in a process group of its own, wait for ``ready`` in its output, then send
+    SIGINT to the whole group, as a terminal's Ctrl-C does; return (exit code, output).
+
+    The output goes to ``log_path`` (a file: a chatty child never blocks on a pipe).
+    """
+    with open(log_path, 'wb') as log, subprocess.Popen(
+            command, env=env, cwd=cwd, stdin=subprocess.DEVNULL, stdout=log,
+            stderr=subprocess.STDOUT, start_new_session=True) as process:
+        deadline = time.monotonic() + timeout
+        while (ready not in log_path.read_text(errors='replace') and process.poll() is None
+               and time.monotonic() < deadline):
+            time.sleep(0.1)
+        output = log_path.read_text(errors='replace')
+        try:
+            assert ready in output, f'{command} never printed {ready!r}:\n{output}'
+            os.killpg(process.pid, signal.SIGINT)
+            process.wait(30.0)
+        finally:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+    return process.returncode, log_path.read_text(errors='replace')
+
+
+# Ctrl-C while the demo waits for the node's outputs, and while it reads them out.
+@pytest.mark.parametrize('READY', ['starting: -m ujoint_ros.drive', 'outputs='])
+def test_ctrl_c_ends_the_demo_with_exit_0_a_summary_and_no_traceback(tmp_path, READY):
+    code, output = interrupt_like_ctrl_c(
+        [sys.executable, '-m', 'ujoint_ros.demo', '--duration', '120'], ros_env(DOMAIN_ID),
+        ready=READY, log_path=tmp_path / 'demo.log')
+    assert code == 0, output
+    assert 'Traceback' not in output, output
+    assert 'Summary' in output, output
