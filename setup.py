@@ -18,6 +18,10 @@ setup(
          glob('config/*.yaml') + glob('config/*.xml') + glob('config/*.rviz')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/urdf', glob('urdf/*.urdf.xacro')),
+        # Example logs (tools/make_examples.py): each rosbag2 directory installed as it is.
+        ('share/' + package_name + '/examples', glob('examples/*.md') + glob('examples/*.yaml')),
+        ('share/' + package_name + '/examples/driveline', glob('examples/driveline/*')),
+        ('share/' + package_name + '/examples/two_encoders', glob('examples/two_encoders/*')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -25,6 +25,7 @@ Exit status: 0 identified, 1 a problem with the log or data that cannot identify
 """
 
 import argparse
+import json
 import math
 from pathlib import Path
 import sys
@@ -150,17 +151,28 @@ def load_samples(bag_path, input_topic, input_joint, output_joint, output_topic=
     return t, phi1, phi2, omega1, omega2, notes
 
 
-def write_params(path, result):
-    """Write ``shaft_angle`` and ``yoke_phase`` as a ``ros__parameters`` file for any node."""
+def write_params(path, result, input_joint, input_topic, source):
+    """
+    Write a ``ros__parameters`` file that ``ujoint_node`` and ``ujoint_replay`` take as it is.
+
+    ``shaft_angle`` and ``yoke_phase`` as identified, and ``input_joint``: without it a node or
+    a replay given the log's multi-joint messages (motor and wheel in one JointState) drops
+    every one as ``not_single_joint`` and answers nothing. The input topic is no parameter of
+    the node (it is a remap, or the replay's ``--input-topic``): a comment names it.
+    """
     text = (
-        f'# Identified by {PROG}: a = {math.degrees(result.shaft_angle):.4f} deg '
-        f'+- {math.degrees(result.shaft_angle_sigma):.4f}, beta = '
+        f'# Identified by {PROG} from {input_topic} of {source}: a = '
+        f'{math.degrees(result.shaft_angle):.4f} deg +- '
+        f'{math.degrees(result.shaft_angle_sigma):.4f}, beta = '
         f'{math.degrees(result.yoke_phase):.4f} deg +- '
         f'{math.degrees(result.yoke_phase_sigma):.4f} (1 sigma; beta modulo 180 deg).\n'
+        f'# Input shaft: joint {input_joint} on {input_topic} (ujoint_replay --input-topic '
+        f'{input_topic}; ujoint_node -r input_joint_states:={input_topic}).\n'
         '/**:\n'
         '  ros__parameters:\n'
         f'    shaft_angle: {result.shaft_angle!r}\n'
-        f'    yoke_phase: {result.yoke_phase!r}\n')
+        f'    yoke_phase: {result.yoke_phase!r}\n'
+        f'    input_joint: {json.dumps(input_joint)}\n')
     Path(path).write_text(text, encoding='utf-8')
 
 
@@ -263,7 +275,7 @@ def main(argv=None) -> int:
     print(f'fitted in {time.perf_counter() - started:.2f} s')
     try:
         if args.output is not None:
-            write_params(args.output, result)
+            write_params(args.output, result, args.input_joint, args.input_topic, args.bag)
             print(f'wrote {args.output}')
         if args.plot is not None:
             plot_fit(args.plot, phi1, phi2, result)
