@@ -19,23 +19,63 @@ Launch arguments:
   ``''``): the joint's geometry and names, for the xacro and the node alike.
 - ``params_file`` (default: the installed ``config/ujoint.yaml``): the node's other parameters.
 - ``with_drive`` (default ``true``): start ``ujoint_drive`` as the input shaft.
+- ``robot_state_publisher`` (default ``true``): start robot_state_publisher (needs the
+  ``xacro`` executable too).
 - ``rviz`` (default ``true``): start RViz with ``config/ujoint.rviz``.
+
+Before it starts anything, the file looks for every package (and ``xacro``) that the nodes
+asked for need, and stops with one line naming what is missing and the argument that leaves
+it out: launch itself finds a missing package only when it reaches that node, and the ones
+started before it were left running.
 
 Example::
 
     ros2 launch ujoint_ros driveline.launch.py shaft_angle:=0.35 yoke_phase:=0.0
+    ros2 launch ujoint_ros driveline.launch.py robot_state_publisher:=false rviz:=false
 
-Not run here (robot_state_publisher and RViz are C++ and ROS's ``launch`` has no PyPI wheel);
-``test/test_driveline_launch.py`` checks it statically.
+robot_state_publisher and RViz are C++ (no PyPI wheel): the suite runs this file under the
+real ``ros2 launch`` without them (``test/test_ros2_launch.py``) and checks what they would
+get statically (``test/test_driveline_launch.py``).
 """
 
+import shutil
+
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import Command, LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
+
+#: What each optional part needs: (launch argument, package or None, executable on PATH or None).
+NEEDS = (('robot_state_publisher', 'robot_state_publisher', 'xacro'), ('rviz', 'rviz2', None))
+
+
+def missing_packages(context):
+    """Return what the enabled nodes need and cannot find, one phrase each (empty: all found)."""
+    from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+
+    missing = []
+    for argument, package, executable in NEEDS:
+        if context.launch_configurations.get(argument, 'true').lower() not in ('true', '1'):
+            continue
+        try:
+            get_package_prefix(package)
+        except PackageNotFoundError:
+            missing.append(f"package '{package}' (or {argument}:=false)")
+        if executable is not None and shutil.which(executable) is None:
+            missing.append(f"the executable '{executable}' on PATH (or {argument}:=false)")
+    return missing
+
+
+def check_packages(context):
+    """Raise, before any node has started, when a package that a node needs is missing."""
+    missing = missing_packages(context)
+    if missing:
+        raise RuntimeError('driveline.launch.py: not found: ' + '; '.join(missing)
+                           + '. Nothing was started.')
+    return []
 
 
 def generate_launch_description():
@@ -72,14 +112,20 @@ def generate_launch_description():
             'with_drive', default_value='true', choices=['true', 'false'],
             description='Start ujoint_drive, the simulated input shaft, on /joint_states'),
         DeclareLaunchArgument(
+            'robot_state_publisher', default_value='true', choices=['true', 'false'],
+            description='Start robot_state_publisher with the expanded xacro'),
+        DeclareLaunchArgument(
             'rviz', default_value='true', choices=['true', 'false'],
             description='Start RViz with config/ujoint.rviz'),
+        # First: a missing package stops the launch here, before any process exists.
+        OpaqueFunction(function=check_packages),
         Node(
             package='robot_state_publisher',
             executable='robot_state_publisher',
             name='robot_state_publisher',
             parameters=[{'robot_description': robot_description}],
             output='screen',
+            condition=IfCondition(LaunchConfiguration('robot_state_publisher')),
         ),
         Node(
             package='ujoint_ros',

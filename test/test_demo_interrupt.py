@@ -17,8 +17,10 @@ DOMAIN_ID = 40
 
 def interrupt_like_ctrl_c(command, env, ready, log_path, timeout=90.0, cwd=None):
     """
-    Run ``command`` in a process group of its own, wait for ``ready`` in its output, then send
-    SIGINT to the whole group, as a terminal's Ctrl-C does; return (exit code, output).
+    Interrupt ``command`` as a terminal's Ctrl-C does; return (exit code, output).
+
+    It runs in a process group of its own; once ``ready`` is in its output, SIGINT goes to the
+    whole group.
 
     The output goes to ``log_path`` (a file: a chatty child never blocks on a pipe).
     """

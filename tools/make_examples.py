@@ -113,7 +113,7 @@ def main(argv=None):
     """Write both example logs and the driveline's parameters file; print what was written."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--output-dir', type=Path, default=HERE.parent / 'examples',
-                        help='where to write (default: the repository\'s examples/)')
+                        help="where to write (default: the repository's examples/)")
     args = parser.parse_args(argv)
     args.output_dir.mkdir(parents=True, exist_ok=True)
     for name, messages in (('driveline', driveline_messages()),

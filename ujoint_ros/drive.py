@@ -381,6 +381,7 @@ def main(args=None):
         print(f'ujoint_drive: {error}', file=sys.stderr, flush=True)
         return 2
     finally:
+        stop.finishing()
         stop.unwake()
         if node is not None:
             node.destroy_node()

@@ -47,9 +47,9 @@ from ujoint_ros import cdr, topics
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.live_identify import closest_yoke_phase, diagnostics_pairs, LiveIdentifier
 from ujoint_ros.os_tuning import check_cpu, tune_process
+from ujoint_ros.parameters import _type_name as type_name
 from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARAMETERS,
                                    estimator_settings, JOINT_PARAMETERS, NODE_NAME, SPECS)
-from ujoint_ros.parameters import _type_name as type_name
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
                                  no_answer_reason, REPAIR_REASONS)
 from ujoint_ros.stop_signals import StopSignals
@@ -537,7 +537,7 @@ def help_text():
     lines = ['usage: ros2 run ujoint_ros ujoint_node [--help] [--ros-args --params-file FILE '
              '-p NAME:=VALUE -r FROM:=TO ...]',
              '',
-             'The Cardan joint on live ROS 2 topics: the input shaft\'s JointState in, the '
+             "The Cardan joint on live ROS 2 topics: the input shaft's JointState in, the "
              'cross and the output shaft out.',
              f'Node {NODE_NAME}; subscribes {topics.INPUT_JOINT_STATES}, publishes '
              + ', '.join(topics.OUTPUT_NAMES) + f', {topics.MARKERS}, {topics.DIAGNOSTICS}.',
@@ -605,6 +605,7 @@ def _run(stop):
     except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
         pass
     finally:
+        stop.finishing()
         stop.unwake()
         if node is not None:
             node.input.stop()   # already stopped by spin(), unless start-up failed after it

@@ -16,7 +16,11 @@ condition of the node (a thread reads the bytes that Python's C-level handler wr
 ``signal.set_wakeup_fd``: the main thread, asleep in ``rcl_wait``, would not run a Python
 handler before its next wake-up). The main thread then leaves its spin loop, stops and joins the
 input thread, destroys the node and only then shuts the context down. A second signal raises
-KeyboardInterrupt, as a second Ctrl-C forces a program that is slow to stop.
+KeyboardInterrupt, as a second Ctrl-C forces a program that is slow to stop, until
+:meth:`StopSignals.finishing` says the last steps (destroying the node, shutting the context
+down) have begun: under ``ros2 launch`` a Ctrl-C reaches every node twice, from the terminal
+and from launch, which forwards it, and the second one raised a KeyboardInterrupt traceback
+out of ``destroy_node`` (exit -2).
 """
 
 import os
@@ -40,6 +44,7 @@ class StopSignals:
         self._signums = frozenset(int(s) for s in signums)
         self._requested = threading.Event()
         self._handled = 0
+        self._finishing = False
         self._lock = threading.Lock()
         self._guard = None
         self._read_fd, self._write_fd = os.pipe()
@@ -68,6 +73,10 @@ class StopSignals:
         with self._lock:
             self._guard = None
 
+    def finishing(self):
+        """From now on a signal only sets :attr:`requested`: the stop is past what can hang."""
+        self._finishing = True
+
     def close(self):
         """Restore the previous handlers and wake-up fd; end the watcher thread. Idempotent."""
         if self._watcher is None:
@@ -85,7 +94,7 @@ class StopSignals:
         # Python runs this on the main thread, between two bytecodes.
         self._handled += 1
         self._requested.set()
-        if self._handled > 1:
+        if self._handled > 1 and not self._finishing:
             raise KeyboardInterrupt(signal.Signals(signum).name)
 
     def _watch(self):

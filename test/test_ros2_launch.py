@@ -1,0 +1,149 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+Each launch file under the real ``ros2 launch`` (launch 3.4, launch_ros 0.26), from the colcon
+install: its arguments, namespace and remaps, outputs on the topics they should reach (read by
+the real ``ros2 topic echo --once``), Ctrl-C: exit 0 and no process left behind.
+
+``driveline.launch.py`` needs robot_state_publisher and RViz (C++, not installed here): started
+as it is, it must stop naming what is missing before anything runs, also when only RViz is
+missing (a stand-in robot_state_publisher package, in a prefix of its own, says whether it was
+started); ``robot_state_publisher:=false rviz:=false`` runs the rest.
+"""
+
+import os
+import stat
+
+import pytest
+from ros2_tools import Interactive, require_ros2, ros2_env, run
+
+pytestmark = [pytest.mark.dds, pytest.mark.colcon, pytest.mark.slow]
+
+DOMAIN_ID = 42
+
+
+@pytest.fixture(scope='module')
+def ros2():
+    return require_ros2()
+
+
+@pytest.fixture
+def env(colcon_install, tmp_path):
+    return ros2_env(colcon_install, DOMAIN_ID, tmp_path / 'ros_home')
+
+
+def echo_once(ros2, env, topic, message_type='sensor_msgs/msg/JointState', timeout=60):
+    """Return what the real ``ros2 topic echo --once`` prints of ``topic``; fail if nothing."""
+    # The type given: echo then subscribes at once instead of looking the topic up, which
+    # fails while discovery has not yet seen the publisher.
+    completed = run([ros2, 'topic', 'echo', '--once', '--no-daemon', '--timeout', str(timeout),
+                     topic, message_type], env, timeout=timeout + 30)
+    assert completed.returncode == 0, completed.stdout
+    return completed.stdout
+
+
+def stop_and_check(launch):
+    """Ctrl-C the launch; assert exit 0, no traceback, and no process of it left alive."""
+    code = launch.ctrl_c()
+    output = launch.output()
+    assert code == 0, f'ros2 launch exit code {code} on Ctrl-C:\n{output}'
+    assert 'Traceback' not in output, output
+    left = launch.left_behind()
+    assert not left, f'left running after ros2 launch ended: {left}\n{output}'
+    return output
+
+
+@pytest.mark.parametrize('launch_file, arguments', [
+    ('ujoint.launch.py', {'namespace', 'params_file', 'input_topic', 'use_sim_time'}),
+    ('double_cardan.launch.py', {'shaft_angle', 'params_file', 'with_drive', 'drive_profile',
+                                 'drive_speed', 'use_sim_time'}),
+    ('driveline.launch.py', {'xacro_file', 'shaft_angle', 'yoke_phase', 'prefix', 'params_file',
+                             'with_drive', 'robot_state_publisher', 'rviz'}),
+])
+def test_show_args_lists_the_declared_arguments(ros2, env, launch_file, arguments):
+    completed = run([ros2, 'launch', 'ujoint_ros', launch_file, '--show-args'], env)
+    assert completed.returncode == 0, completed.stdout
+    shown = {line.strip().strip("'").rstrip(':').strip("'")
+             for line in completed.stdout.splitlines() if line.startswith("    '")}
+    assert shown == arguments, completed.stdout
+
+
+def test_one_joint_in_a_namespace_with_its_input_remapped(ros2, env, tmp_path):
+    with Interactive([ros2, 'launch', 'ujoint_ros', 'ujoint.launch.py', 'namespace:=rear_axle',
+                      'input_topic:=/joint_states'], env, tmp_path / 'launch.log') as launch, \
+            Interactive([ros2, 'run', 'ujoint_ros', 'ujoint_drive', '--ros-args', '-r',
+                         'input_joint_states:=/joint_states', '-p', 'rate:=50.0'], env,
+                        tmp_path / 'drive.log') as drive:
+        launch.wait_for('ready:')
+        echoed = echo_once(ros2, env, '/rear_axle/output_joint_states')
+        assert 'output_shaft' in echoed, echoed
+        stop_and_check(launch)
+        assert drive.ctrl_c() == 0, drive.output()
+
+
+def test_double_cardan_turns_the_rear_shaft(ros2, env, tmp_path):
+    with Interactive([ros2, 'launch', 'ujoint_ros', 'double_cardan.launch.py',
+                      'shaft_angle:=0.35', 'drive_profile:=sine', 'drive_speed:=5.0'], env,
+                     tmp_path / 'launch.log') as launch:
+        launch.wait_for('ready:')
+        echoed = echo_once(ros2, env, '/rear_joint/output_joint_states')
+        assert 'output_shaft' in echoed, echoed
+        # The front joint's output is the rear joint's input, under the name it reads.
+        assert 'intermediate_shaft' in echo_once(ros2, env, '/front_joint/output_joint_states')
+        stop_and_check(launch)
+
+
+def test_driveline_without_robot_state_publisher_and_rviz_runs_the_rest(ros2, env, tmp_path):
+    with Interactive([ros2, 'launch', 'ujoint_ros', 'driveline.launch.py',
+                      'robot_state_publisher:=false', 'rviz:=false'], env,
+                     tmp_path / 'launch.log') as launch:
+        launch.wait_for('ready:')
+        echoed = echo_once(ros2, env, '/cross_orientation', 'geometry_msgs/msg/QuaternionStamped')
+        assert "frame_id: ujoint_base" in echoed, echoed
+        stop_and_check(launch)
+
+
+def _stand_in_package(prefix, package, executable):
+    """
+    Put a package ``package`` with a script ``executable`` into the ament prefix ``prefix``.
+
+    The script writes ``<prefix>/started`` and sleeps: whether it ran is then a file.
+    """
+    index = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages'
+    index.mkdir(parents=True, exist_ok=True)
+    (index / package).write_text('')
+    (prefix / 'share' / package).mkdir(parents=True, exist_ok=True)
+    script = prefix / 'lib' / package / executable
+    script.parent.mkdir(parents=True, exist_ok=True)
+    script.write_text(f'#!/bin/sh\ntouch {prefix / "started"}\nexec sleep 600\n')
+    script.chmod(script.stat().st_mode | stat.S_IXUSR)
+    return prefix / 'started'
+
+
+@pytest.mark.parametrize('missing, with_stand_in', [
+    ('robot_state_publisher', False),   # neither installed, as here
+    ('rviz2', True),   # robot_state_publisher there, RViz not (the default rviz:=true)
+])
+def test_driveline_with_a_package_missing_starts_nothing(ros2, env, tmp_path, missing,
+                                                         with_stand_in):
+    started = None
+    if with_stand_in:
+        prefix = tmp_path / 'stand_in'
+        started = _stand_in_package(prefix, 'robot_state_publisher', 'robot_state_publisher')
+        env = dict(env, AMENT_PREFIX_PATH=os.pathsep.join([str(prefix),
+                                                           env['AMENT_PREFIX_PATH']]))
+    with Interactive([ros2, 'launch', 'ujoint_ros', 'driveline.launch.py'], env,
+                     tmp_path / 'launch.log') as launch:
+        code = launch.wait(timeout=120)
+        output = launch.output()
+        assert code != 0, output
+        assert f"package '{missing}'" in output and 'Nothing was started' in output, output
+        assert 'process started' not in output, output
+        assert not launch.left_behind(grace=1.0), output
+    if started is not None:
+        assert not started.exists(), 'the stand-in robot_state_publisher was started'
+        # The stand-in is a package launch finds: with rviz:=false it is started.
+        with Interactive([ros2, 'launch', 'ujoint_ros', 'driveline.launch.py', 'rviz:=false'],
+                         env, tmp_path / 'with_rsp.log') as launch:
+            launch.wait_for('ready:')
+            assert started.exists(), launch.output()
+            stop_and_check(launch)
