@@ -21,6 +21,7 @@ import numpy as np
 
 from ujoint_ros.child_process import ChildProcess
 from ujoint_ros.parameters import check_parameters, config_path, load_params_file
+from ujoint_ros.stop_signals import StopSignals
 
 
 def print_revolution(joint, speed=1.0, torque=1.0, steps=12, stream=None):
@@ -214,9 +215,13 @@ def run_live(args):
                  '-p', 'torque:=2.0', '-p', 'wait_for_subscribers:=2']
     print(f'config {config}\nstarting: {" ".join(node_cmd[1:])}\nstarting: '
           f'{" ".join(drive_cmd[1:])}', flush=True)
-    # Python's own SIGINT handler, not rclpy's: rclpy's shuts the context down under whatever
-    # runs (creating the listener, a spin_once), which then raised RCLError or
-    # ExternalShutdownException with a traceback, exit 1; Ctrl-C is how a user ends the demo.
+    # Ctrl-C (SIGINT, also SIGTERM) only sets a flag that the loops below look at, every 20 ms.
+    # rclpy's handler shut the context down under whatever ran (creating the listener, a
+    # spin_once: RCLError, ExternalShutdownException), and a KeyboardInterrupt raised inside a
+    # subscription's take came out as RuntimeError: tracebacks, exit 1, for how a user ends
+    # the demo.
+    stop = StopSignals()
+    stop.finishing()   # never raise: every signal is a request, the loops answer it
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     processes = []
     code = 0
@@ -241,18 +246,18 @@ def run_live(args):
         # never reaches it, and a drive started beside the node lost the listener up to its
         # first 3 s of outputs on a loaded machine.
         problem = _wait_for_publishers(
-            rclpy, listener, outputs, node.process, NODE_START_TIMEOUT)
+            rclpy, listener, outputs, node.process, NODE_START_TIMEOUT, stop)
         if problem:
             print(problem, file=sys.stderr)
             code = 1
-        else:
+        elif not stop.requested:
             processes.insert(0, ChildProcess(drive_cmd, env, name='ujoint_drive'))
-            code = _read_out(rclpy, listener, summary, node.process, processes[0].process)
+            code = _read_out(rclpy, listener, summary, node.process, processes[0].process,
+                             stop)
     except (KeyboardInterrupt, ExternalShutdownException):
-        interrupted = True
-    else:
-        interrupted = False
+        pass
     finally:
+        interrupted = stop.requested
         for process in processes:
             process.interrupt(timeout=10.0)
             process.close()
@@ -261,6 +266,7 @@ def run_live(args):
         if listener is not None:
             listener.destroy_node()
         rclpy.try_shutdown()
+        stop.close()
     summary.report()
     if args.summary_json:
         Path(args.summary_json).write_text(json.dumps(summary.as_dict(), indent=2) + '\n')
@@ -279,10 +285,16 @@ def _print_log(process):
 NODE_START_TIMEOUT = 30.0
 
 
-def _wait_for_publishers(rclpy, listener, subscriptions, node, timeout):
-    """Spin ``listener`` until each subscription has a publisher; return None or the problem."""
+def _wait_for_publishers(rclpy, listener, subscriptions, node, timeout, stop=None):
+    """
+    Spin ``listener`` until each subscription has a publisher; return None or the problem.
+
+    A stop requested (``stop.requested``, Ctrl-C) ends the wait too, with None.
+    """
     deadline = time.monotonic() + timeout
     while not all(subscription.get_publisher_count() for subscription in subscriptions):
+        if stop is not None and stop.requested:
+            return None
         if node.poll() is not None:
             return f'ujoint_node exited with code {node.returncode} before it published'
         if time.monotonic() > deadline:
@@ -291,24 +303,28 @@ def _wait_for_publishers(rclpy, listener, subscriptions, node, timeout):
     return None
 
 
-def _read_out(rclpy, listener, summary, node, drive):
-    """Print the readout until the drive ends, then let the last outputs arrive; return a code."""
+def _read_out(rclpy, listener, summary, node, drive, stop):
+    """
+    Print the readout until the drive ends, then let the last outputs arrive; return a code.
+
+    A stop requested (``stop.requested``, Ctrl-C) ends it as the drive's end does.
+    """
     tty = sys.stdout.isatty()
     started = time.monotonic()
     last_print = 0.0
-    while rclpy.ok() and drive.poll() is None:
+    while rclpy.ok() and drive.poll() is None and not stop.requested:
         rclpy.spin_once(listener, timeout_sec=0.02)
         now = time.monotonic()
         if now - last_print >= (0.1 if tty else 1.0):
             last_print = now
             line = summary.readout(now - started)
             print('\r' + line.ljust(110) if tty else line, end='' if tty else '\n', flush=True)
-        if node.poll() is not None:
+        if node.poll() is not None and not stop.requested:
             print(f'\nujoint_node exited with code {node.returncode}', file=sys.stderr)
             return 1
     # Let the last outputs arrive (a sample repaired after a loss may take a heartbeat).
     deadline = time.monotonic() + 3.0
-    while time.monotonic() < deadline and summary.awaits_outputs():
+    while time.monotonic() < deadline and summary.awaits_outputs() and not stop.requested:
         rclpy.spin_once(listener, timeout_sec=0.02)
     return 0
 
