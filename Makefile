@@ -5,20 +5,33 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.requirements-installed
+# The real ROS 2 command line (ros2 launch/run/param/topic), from wheels beside the clone as CI
+# has them: installed once, when the folder exists; without it the tests that need it skip.
+ROS2_TOOLS ?= ../shared/ros2-tools
+ROS2_TOOLS_STAMP := $(VENV)/.ros2-tools-installed
+ifneq ($(wildcard $(ROS2_TOOLS)/install.sh),)
+ENV_STAMPS := $(STAMP) $(ROS2_TOOLS_STAMP)
+else
+ENV_STAMPS := $(STAMP)
+endif
 
 .PHONY: demo test bench env fixtures clean
 
-env: $(STAMP)
+env: $(ENV_STAMPS)
 
 $(STAMP): requirements.txt
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	@touch $(STAMP)
 
-demo: $(STAMP)
+$(ROS2_TOOLS_STAMP): $(STAMP) $(wildcard $(ROS2_TOOLS)/install.sh $(ROS2_TOOLS)/wheels/*.whl)
+	$(ROS2_TOOLS)/install.sh $(VENV)
+	@touch $(ROS2_TOOLS_STAMP)
+
+demo: $(ENV_STAMPS)
 	$(PY) -m ujoint_ros.demo
 
-test: $(STAMP)
+test: $(ENV_STAMPS)
 	$(PY) -m pytest -q test
 
 bench: $(STAMP)
