@@ -2,10 +2,22 @@
 """Install the ujoint_ros ament_python package (colcon build, or pip for tools)."""
 
 from glob import glob
+import os
 
 from setuptools import find_packages, setup
 
 package_name = 'ujoint_ros'
+
+
+def example_files():
+    """Return the data_files of examples/ (tools/make_examples.py): each folder as it is."""
+    entries = []
+    for folder in sorted(glob('examples/**/', recursive=True)):
+        files = sorted(path for path in glob(os.path.join(folder, '*')) if os.path.isfile(path))
+        if files:
+            entries.append(('share/' + package_name + '/' + folder.rstrip('/'), files))
+    return entries
+
 
 setup(
     name=package_name,
@@ -18,11 +30,7 @@ setup(
          glob('config/*.yaml') + glob('config/*.xml') + glob('config/*.rviz')),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
         ('share/' + package_name + '/urdf', glob('urdf/*.urdf.xacro')),
-        # Example logs (tools/make_examples.py): each rosbag2 directory installed as it is.
-        ('share/' + package_name + '/examples', glob('examples/*.md') + glob('examples/*.yaml')),
-        ('share/' + package_name + '/examples/driveline', glob('examples/driveline/*')),
-        ('share/' + package_name + '/examples/two_encoders', glob('examples/two_encoders/*')),
-    ],
+    ] + example_files(),
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='ujoint_ros developers',

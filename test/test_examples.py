@@ -22,6 +22,8 @@ import yaml
 EXAMPLES = REPO_ROOT / 'examples'
 TWO_ENCODERS = EXAMPLES / 'two_encoders'
 DRIVELINE = EXAMPLES / 'driveline'
+DRIVELINE_JOINTS = {'front_steering_joint', 'prop_shaft_joint', 'rear_left_wheel_joint',
+                    'rear_right_wheel_joint'}
 
 
 def _load_tool():
@@ -42,7 +44,7 @@ def _stated_geometry():
 
 def test_the_committed_examples_are_what_the_tool_writes(tmp_path):
     _load_tool().main(['--output-dir', str(tmp_path)])
-    for name in ('driveline', 'two_encoders'):
+    for name in ('driveline', 'two_encoders', 'fleet/run_a', 'fleet/run_b'):
         for path in (EXAMPLES / name).iterdir():
             assert filecmp.cmp(path, tmp_path / name / path.name, shallow=False), (
                 f'{path} differs from what tools/make_examples.py writes: run it again')
@@ -50,9 +52,10 @@ def test_the_committed_examples_are_what_the_tool_writes(tmp_path):
 
 
 @pytest.mark.parametrize('log, joints, size_kib', [
-    (DRIVELINE, {'front_steering_joint', 'prop_shaft_joint', 'rear_left_wheel_joint',
-                 'rear_right_wheel_joint'}, (10, 400)),
+    (DRIVELINE, DRIVELINE_JOINTS, (10, 400)),
     (TWO_ENCODERS, {'motor', 'wheel'}, (10, 400)),
+    (EXAMPLES / 'fleet' / 'run_a', DRIVELINE_JOINTS, (5, 100)),
+    (EXAMPLES / 'fleet' / 'run_b', DRIVELINE_JOINTS, (5, 100)),
 ])
 def test_each_log_is_small_rosbag2_with_multi_joint_states(log, joints, size_kib):
     size = sum(path.stat().st_size for path in log.iterdir()) / 1024
@@ -63,9 +66,9 @@ def test_each_log_is_small_rosbag2_with_multi_joint_states(log, joints, size_kib
             '/joint_states', 'sensor_msgs/msg/JointState')
         messages = [reader.deserialize(raw, connection.msgtype)
                     for _, _, raw in reader.messages()]
-        assert 2.0 <= (reader.end_time - reader.start_time) * 1e-9 <= 10.0
+        assert 1.5 <= (reader.end_time - reader.start_time) * 1e-9 <= 10.0
     assert all(set(m.name) == joints for m in messages)
-    if log == DRIVELINE:   # as joint_state_broadcaster: every interface of every joint
+    if joints == DRIVELINE_JOINTS:   # as joint_state_broadcaster: every interface of every joint
         assert all(len(m.position) == len(m.velocity) == len(m.effort) == 4 for m in messages)
 
 

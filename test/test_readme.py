@@ -40,10 +40,14 @@ def test_readme_gives_the_two_commands():
     assert 'make test' in ci
 
 
-def test_readme_is_at_most_250_lines():
-    """The README stays a document a newcomer reads in minutes; details go to doc/ (issue 22)."""
+def test_readme_is_at_most_270_lines():
+    """
+    The README stays a document a newcomer reads in minutes; details go to doc/ (issue 22).
+
+    250 until issue 28 (the example logs, what runs for real, the placeholder rule): 270.
+    """
     lines = README.count('\n') + (not README.endswith('\n'))
-    assert lines <= 250, \
+    assert lines <= 270, \
         f'README.md has {lines} lines; move details to doc/ or benchmarks/NOTES.md'
 
 

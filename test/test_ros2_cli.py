@@ -3,7 +3,7 @@
 The package under the real ``ros2`` command line (ros2cli 0.32), from the colcon install.
 
 ``ros2 pkg executables`` and ``ros2 run NAME --help`` for every executable of setup.py;
-``ros2 param describe/set`` on a running ``ujoint_node`` (a refusal carries the node's reason);
+``ros2 node list`` and ``ros2 param describe/set`` on a running ``ujoint_node`` (a refusal carries the node's reason);
 ``ros2 topic echo --once`` of its output; Ctrl-C on ``ros2 run`` (node, demo): exit 0, no
 traceback.
 """
@@ -68,6 +68,11 @@ def test_ros2_param_describe_and_set_on_the_running_node(ros2, env, running_node
                 return completed
         return completed
 
+    for _ in range(10):   # ros2 node list: what discovery has seen so far
+        listed = run([ros2, 'node', 'list', '--no-daemon', '--spin-time', '2'], env)
+        if '/rear_axle/ujoint' in listed.stdout.split():
+            break
+    assert '/rear_axle/ujoint' in listed.stdout.split(), listed.stdout
     described = param('describe', '/rear_axle/ujoint', 'shaft_angle')
     assert described.returncode == 0, described.stdout
     assert 'Type: double' in described.stdout and 'Bend angle a' in described.stdout, \

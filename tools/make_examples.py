@@ -11,6 +11,8 @@ this package's), with stamps from a fixed origin, so a rerun gives the same mess
   the rear wheels turn with the Cardan joint's output (this package's model, through a 3.5:1
   axle), the steering joint swings; ``driveline.yaml`` beside it is the node's parameters
   file for it (``input_joint: prop_shaft_joint``).
+- ``fleet/run_a/``, ``fleet/run_b/``: two more runs of that driveline, 2 s each (a ramp, a
+  sine-speed run), for a fleet replay with the same parameters file.
 - ``two_encoders/``: 6 s of ``/joint_states`` at 500 Hz with the joints ``motor`` (input
   shaft) and ``wheel`` (output shaft), two 4096-count encoders wrapped into [-pi, pi), no
   speeds, the input at 2 rev/s +- 30 %: for ``ujoint_identify``. The output angle is the
@@ -57,11 +59,12 @@ DRIVELINE_PARAMETERS = f"""\
 """
 
 
-def driveline_messages():
-    """Yield ``(stamp ns, CDR bytes)`` of the driveline log."""
-    rate, duration = 100.0, 5.0
+def driveline_messages(duration=5.0, profile='ramp', start=T0):
+    """Yield ``(stamp ns, CDR bytes)`` of a driveline log: ``profile`` of the prop shaft."""
+    rate = 100.0
     t = np.arange(int(rate * duration)) / rate
-    phi1, omega1, epsilon1 = profile_state('ramp', t, ProfileSettings(speed=20.0, ramp_time=3.0))
+    phi1, omega1, epsilon1 = profile_state(profile, t, ProfileSettings(
+        speed=20.0, ramp_time=3.0, amplitude=6.0, frequency=0.5))
     torque1 = np.full_like(t, 12.0)
     joint = CardanJoint(**DRIVELINE_GEOMETRY)
     s = joint.solve(phi1, omega1, epsilon1, torque1)
@@ -70,7 +73,7 @@ def driveline_messages():
     steering = 0.2 * np.sin(2.0 * math.pi * 0.4 * t)
     steering_speed = 0.2 * 2.0 * math.pi * 0.4 * np.cos(2.0 * math.pi * 0.4 * t)
     for k in range(t.size):
-        stamp = T0 + int(round(t[k] * 1e9))
+        stamp = start + int(round(t[k] * 1e9))
         yield stamp, cdr.encode_joint_state(
             stamp // 10**9, stamp % 10**9, '', list(DRIVELINE_JOINTS),
             [steering[k], phi1[k], wheel_angle[k], wheel_angle[k]],
@@ -116,11 +119,15 @@ def main(argv=None):
                         help="where to write (default: the repository's examples/)")
     args = parser.parse_args(argv)
     args.output_dir.mkdir(parents=True, exist_ok=True)
+    day = 86_400 * 10**9
     for name, messages in (('driveline', driveline_messages()),
-                           ('two_encoders', two_encoder_messages())):
+                           ('two_encoders', two_encoder_messages()),
+                           ('fleet/run_a', driveline_messages(2.0, 'ramp', T0 + day)),
+                           ('fleet/run_b', driveline_messages(2.0, 'sine', T0 + 2 * day))):
         path = args.output_dir / name
         if path.exists():
             shutil.rmtree(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
         write_log(path, messages)
         size = sum(f.stat().st_size for f in path.iterdir())
         print(f'wrote {path} ({size / 1024:.0f} KiB)')
