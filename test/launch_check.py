@@ -1,13 +1,17 @@
 # SPDX-License-Identifier: Apache-2.0
 """
-Static check of the launch files: ``generate_launch_description()`` runs against stand-ins.
+Static check of the launch files, for what the real ``ros2 launch`` does not check.
 
-ROS's ``launch`` cannot be installed here (the PyPI ``launch`` is another program), so the
-classes the files use (:data:`STUBS`; one missing fails the import, naming it) only record their
-arguments. Each Node is then checked: its executable is a console_script of setup.py; its params
-files are installed and every parameter they or its dicts set is declared (ujoint_node's values
-pass ``check_parameters``); each remap rule matches a topic of the executable
-(``ujoint_ros.topics``), and :func:`check_chain` follows the JointStates from node to node.
+The real launch runs every launch file in ``test_ros2_launch.py``: it refuses an executable or
+package that does not exist, a launch argument outside its choices, an undeclared
+LaunchConfiguration, an invalid node name, a file that does not import. What it accepts
+silently is checked here, with ``generate_launch_description()`` run against stand-ins of the
+launch classes (:data:`STUBS`) that only record their arguments: each Node's params files are
+installed by setup.py and every parameter they or its dicts set is declared (ujoint_node's
+values pass ``check_parameters``; a node ignores an undeclared one), each remap rule matches a
+topic of the executable (``ujoint_ros.topics``; launch remaps a name nobody uses without a
+word), no two nodes share a name, and :func:`check_chain` follows the JointStates from node to
+node.
 """
 
 from dataclasses import dataclass, field
@@ -20,7 +24,7 @@ import traceback
 import types
 from unittest import mock
 
-from conftest import console_scripts, PACKAGE_NAME, REPO_ROOT
+from conftest import REPO_ROOT
 from ujoint_ros import drive, topics
 from ujoint_ros.parameters import check_parameters, flatten_parameters, SPEC_BY_NAME
 import yaml
@@ -138,9 +142,6 @@ def check_launch_text(text, filename, launch_arguments=None):
             name, choices = action.args[0], action.kwargs.get('choices')
             report.arguments[name] = given.pop(name, action.kwargs.get('default_value'))
             report.choices[name] = choices
-            if choices and _text(report, report.arguments[name]) not in choices:
-                report.problem(f'launch argument {name}: {report.arguments[name]!r} is not '
-                               f'one of {choices}')
         report.problems += [f'{filename}: launch argument {name!r} is not declared'
                             for name in given]
         for action in [a for a in entities if type(a).__name__ == 'Node']:
@@ -173,10 +174,6 @@ def _check_node(report, keywords):
         'package', 'executable', 'name', 'namespace')}
     node = NodeStart(text['executable'], text['name'], '/' + text['namespace'].strip('/'))
     report.nodes.append(node)
-    if text['package'] != PACKAGE_NAME or node.executable not in console_scripts():
-        report.problem(f'{text["package"]} {node.executable} is no console_script of setup.py')
-    if not _TOKEN.match(node.name):
-        report.problem(f'name {node.name!r} is not a valid node name', node)
     if 'condition' in keywords:   # IfCondition or UnlessCondition
         word = _text(report, keywords['condition'].args[0]).lower() in ('true', '1')
         node.enabled = word != (type(keywords['condition']).__name__ == 'UnlessCondition')

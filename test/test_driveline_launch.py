@@ -2,8 +2,8 @@
 """
 ``launch/driveline.launch.py`` and ``config/ujoint.rviz``, checked without ROS's launch.
 
-ROS's ``launch`` has no PyPI wheel, and robot_state_publisher and RViz are C++, so nothing here
-starts them. Instead ``generate_launch_description()`` runs against small stand-ins of the
+robot_state_publisher and RViz are C++, so nothing here starts them (``test_ros2_launch.py``
+runs the file under the real ``ros2 launch`` without them, and with a package missing). Instead ``generate_launch_description()`` runs against small stand-ins of the
 launch classes it imports (they only record their arguments), and the recorded description is
 resolved as ``ros2 launch`` would with the given arguments: ``FindPackageShare`` to the colcon
 install, ``Command(['xacro ', ...])`` by the real ``xacro`` on the installed file. Then: the
@@ -44,7 +44,7 @@ def stand_in_modules():
     """Return ``{module name: module}`` of recording stand-ins for what the file imports."""
     names = {
         'launch': ['LaunchDescription'],
-        'launch.actions': ['DeclareLaunchArgument'],
+        'launch.actions': ['DeclareLaunchArgument', 'OpaqueFunction'],
         'launch.conditions': ['IfCondition'],
         'launch.substitutions': ['Command', 'LaunchConfiguration', 'PathJoinSubstitution'],
         'launch_ros.actions': ['Node'],
@@ -141,7 +141,8 @@ def nodes_by_executable(description):
 @pytest.mark.parametrize('given', [
     {},
     {'shaft_angle': '0.35', 'yoke_phase': '1.2', 'prefix': 'rear_'},
-    {'shaft_angle': '1.0', 'yoke_phase': '-2.0', 'with_drive': 'false', 'rviz': 'false'},
+    {'shaft_angle': '1.0', 'yoke_phase': '-2.0', 'with_drive': 'false', 'rviz': 'false',
+     'robot_state_publisher': 'false'},
 ])
 def test_robot_state_publisher_and_the_node_describe_one_joint(
         monkeypatch, colcon_install, given):
@@ -194,7 +195,8 @@ def test_robot_state_publisher_and_the_node_describe_one_joint(
     assert 'input_joint_states' in TOPICS['ujoint_drive']
     (drive_parameters,) = drive.kwargs['parameters']
     assert resolver.parameter(drive_parameters['joint_name']) == values['input_joint']
-    for name, enabled in (('ujoint_drive', 'with_drive'), ('rviz2', 'rviz')):
+    for name, enabled in (('ujoint_drive', 'with_drive'), ('rviz2', 'rviz'),
+                          ('robot_state_publisher', 'robot_state_publisher')):
         condition = nodes[name].kwargs['condition']
         assert condition.kind == 'IfCondition'
         assert resolver.text(condition.args[0]) == resolver.values[enabled]
@@ -205,7 +207,12 @@ def test_robot_state_publisher_and_the_node_describe_one_joint(
     rviz_file = resolver.text(arguments[1])
     assert rviz_file == str(colcon_install / 'share' / 'ujoint_ros' / 'config' / 'ujoint.rviz')
     assert (REPO_ROOT / 'config' / 'ujoint.rviz').read_text() == open(rviz_file).read()
-    assert resolver.used == set(resolver.arguments), 'every launch argument is used'
+    # robot_state_publisher and rviz are read by the package check too (check_packages).
+    assert resolver.used | {'robot_state_publisher', 'rviz'} == set(resolver.arguments), \
+        'every launch argument is used'
+    # The package check comes first, before any Node.
+    kinds = [entity.kind for entity in description.args[0]]
+    assert kinds.index('OpaqueFunction') < kinds.index('Node'), kinds
 
 
 def test_the_rviz_config_shows_the_robot_model_tf_and_the_nodes_markers():

@@ -1,11 +1,12 @@
 # SPDX-License-Identifier: Apache-2.0
 """
-The launch files, checked statically against the package (see ``launch_check``).
+The launch files, checked statically for what the real launch accepts silently (``launch_check``).
 
-ROS's ``launch`` cannot be installed here, so the files run against stand-ins of its classes
-that record what they are given. The broken launch texts kept inline below show that the
-checker reports what it should: an executable that does not exist, a parameter name or value
-the node refuses, a params file not installed, a remap that connects nothing.
+The real ``ros2 launch`` runs them in ``test_ros2_launch.py`` (namespace, remaps, outputs
+flowing, argument choices, missing executables). Here the files run against stand-ins of the
+launch classes that record what they are given; the broken launch texts kept inline below show
+that the checker reports what it should: a parameter name or value the node refuses, a params
+file not installed, a remap that connects nothing, two nodes of one name.
 """
 
 import math
@@ -165,14 +166,8 @@ def test_double_cardan_passes_the_drive_profile_and_speed_through():
     report = _double(drive_profile='sine', drive_speed='5.5')
     (drive,) = [node for node in report.nodes if node.executable == 'ujoint_drive']
     assert drive.parameters['profile'] == 'sine' and drive.parameters['speed'] == 5.5
+    # The real launch refuses others (test_ros2_launch.py); these are the drive's own.
     assert report.choices['drive_profile'] == list(PROFILES)
-    refused = check_launch_file(DOUBLE, launch_arguments={'drive_profile': 'square'})
-    assert any("'square' is not one of" in problem for problem in refused.problems)
-
-
-def test_double_cardan_drive_profile_outside_its_choices_is_reported():
-    report = check_launch_file(DOUBLE, launch_arguments={'drive_profile': 'wobble'})
-    assert any('wobble' in problem for problem in report.problems), _problems(report)
 
 
 def test_double_cardan_shaft_angle_beyond_the_lock_is_reported():
@@ -239,11 +234,6 @@ def test_inline_good_launch_texts_pass():
 
 
 @pytest.mark.parametrize('old, new, expected', [
-    # executables exist
-    ("executable='ujoint_node'", "executable='ujoint_nodes'",
-     'broken.launch.py: ujoint_ros ujoint_nodes is no console_script of setup.py'),
-    ("package='ujoint_ros'", "package='ujoint'",
-     'broken.launch.py: ujoint ujoint_node is no console_script of setup.py'),
     # parameter names and values valid
     ("{'shaft_angle': 0.25", "{'shaft_angel': 0.25",
      "broken.launch.py: ujoint_node /ujoint: parameter 'shaft_angel' is not declared by "
@@ -260,17 +250,9 @@ def test_inline_good_launch_texts_pass():
      'params file config/ujoint.yaml is not installed by setup.py'),
     ("LaunchConfiguration('use_sim_time')", "LaunchConfiguration('sim_time')",
      "LaunchConfiguration('sim_time') has no DeclareLaunchArgument"),
-    ("default_value='false'", "default_value='no', choices=['true', 'false']",
-     "launch argument use_sim_time: 'no' is not one of ['true', 'false']"),
     # remaps connect
     ("('input_joint_states', 'sensors", "('input_joint_state', 'sensors",
      'remapping input_joint_state:=sensors/input_shaft matches no topic of ujoint_node'),
-    ("name='ujoint'", "name='ujoint-1'", "name 'ujoint-1' is not a valid node name"),
-    # what ros2 launch itself would fail on
-    ('from launch_ros.actions import Node', 'from launch_ros.actions import Node, Nodes',
-     "line 4: ImportError: cannot import name 'Nodes'"),
-    ('    return LaunchDescription([', '    return ([',
-     'generate_launch_description() returns'),
 ])
 def test_checker_reports_a_broken_single_joint_launch_file(old, new, expected):
     report = check_launch_text(_broken(GOOD_SINGLE, old, new), 'broken.launch.py')

@@ -147,3 +147,17 @@ def test_driveline_with_a_package_missing_starts_nothing(ros2, env, tmp_path, mi
             launch.wait_for('ready:')
             assert started.exists(), launch.output()
             stop_and_check(launch)
+
+
+@pytest.mark.parametrize('launch_file, argument', [
+    ('double_cardan.launch.py', 'drive_profile:=wobble'),
+    ('ujoint.launch.py', 'use_sim_time:=no'),
+    ('driveline.launch.py', 'rviz:=maybe'),
+])
+def test_an_argument_outside_its_choices_is_refused_before_anything_starts(
+        ros2, env, tmp_path, launch_file, argument):
+    # What launch_check no longer checks: the real launch does.
+    completed = run([ros2, 'launch', 'ujoint_ros', launch_file, argument], env)
+    assert completed.returncode != 0, completed.stdout
+    assert argument.split(':=')[1] in completed.stdout and 'process started' not in \
+        completed.stdout, completed.stdout
