@@ -43,7 +43,7 @@ def _has_launch(ros2):
 
 @functools.lru_cache(maxsize=None)
 def find_ros2():
-    """Return the path of a real ``ros2`` with ``ros2 launch``, or None: the venv's, else PATH's."""
+    """Return the path of a real ``ros2`` with ``ros2 launch`` (venv's, else PATH's), or None."""
     for candidate in (Path(sys.executable).parent / 'ros2', shutil.which('ros2')):
         if candidate and Path(candidate).is_file() and _has_launch(str(candidate)):
             return str(candidate)

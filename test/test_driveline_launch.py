@@ -3,8 +3,9 @@
 ``launch/driveline.launch.py`` and ``config/ujoint.rviz``, checked without ROS's launch.
 
 robot_state_publisher and RViz are C++, so nothing here starts them (``test_ros2_launch.py``
-runs the file under the real ``ros2 launch`` without them, and with a package missing). Instead ``generate_launch_description()`` runs against small stand-ins of the
-launch classes it imports (they only record their arguments), and the recorded description is
+runs the file under the real ``ros2 launch`` without them, and with a package missing).
+Instead ``generate_launch_description()`` runs against small stand-ins of the launch classes
+it imports (they only record their arguments), and the recorded description is
 resolved as ``ros2 launch`` would with the given arguments: ``FindPackageShare`` to the colcon
 install, ``Command(['xacro ', ...])`` by the real ``xacro`` on the installed file. Then: the
 URDF robot_state_publisher gets and the parameters ujoint_node gets describe one joint (the

@@ -1,10 +1,10 @@
 # SPDX-License-Identifier: Apache-2.0
-"""
+r"""
 README.md as a test: its ```sh blocks, in order, run as written, with the real ``ros2``.
 
 One terminal session, as a new user's: a temporary ``HOME`` (so ``~/ws`` is new), ROS on PATH
 (the venv's Python and the real command line, as ``source /opt/ros/jazzy/setup.bash`` would
-give), DDS on its own domain and on localhost. Each command (a line, with its ``\\``
+give), DDS on its own domain and on localhost. Each command (a line, with its ``\``
 continuations) is a test of its own, run by bash with the shell state the commands before it
 left: variables, exported or not, and the working directory.
 

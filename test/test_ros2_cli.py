@@ -3,7 +3,8 @@
 The package under the real ``ros2`` command line (ros2cli 0.32), from the colcon install.
 
 ``ros2 pkg executables`` and ``ros2 run NAME --help`` for every executable of setup.py;
-``ros2 node list`` and ``ros2 param describe/set`` on a running ``ujoint_node`` (a refusal carries the node's reason);
+``ros2 node list`` and ``ros2 param describe/set`` on a running ``ujoint_node`` (a refusal
+carries the node's reason);
 ``ros2 topic echo --once`` of its output; Ctrl-C on ``ros2 run`` (node, demo): exit 0, no
 traceback.
 """
@@ -45,7 +46,7 @@ def test_ros2_run_help_answers_and_exits_0(ros2, env, executable, flag):
 
 @pytest.fixture
 def running_node(ros2, env, tmp_path):
-    """The README's second quick-start line: a node in /rear_axle on /joint_states."""
+    """Run the README's second quick-start line: a node in /rear_axle on /joint_states."""
     with Interactive([ros2, 'run', 'ujoint_ros', 'ujoint_node', '--ros-args', '-r',
                       '__ns:=/rear_axle', '-r', 'input_joint_states:=/joint_states', '-p',
                       'input_joint:=prop_shaft_joint'], env, tmp_path / 'node.log') as node:

@@ -1,8 +1,10 @@
 # SPDX-License-Identifier: Apache-2.0
 """
-Each launch file under the real ``ros2 launch`` (launch 3.4, launch_ros 0.26), from the colcon
-install: its arguments, namespace and remaps, outputs on the topics they should reach (read by
-the real ``ros2 topic echo --once``), Ctrl-C: exit 0 and no process left behind.
+Each launch file under the real ``ros2 launch`` (launch 3.4, launch_ros 0.26).
+
+From the colcon install: its arguments, namespace and remaps, outputs on the topics they
+should reach (read by the real ``ros2 topic echo --once``), Ctrl-C: exit 0 and no process left
+behind.
 
 ``driveline.launch.py`` needs robot_state_publisher and RViz (C++, not installed here): started
 as it is, it must stop naming what is missing before anything runs, also when only RViz is
@@ -98,7 +100,7 @@ def test_driveline_without_robot_state_publisher_and_rviz_runs_the_rest(ros2, en
                      tmp_path / 'launch.log') as launch:
         launch.wait_for('ready:')
         echoed = echo_once(ros2, env, '/cross_orientation', 'geometry_msgs/msg/QuaternionStamped')
-        assert "frame_id: ujoint_base" in echoed, echoed
+        assert 'frame_id: ujoint_base' in echoed, echoed
         stop_and_check(launch)
 
 
