@@ -11,21 +11,14 @@ traceback.
 
 from conftest import console_scripts
 import pytest
-from ros2_tools import Interactive, require_ros2, ros2_env, run
+from ros2_tools import Interactive, real_tool_fixtures, run
 
 pytestmark = [pytest.mark.dds, pytest.mark.colcon]
 
 DOMAIN_ID = 41
 
 
-@pytest.fixture(scope='module')
-def ros2():
-    return require_ros2()
-
-
-@pytest.fixture
-def env(colcon_install, tmp_path):
-    return ros2_env(colcon_install, DOMAIN_ID, tmp_path / 'ros_home')
+ros2, env = real_tool_fixtures(DOMAIN_ID)
 
 
 def test_ros2_pkg_executables_lists_every_console_script(ros2, env):

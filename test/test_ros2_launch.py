@@ -16,21 +16,14 @@ import os
 import stat
 
 import pytest
-from ros2_tools import Interactive, require_ros2, ros2_env, run
+from ros2_tools import Interactive, real_tool_fixtures, run
 
 pytestmark = [pytest.mark.dds, pytest.mark.colcon, pytest.mark.slow]
 
 DOMAIN_ID = 42
 
 
-@pytest.fixture(scope='module')
-def ros2():
-    return require_ros2()
-
-
-@pytest.fixture
-def env(colcon_install, tmp_path):
-    return ros2_env(colcon_install, DOMAIN_ID, tmp_path / 'ros_home')
+ros2, env = real_tool_fixtures(DOMAIN_ID)
 
 
 def echo_once(ros2, env, topic, message_type='sensor_msgs/msg/JointState', timeout=60):
