@@ -95,7 +95,9 @@ def test_one_topic_log_is_identified_and_written_as_node_parameters(tmp_path, ca
     assert abs(reported(out, 'beta') - math.degrees(BETA)) < 0.2
     assert 'counts of 4096 per turn' in out
     document = yaml.safe_load(params.read_text())
-    assert set(document['/**']['ros__parameters']) == {'shaft_angle', 'yoke_phase'}
+    # input_joint too: without it a replay of these two-joint messages answers nothing.
+    assert set(document['/**']['ros__parameters']) == {'shaft_angle', 'yoke_phase', 'input_joint'}
+    assert document['/**']['ros__parameters']['input_joint'] == 'motor'
     values = document['/**']['ros__parameters']
     assert abs(math.degrees(values['shaft_angle']) - 25.0) < 0.05
     # The replay takes the file as it is: no unknown key, the joint it describes.
