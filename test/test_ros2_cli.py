@@ -28,8 +28,9 @@ def test_ros2_pkg_executables_lists_every_console_script(ros2, env):
     assert listed == set(console_scripts()), completed.stdout
 
 
-@pytest.mark.parametrize('executable', sorted(console_scripts()))
-@pytest.mark.parametrize('flag', ['--help', '-h'])
+# -h for ujoint_node alone (it had neither); the others' argparse or drive.py treat both alike.
+@pytest.mark.parametrize('executable, flag', [(name, '--help') for name in sorted(
+    console_scripts())] + [('ujoint_node', '-h')])
 def test_ros2_run_help_answers_and_exits_0(ros2, env, executable, flag):
     completed = run([ros2, 'run', 'ujoint_ros', executable, flag], env, timeout=60)
     assert completed.returncode == 0, completed.stdout
@@ -55,15 +56,15 @@ def test_ros2_param_describe_and_set_on_the_running_node(ros2, env, running_node
     def param(*words):
         # Without the daemon each call discovers the node anew, for --spin-time seconds: on a
         # busy machine that may not be enough, and ros2 says 'Node not found'; then again.
-        for _ in range(10):
-            completed = run([ros2, 'param', *words, '--no-daemon', '--spin-time', '2'], env,
+        for _ in range(20):
+            completed = run([ros2, 'param', *words, '--no-daemon', '--spin-time', '1'], env,
                             timeout=90)
             if 'Node not found' not in completed.stdout:
                 return completed
         return completed
 
-    for _ in range(10):   # ros2 node list: what discovery has seen so far
-        listed = run([ros2, 'node', 'list', '--no-daemon', '--spin-time', '2'], env)
+    for _ in range(20):   # ros2 node list: what discovery has seen so far
+        listed = run([ros2, 'node', 'list', '--no-daemon', '--spin-time', '1'], env)
         if '/rear_axle/ujoint' in listed.stdout.split():
             break
     assert '/rear_axle/ujoint' in listed.stdout.split(), listed.stdout
