@@ -15,6 +15,7 @@ started); ``robot_state_publisher:=false rviz:=false`` runs the rest.
 import os
 import stat
 
+from conftest import REPO_ROOT
 import pytest
 from ros2_tools import Interactive, real_tool_fixtures, run
 
@@ -47,19 +48,30 @@ def stop_and_check(launch):
     return output
 
 
-@pytest.mark.parametrize('launch_file, arguments', [
-    ('ujoint.launch.py', {'namespace', 'params_file', 'input_topic', 'use_sim_time'}),
-    ('double_cardan.launch.py', {'shaft_angle', 'params_file', 'with_drive', 'drive_profile',
-                                 'drive_speed', 'use_sim_time'}),
-    ('driveline.launch.py', {'xacro_file', 'shaft_angle', 'yoke_phase', 'prefix', 'params_file',
-                             'with_drive', 'robot_state_publisher', 'rviz'}),
-])
-def test_show_args_lists_the_declared_arguments(ros2, env, launch_file, arguments):
+#: The arguments each launch file declares, as ``--show-args`` lists them.
+ARGUMENTS = {
+    'ujoint.launch.py': {'namespace', 'params_file', 'input_topic', 'use_sim_time'},
+    'double_cardan.launch.py': {'shaft_angle', 'params_file', 'with_drive', 'drive_profile',
+                                'drive_speed', 'use_sim_time'},
+    'driveline.launch.py': {'xacro_file', 'shaft_angle', 'yoke_phase', 'prefix', 'params_file',
+                            'with_drive', 'robot_state_publisher', 'rviz'},
+}
+LAUNCH_FILES = sorted(path.name for path in (REPO_ROOT / 'launch').glob('*.launch.py'))
+
+
+def test_every_launch_file_is_run_here():
+    # Each file of launch/ has a test below that starts it (a new one needs its own).
+    assert set(LAUNCH_FILES) == set(ARGUMENTS), (
+        f'launch files without a real-launch test here: {set(LAUNCH_FILES) - set(ARGUMENTS)}')
+
+
+@pytest.mark.parametrize('launch_file', LAUNCH_FILES)
+def test_show_args_lists_the_declared_arguments(ros2, env, launch_file):
     completed = run([ros2, 'launch', 'ujoint_ros', launch_file, '--show-args'], env)
     assert completed.returncode == 0, completed.stdout
     shown = {line.strip().strip("'").rstrip(':').strip("'")
              for line in completed.stdout.splitlines() if line.startswith("    '")}
-    assert shown == arguments, completed.stdout
+    assert shown == ARGUMENTS.get(launch_file), completed.stdout
 
 
 def test_one_joint_in_a_namespace_with_its_input_remapped(ros2, env, tmp_path):
