@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 # ujoint_node's parameters for examples/driveline (tools/make_examples.py wrote both).
 /**:
   ros__parameters:

@@ -48,7 +48,8 @@ TWO_ENCODER_GEOMETRY = {'shaft_angle': math.radians(20.0), 'yoke_phase': 0.6}
 COUNTS = 4096
 WHEEL_ENCODER_OFFSET = 0.5   # rad
 
-DRIVELINE_PARAMETERS = f"""\
+SPDX = '# SPDX-License-Identifier: Apache-2.0\n'
+DRIVELINE_PARAMETERS = SPDX + f"""\
 # ujoint_node's parameters for examples/driveline (tools/make_examples.py wrote both).
 /**:
   ros__parameters:
@@ -129,6 +130,9 @@ def main(argv=None):
             shutil.rmtree(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         write_log(path, messages)
+        # The project's license on every file it ships (test_spdx.py); a comment in YAML.
+        metadata = path / 'metadata.yaml'
+        metadata.write_text(SPDX + metadata.read_text())
         size = sum(f.stat().st_size for f in path.iterdir())
         print(f'wrote {path} ({size / 1024:.0f} KiB)')
     (args.output_dir / 'driveline.yaml').write_text(DRIVELINE_PARAMETERS)

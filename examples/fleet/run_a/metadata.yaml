@@ -1,3 +1,4 @@
+# SPDX-License-Identifier: Apache-2.0
 rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
