@@ -68,15 +68,16 @@ def chained_single_joints(line, phi1, omega1, torque1):
 
 
 def test_the_example_driveline_live_equals_chained_single_joint_models(
-        start_driveline, colcon_install):
+        start_driveline, colcon_install, ros_domain):
     config = colcon_install / 'share' / 'ujoint_ros' / 'config' / 'driveline_example.yaml'
     node = start_driveline(
-        60, '-r', '__ns:=/prop', '-p', f'driveline_file:={config}', '-p', 'input_joint:=motor',
+        ros_domain, '-r', '__ns:=/prop', '-p', f'driveline_file:={config}',
+        '-p', 'input_joint:=motor',
         '-p', f'shaft_inertia:={SHAFT_INERTIA}', '-p', 'assume_constant_speed:=true',
         '-p', 'urdf_prefix:=prop_')
     assert 'joint 3: a = ' in node.output()
     line = Driveline.from_file(config)
-    with Probe(60) as probe:
+    with Probe(ros_domain) as probe:
         shafts = probe.collect(JointState, '/prop/driveline_joint_states')
         crosses = probe.collect(JointState, '/prop/cross_joint_states')
         outputs = [probe.collect(JointState, f'/prop/joint_{i}/output_joint_states')
@@ -133,9 +134,10 @@ def test_the_example_driveline_live_equals_chained_single_joint_models(
     assert any(abs(m.effort[3] - m.effort[0]) > 1e-3 for m in shafts)
 
 
-def test_a_bad_shaft_inertia_is_refused_at_run_time_and_a_good_one_applied(start_driveline):
-    start_driveline(61, '-p', 'input_joint:=motor')
-    with Probe(61) as probe:
+def test_a_bad_shaft_inertia_is_refused_at_run_time_and_a_good_one_applied(
+        start_driveline, ros_domain):
+    start_driveline(ros_domain, '-p', 'input_joint:=motor')
+    with Probe(ros_domain) as probe:
         bad = probe.set_parameters('/ujoint_driveline', {'shaft_inertia': [0.1, 0.2]})
         assert not bad[0].successful and 'shaft_inertia' in bad[0].reason
         negative = probe.set_parameters('/ujoint_driveline', {'shaft_inertia': [-1.0]})
@@ -149,18 +151,20 @@ def test_a_bad_shaft_inertia_is_refused_at_run_time_and_a_good_one_applied(start
 
 
 def test_a_bad_driveline_file_stops_the_node_with_a_line_naming_it(
-        colcon_install, colcon_install_env, tmp_path):
+        colcon_install, colcon_install_env, tmp_path, ros_domain):
     bad = tmp_path / 'bent.yaml'
     bad.write_text('driveline: {points: [[0, 0, 0], [0, 0, 1], [0, 1, 1]], input_yoke: [1, 0, 0]}')
     executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_driveline_node'
     code, output = run_to_exit([str(executable), '--ros-args', '-p', f'driveline_file:={bad}'],
-                               ros_env(62, colcon_install_env), tmp_path / 'bad.log')
+                               ros_env(ros_domain, colcon_install_env), tmp_path / 'bad.log')
     assert_start_refused(code, output, str(bad), 'joint 1')
 
 
-def test_help_prints_every_parameter_and_starts_no_node(colcon_install, colcon_install_env):
+def test_help_prints_every_parameter_and_starts_no_node(
+        colcon_install, colcon_install_env, ros_domain):
     executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_driveline_node'
-    completed = subprocess.run([str(executable), '--help'], env=ros_env(63, colcon_install_env),
+    completed = subprocess.run([str(executable), '--help'],
+                               env=ros_env(ros_domain, colcon_install_env),
                                capture_output=True, text=True, stdin=subprocess.DEVNULL,
                                timeout=60)
     assert completed.returncode == 0, completed.stderr
@@ -171,9 +175,9 @@ def test_help_prints_every_parameter_and_starts_no_node(colcon_install, colcon_i
     assert 'ready:' not in completed.stdout + completed.stderr
 
 
-def test_bad_inputs_are_counted_in_diagnostics_and_the_node_goes_on(start_driveline):
-    start_driveline(64, '-p', 'input_joint:=motor')
-    with Probe(64) as probe:
+def test_bad_inputs_are_counted_in_diagnostics_and_the_node_goes_on(start_driveline, ros_domain):
+    start_driveline(ros_domain, '-p', 'input_joint:=motor')
+    with Probe(ros_domain) as probe:
         diagnostics = probe.collect(DiagnosticArray, '/diagnostics')
         shafts = probe.collect(JointState, 'driveline_joint_states')
         publisher = probe.publisher(JointState, 'input_joint_states')

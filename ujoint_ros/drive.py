@@ -389,6 +389,7 @@ def main(args: Optional[list[str]] = None) -> int:
         print(f'ujoint_drive: {error}', file=sys.stderr, flush=True)
         return 2
     finally:
+        stop.finishing()
         stop.unwake()
         if node is not None:
             node.destroy_node()
