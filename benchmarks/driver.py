@@ -93,7 +93,7 @@ def encode_inputs(phases, total, joint):
         t += period * phase.count
     seconds = (stamps - stamps[0]) * 1e-9
     position = np.mod(INPUT_SPEED * seconds + np.pi, 2.0 * np.pi) - np.pi
-    encoder = cdr.JointStateEncoder('', joint)
+    encoder = cdr.SingleJointStateEncoder('', joint)
     messages = encoder.encode_many(
         stamps // _NS, stamps % _NS, position, np.full(total, INPUT_SPEED),
         np.full(total, INPUT_EFFORT))

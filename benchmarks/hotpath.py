@@ -26,8 +26,9 @@ import time
 import numpy as np
 import rclpy
 
-from ujoint_ros import cdr
+from ujoint_ros import cdr, topics
 from ujoint_ros.node import UJointNode
+from ujoint_ros.topics import make_encoder
 
 _NS = 1_000_000_000
 
@@ -44,7 +45,7 @@ def inputs(count, start_s):
     """Return ``count`` CDR JointState inputs, 1 ms apart, with velocity and effort."""
     index = np.arange(count)
     stamps = start_s * _NS + index * 1_000_000
-    return cdr.JointStateEncoder('', 'input_shaft').encode_many(
+    return cdr.SingleJointStateEncoder('', 'input_shaft').encode_many(
         stamps // _NS, stamps % _NS, np.mod(0.01 * index, 2 * np.pi) - np.pi,
         np.full(count, 10.0), np.full(count, 1.5))
 
@@ -88,8 +89,10 @@ def measure(node, count, start_s):
     figures['pipeline: model solve'] = per_call_us(
         lambda o: solve(o.phi1, o.omega1, o.epsilon1, o.torque1, check=False), outputs)
 
-    state, orientation = node._encode_state, node._encode_orientation
-    cross, base = node._encode_cross_wrench, node._encode_base_wrench
+    encoders = {output.name: make_encoder(output, node._values).encode
+                for output in topics.OUTPUTS}
+    state, orientation = encoders[topics.OUTPUT_JOINT_STATES], encoders[topics.CROSS_ORIENTATION]
+    cross, base = encoders[topics.CROSS_WRENCH], encoders[topics.INPUT_SHAFT_WRENCH]
     zero = (0.0, 0.0, 0.0)
     encoded = []
 
@@ -102,14 +105,14 @@ def measure(node, count, start_s):
             base(out.sec, out.nanosec, *zero, *s.input_shaft_moment),
             base(out.sec, out.nanosec, *zero, *s.output_shaft_moment)))
     figures['5 encodes'] = per_call_us(encode, outputs)
-    publishes = (node._publish_state, node._publish_orientation, node._publish_cross_wrench,
-                 node._publish_input_wrench, node._publish_output_wrench)
+    publishes = tuple(node._outputs[name].publisher.handle.publish_raw
+                      for name in topics.OUTPUT_NAMES[:5])
 
     def publish(messages):
         for send, message in zip(publishes, messages):
             send(message)
     figures['5 publishes'] = per_call_us(publish, encoded)
-    relay_publish = node._publish_state
+    relay_publish = publishes[0]
     figures['relay callback (baseline)'] = per_call_us(relay_publish, messages)
     return figures
 

@@ -440,7 +440,7 @@ def write_bag(path, count):
     from ujoint_ros.bag import BagWriter
     index = np.arange(count)
     stamps = 1_700_000_000 * 10**9 + index * 1_000_000
-    messages = cdr.JointStateEncoder('', 'input_shaft').encode_many(
+    messages = cdr.SingleJointStateEncoder('', 'input_shaft').encode_many(
         stamps // 10**9, stamps % 10**9, np.mod(0.01 * index, 2 * np.pi) - np.pi,
         np.full(count, 10.0), np.full(count, 1.5))
     with BagWriter(path) as bag:

@@ -77,7 +77,7 @@ def _records(*records):
 
 def joint_state_records(count, first=0):
     """Return the message records (bytes) of ``count`` one-joint JointStates on channel 1."""
-    encode = cdr.JointStateEncoder('', 'input_shaft').encode
+    encode = cdr.SingleJointStateEncoder('', 'input_shaft').encode
     messages = []
     for k in range(first, first + count):
         t = T0 + k * PERIOD

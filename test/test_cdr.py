@@ -128,7 +128,7 @@ def test_encode_joint_state_is_read_back_by_rclpy(
 def test_joint_state_encoder_is_read_back_by_rclpy(
         frame_id, joint_name, sec, nanosec, position, velocity, effort):
     """The rclpy deserializer reads the one-joint encoder, with and without an effort."""
-    data = cdr.JointStateEncoder(frame_id, joint_name).encode(
+    data = cdr.SingleJointStateEncoder(frame_id, joint_name).encode(
         sec, nanosec, position, velocity, effort)
     message = deserialize_message(data, JointState)
     expected = cdr.JointStateFields(sec, nanosec, frame_id, [joint_name], [position], [velocity],
@@ -180,7 +180,7 @@ def test_frame_id_lengths_cover_every_padding():
         data = cdr.WrenchStampedEncoder(frame_id).encode(1, 2, 1, 2, 3, 4, 5, 6)
         assert wrench_of(deserialize_message(data, WrenchStamped)) == float_keys(range(1, 7))
         for name_length in range(9):
-            data = cdr.JointStateEncoder(frame_id, 'n' * name_length).encode(1, 2, 3.0, 4.0, 5.0)
+            data = cdr.SingleJointStateEncoder(frame_id, 'n' * name_length).encode(1, 2, 3.0, 4.0, 5.0)
             message = deserialize_message(data, JointState)
             assert list(message.position) == [3.0] and list(message.effort) == [5.0]
             assert cdr.decode_joint_state(serialize_message(message)).velocity == (4.0,)
@@ -205,7 +205,7 @@ def random_columns(count, columns, seed):
 @pytest.mark.parametrize('with_effort', [False, True])
 def test_joint_state_encode_many_equals_encode_loop(with_effort):
     """encode_many gives the messages a loop of encode gives, field for field."""
-    encoder = cdr.JointStateEncoder('ujoint_base', 'output_shaft')
+    encoder = cdr.SingleJointStateEncoder('ujoint_base', 'output_shaft')
     sec, nanosec, (position, velocity, effort) = random_columns(300, 3, seed=1)
     many = encoder.encode_many(sec, nanosec, position, velocity,
                                effort if with_effort else None)
@@ -253,14 +253,14 @@ def test_encode_many_of_nothing_is_an_empty_list():
     """Zero rows give no messages."""
     empty = np.zeros(0)
     stamps = np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.uint32)
-    assert cdr.JointStateEncoder('', 'j').encode_many(*stamps, empty, empty) == []
+    assert cdr.SingleJointStateEncoder('', 'j').encode_many(*stamps, empty, empty) == []
     assert cdr.QuaternionStampedEncoder('').encode_many(*stamps, *[empty] * 4) == []
     assert cdr.WrenchStampedEncoder('').encode_many(*stamps, *[empty] * 6) == []
 
 
 def test_encode_many_rejects_stamps_out_of_range_and_ragged_columns():
     """Stamps that do not fit int32/uint32 and columns of another length raise ValueError."""
-    encoder = cdr.JointStateEncoder('', 'j')
+    encoder = cdr.SingleJointStateEncoder('', 'j')
     ones = np.ones(2)
     with pytest.raises(ValueError, match='sec'):
         encoder.encode_many(np.array([0, 2 ** 31]), np.zeros(2, np.uint32), ones, ones)
@@ -277,13 +277,13 @@ def test_encode_many_rejects_stamps_out_of_range_and_ragged_columns():
 def test_encoders_refuse_a_nul_in_names_and_out_of_range_stamps():
     """A NUL in a string or a stamp outside int32/uint32 raises ValueError."""
     with pytest.raises(ValueError, match='NUL'):
-        cdr.JointStateEncoder('base', 'in\x00put')
+        cdr.SingleJointStateEncoder('base', 'in\x00put')
     with pytest.raises(ValueError, match='NUL'):
         cdr.QuaternionStampedEncoder('ba\x00se')
     with pytest.raises(ValueError, match='NUL'):
         cdr.encode_joint_state(0, 0, '', ['a', '\x00'], [], [], [])
     with pytest.raises(ValueError):
-        cdr.JointStateEncoder('', 'j').encode(INT32_MAX + 1, 0, 0.0, 0.0)
+        cdr.SingleJointStateEncoder('', 'j').encode(INT32_MAX + 1, 0, 0.0, 0.0)
     with pytest.raises(ValueError):
         cdr.WrenchStampedEncoder('').encode(0, -1, 0, 0, 0, 0, 0, 0)
     with pytest.raises(ValueError):
@@ -309,7 +309,7 @@ def valid_messages():
             1, 2, 0.1, 0.2, 0.3, 0.4)))
         messages.append(('WrenchStamped', cdr.WrenchStampedEncoder(frame_id).encode(
             1, 2, 1, 2, 3, 4, 5, 6)))
-        encoder = cdr.JointStateEncoder(frame_id, 'output_shaft')
+        encoder = cdr.SingleJointStateEncoder(frame_id, 'output_shaft')
         messages.append(('JointState', encoder.encode(1, 2, 0.1, 0.2)))
         messages.append(('JointState', encoder.encode(1, 2, 0.1, 0.2, 0.3)))
         for names, lengths in ((['a', 'bc', 'def'], (3, 0, 2)), ([], (0, 0, 0)),

@@ -263,3 +263,29 @@ def test_each_refusal_is_one_line_and_exit_1(tmp_path, capsys, case, expected):
     assert err.startswith('ujoint_identify: ') and err.count('\n') == 1, err
     assert expected in err, err
     assert 'Traceback' not in err + out
+
+
+def test_joint_names_come_from_repeated_params_files_merged_in_order(tmp_path, capsys):
+    """--params-file twice (issue 28): the later file's values win, the earlier's stay."""
+    t, x, y, _ = motion(duration=4.0)
+    bag = write_one_topic(tmp_path / 'run.mcap', t, x, y)
+    node = tmp_path / 'node.yaml'
+    node.write_text('/**:\n  ros__parameters:\n    input_joint: motor\n'
+                    '    identify_output_joint: spindle\n')
+    wheel = tmp_path / 'wheel.yaml'
+    wheel.write_text('/**:\n  ros__parameters:\n    identify_output_joint: wheel\n')
+    code, out, err = identify_cli(capsys, bag, '--input-topic', '/joint_states',
+                                  '--params-file', node, '--params-file', wheel)
+    assert code == 0, err
+    assert abs(reported(out, 'a') - 25.0) < 0.05   # motor and wheel: the joint of motion()
+    # The other order: 'spindle' wins, and the log has no such joint.
+    code, _, err = identify_cli(capsys, bag, '--input-topic', '/joint_states',
+                                '--params-file', wheel, '--params-file', node)
+    assert code == 1 and 'spindle' in err and err.count('\n') == 1
+    # An option given wins over the files; neither: a usage error naming the option.
+    code, out, err = identify_cli(capsys, bag, '--input-topic', '/joint_states',
+                                  '--params-file', node, '--output-joint', 'wheel')
+    assert code == 0, err
+    code, _, err = identify_cli(capsys, bag, '--input-topic', '/joint_states',
+                                '--params-file', wheel)
+    assert code == 2 and '--input-joint is required' in err

@@ -3,8 +3,8 @@
 Lazy publishing: the node encodes and publishes only the outputs that a subscription matches.
 
 The node runs in-process in a probe's context, and its input callback is called directly with
-serialized inputs, so that every encode it makes can be counted; the outputs still go out over
-real DDS to the probe.
+serialized inputs, so that every encode it makes can be counted, output by output; the outputs
+still go out over real DDS to the probe.
 """
 
 import time
@@ -15,18 +15,18 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from ujoint_ros import cdr
+from ujoint_ros import cdr, topics
 from ujoint_ros.model import CardanJoint
 from ujoint_ros.node import SUBSCRIPTION_POLL_PERIOD, UJointNode
 
 DOMAIN = 33
-OUTPUTS = ('_encode_state', '_encode_orientation', '_encode_cross_wrench', '_encode_base_wrench')
+OUTPUTS = topics.OUTPUT_NAMES
 
 
 def inputs(count, first_ms):
     """Return ``count`` serialized JointState inputs 1 ms apart, with velocity and effort."""
     stamps = 1_700_000_000_000_000_000 + (first_ms + np.arange(count)) * 1_000_000
-    return cdr.JointStateEncoder('', 'shaft').encode_many(
+    return cdr.SingleJointStateEncoder('', 'shaft').encode_many(
         stamps // 1_000_000_000, stamps % 1_000_000_000, 0.01 * np.arange(count),
         np.full(count, 10.0), np.full(count, 1.5))
 
@@ -38,14 +38,22 @@ def node_and_probe():
                           parameter_overrides=[Parameter('shaft_angle', value=0.4)])
         encodes = dict.fromkeys(OUTPUTS, 0)
         for name in OUTPUTS:   # count each encode, then do it
-            def counted(*fields, _name=name, _encode=getattr(node, name)):
+            output = node._outputs[name]
+            publish, encode, fields = output.emit
+
+            def counted(*arguments, _name=name, _encode=encode):
                 encodes[_name] += 1
-                return _encode(*fields)
-            setattr(node, name, counted)
+                return _encode(*arguments)
+            output.emit = (publish, counted, fields)
         try:
             yield node, probe, encodes
         finally:
             node.destroy_node()
+
+
+def subscriptions(node, name):
+    """Return how many subscriptions match the node's output ``name``."""
+    return node._outputs[name].publisher.get_subscription_count()
 
 
 def feed(node, messages):
@@ -68,23 +76,22 @@ def test_a_new_subscriber_gets_its_output_within_the_poll_period(node_and_probe)
     assert encodes == dict.fromkeys(OUTPUTS, 0)
 
     orientations = probe.collect(QuaternionStamped, 'cross_orientation')
-    assert probe.spin_until(lambda: node._pub_orientation.get_subscription_count() == 1, 15.0)
+    assert probe.spin_until(lambda: subscriptions(node, 'cross_orientation') == 1, 15.0)
     probe.spin_for(0.5)   # the probe's reader accepts the node's writer (discovery is two-sided)
     time.sleep(SUBSCRIPTION_POLL_PERIOD)
     feed(node, inputs(50, 100))
-    assert encodes == {'_encode_state': 0, '_encode_orientation': 50,
-                       '_encode_cross_wrench': 0, '_encode_base_wrench': 0}
+    assert encodes == {**dict.fromkeys(OUTPUTS, 0), 'cross_orientation': 50}
     assert probe.spin_until(lambda: len(orientations) == 50, 10.0), len(orientations)
 
-    # Both shaft wrenches share an encoder: one subscribed shaft is one encode per input.
+    # One subscribed shaft wrench: that shaft's alone, not the other's.
     probe.collect(WrenchStamped, 'output_shaft_wrench')
     probe.collect(JointState, 'output_joint_states')
-    assert probe.spin_until(lambda: node._pub_output_wrench.get_subscription_count() == 1
-                            and node._pub_state.get_subscription_count() == 1, 15.0)
+    assert probe.spin_until(lambda: subscriptions(node, 'output_shaft_wrench') == 1
+                            and subscriptions(node, 'output_joint_states') == 1, 15.0)
     time.sleep(SUBSCRIPTION_POLL_PERIOD)
     feed(node, inputs(50, 150))
-    assert encodes == {'_encode_state': 50, '_encode_orientation': 100,
-                       '_encode_cross_wrench': 0, '_encode_base_wrench': 50}
+    assert encodes == {**dict.fromkeys(OUTPUTS, 0), 'output_joint_states': 50,
+                       'cross_orientation': 100, 'output_shaft_wrench': 50}
 
 
 def test_the_model_computes_what_the_subscribed_outputs_need(node_and_probe):
@@ -101,7 +108,7 @@ def test_the_model_computes_what_the_subscribed_outputs_need(node_and_probe):
     assert calls == {'solve': [], 'output_state': []}, 'nothing subscribed: no model call'
 
     states = probe.collect(JointState, 'output_joint_states')
-    assert probe.spin_until(lambda: node._pub_state.get_subscription_count() == 1, 15.0)
+    assert probe.spin_until(lambda: subscriptions(node, 'output_joint_states') == 1, 15.0)
     probe.spin_for(0.5)
     time.sleep(SUBSCRIPTION_POLL_PERIOD)
     feed(node, inputs(50, 100))

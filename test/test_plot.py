@@ -12,9 +12,9 @@ from PIL import Image
 import pytest
 
 from test_model_reference import pin_frames
-from ujoint_ros import cdr
+from ujoint_ros import cdr, replay
 from ujoint_ros.bag import BagReader, BagWriter
-from ujoint_ros.plot import cross_roll, estimate_shaft_angle, main, plot
+from ujoint_ros.plot import cross_roll, estimate_shaft_angle, load, main, plot
 
 FIXTURES = Path(__file__).resolve().parent / 'fixtures'
 PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
@@ -140,3 +140,65 @@ def test_wrong_namespace_names_the_namespaces_it_looked_for(tmp_path, capsys):
     assert code == 1
     error = capsys.readouterr().err
     assert '/front_axle/output_joint_states' in error and error.count('\n') == 1
+
+
+def test_plot_of_the_readme_replay_output_with_its_params_file(tmp_path, capsys):
+    """
+    The README's replay line, then its plot line, with one params file (issue 28).
+
+    The replay's output holds no input (no --copy-input): the plot draws the outputs alone,
+    never taking cross_joint_states for the input. omega1 then comes from the cross's turn
+    and T1 from input_shaft_wrench: checked here against the log's own speed and effort.
+    """
+    count, dt = 3000, 0.001
+    t = np.arange(count) * dt
+    speed = 10.0 + 3.0 * np.sin(2.0 * math.pi * t)
+    position = 10.0 * t - 3.0 / (2.0 * math.pi) * np.cos(2.0 * math.pi * t)   # speed's integral
+    effort = 2.0 + np.cos(3.0 * t)
+    log = tmp_path / 'robot_log.mcap'
+    with BagWriter(log) as writer:   # a multi-joint /joint_states, as a broadcaster sends it
+        channel = writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        for k in range(count):
+            stamp = 1_700_000_000_000_000_000 + k * 1_000_000
+            data = cdr.encode_joint_state(
+                *divmod(stamp, 1_000_000_000), '', ['wheel', 'input_shaft'],
+                [0.0, float(position[k])], [0.0, float(speed[k])], [0.0, float(effort[k])])
+            writer.write(channel, data, stamp)
+    params = tmp_path / 'my_joint.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    input_joint: input_shaft\n'
+                      '    shaft_angle: 0.4\n')
+    output = tmp_path / 'robot_log_ujoint.mcap'
+    assert replay.main([str(log), '--params-file', str(params), '-o', str(output),
+                        '--quiet']) == 0
+    png = tmp_path / 'joint.png'
+    assert main([str(output), '-o', str(png), '--params-file', str(params)]) == 0, \
+        capsys.readouterr().err
+    assert png_size(png) == (1000, 1200)
+
+    data = load(output, input_joint='input_shaft')
+    assert data.input_topic is None and 'cross' in data.omega1_source
+    # The local quadratic fit over 21 samples (20 ms) lags the speed's 1 Hz wave by its third
+    # derivative: about A w^3 W^2 / 10 = 3 (2 pi)^3 (0.01 s)^2 / 10 = 7e-3 rad/s at most.
+    inner = slice(20, -20)   # the fit's window is whole there
+    np.testing.assert_allclose(data.omega1[inner], speed[inner], rtol=0.0, atol=7e-3)
+    np.testing.assert_allclose(data.torque1, effort, rtol=1e-12, atol=1e-12)
+    assert plot(output, tmp_path / 'again.png', params_file=params) == pytest.approx(0.4)
+
+
+def test_repeated_params_files_merge_in_order_for_the_plot(tmp_path, capsys):
+    """Two --params-file (issue 28): the joint from one, a from the later, as ROS merges them."""
+    bag = tmp_path / 'multi.mcap'   # no .yaml beside it: the files given are all it has
+    shutil.copy(FIXTURES / 'multi_joint_remap.mcap', bag)
+    joint = tmp_path / 'joint.yaml'
+    joint.write_text('/**:\n  ros__parameters:\n    input_joint: drive_shaft\n'
+                     '    shaft_angle: 0.1\n')
+    geometry = tmp_path / 'geometry.yaml'
+    geometry.write_text('/**:\n  ros__parameters:\n    shaft_angle: 0.3490658503988659\n')
+    png = tmp_path / 'multi.png'
+    assert main([str(bag), '-o', str(png), '--params-file', str(joint), '--params-file',
+                 str(geometry)]) == 0, capsys.readouterr().err
+    assert plot(bag, png, params_file=[joint, geometry]) == 0.3490658503988659
+    assert plot(bag, png, params_file=[geometry, joint]) == 0.1   # the later one wins
+    # Without the file that names the joint, the three-joint input cannot be read.
+    assert main([str(bag), '-o', str(png), '--params-file', str(geometry)]) == 1
+    assert 'several joints' in capsys.readouterr().err

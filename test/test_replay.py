@@ -406,6 +406,37 @@ def test_replay_picks_one_joint_of_many_beside_other_topics(tmp_path, capsys):
     assert '900 inputs on /joint_states' in stdout
 
 
+def test_repeated_params_files_merge_in_order_later_values_winning(tmp_path, capsys):
+    """Two --params-file (issue 28): merged as ROS merges them, not the last one alone."""
+    rng = np.random.default_rng(21)
+    stamps, phi, omega, torque = shaft_motion(300, rng)
+    bag = write_bag(tmp_path / 'robot.mcap', [
+        ('/joint_states', joint_state(t, ['wheel', 'drive_shaft'], [0.0, p], [0.0, w],
+                                      [0.0, m]), t) for t, p, w, m in zip(stamps, phi, omega, torque)])
+    mine = tmp_path / 'mine.yaml'   # the joint's name, and a geometry the second file changes
+    mine.write_text('/**:\n  ros__parameters:\n    input_joint: drive_shaft\n'
+                    '    shaft_angle: 0.4\n    output_joint: prop\n')
+    identified = tmp_path / 'identified.yaml'   # what ujoint_identify writes: geometry alone
+    identified.write_text('/**:\n  ros__parameters:\n    shaft_angle: 0.2\n'
+                          '    yoke_phase: 0.3\n')
+    out = tmp_path / 'out.mcap'
+    code, stdout, stderr = run_replay(capsys, bag, '-o', out, '--params-file', mine,
+                                      '--params-file', identified)
+    assert code == 0, stderr
+    assert 'answered  300 inputs' in stdout   # input_joint from the first file
+    assert f'shaft angle {math.degrees(0.2):.3f} deg' in stdout   # the second file's a
+    expected, _ = reference(bag, '/joint_states', default_values(
+        input_joint='drive_shaft', output_joint='prop', shaft_angle=0.2, yoke_phase=0.3))
+    assert_outputs_match(out, expected)
+    # The other order: the first file's shaft_angle now wins.
+    code, stdout, stderr = run_replay(capsys, bag, '-o', out, '--force', '--params-file',
+                                      identified, '--params-file', mine)
+    assert code == 0 and f'shaft angle {math.degrees(0.4):.3f} deg' in stdout, stderr
+    # The Python API takes the list too.
+    row = replay.replay_file(bag, tmp_path / 'api.mcap', [mine, identified])
+    assert row['status'] == 'ok' and row['shaft_angle'] == 0.2 and row['answered'] == 300
+
+
 def test_replay_drops_and_repairs_bad_inputs_as_the_node_counts_them(tmp_path, capsys):
     rng = np.random.default_rng(14)
     stamps, phi, omega, torque = shaft_motion(400, rng)
@@ -561,7 +592,7 @@ def test_namespace_qualifies_the_outputs_and_selects_its_parameters(tmp_path, ca
         assert (profiles[0]['reliability'], profiles[0]['depth']) == ('reliable', 250)
     normalize = replay_engine.normalize_namespace
     assert normalize('/rear/') == normalize('rear') == '/rear'
-    assert replay_engine.output_topics('/a/b').cross_wrench == '/a/b/cross_wrench'
+    assert replay_engine.output_topics('/a/b')['cross_wrench'] == '/a/b/cross_wrench'
 
 
 @pytest.mark.parametrize('namespace', ['1rear', 'rear axle', 'a//b', 'a/-b'])

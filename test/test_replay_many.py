@@ -214,7 +214,7 @@ def write_long_log(path, count):
     """Write a log of ``count`` 1 kHz JointStates with velocity and effort, in one call."""
     index = np.arange(count)
     stamps = 1_700_000_000 * 10**9 + index * 1_000_000
-    datas = cdr.JointStateEncoder('', 'input_shaft').encode_many(
+    datas = cdr.SingleJointStateEncoder('', 'input_shaft').encode_many(
         stamps // 10**9, stamps % 10**9, np.mod(0.01 * index, 2 * np.pi) - np.pi,
         np.full(count, 10.0), np.full(count, 1.5))
     with BagWriter(path) as bag:
@@ -290,3 +290,24 @@ def test_one_log_with_summary_and_output_dir_keeps_the_single_log_report(tmp_pat
     with open(tmp_path / 'bad.csv', newline='') as stream:
         [bad] = list(csv.DictReader(stream))
     assert bad['status'] == 'failed' and 'missing.mcap' in bad['error']
+
+
+def test_output_dir_that_does_not_exist_is_made_with_its_parents(tmp_path, capsys):
+    """``-j 2 --output-dir out/deeper/`` where neither exists (issue 28): made, as rosbag2 does."""
+    logs = copy_logs(tmp_path / 'logs', names=GOOD[:2], bad=False)
+    out = tmp_path / 'out' / 'deeper'
+    code, stdout, stderr = run_main(capsys, logs / f'{GOOD[0]}.mcap', logs / f'{GOOD[1]}.mcap',
+                                    '-j', 2, '--output-dir', out, '--params-file', PARAMS)
+    assert code == 0, stderr
+    assert sorted(path.name for path in out.iterdir()) == sorted(
+        f'{name}_ujoint.mcap' for name in GOOD[:2])
+    # One log into a missing directory too; a file where the directory should be: one line.
+    single = tmp_path / 'single' / 'out'
+    assert run_main(capsys, logs / f'{GOOD[0]}.mcap', '--output-dir', single,
+                    '--params-file', PARAMS, '--quiet')[0] == 0
+    assert (single / f'{GOOD[0]}_ujoint.mcap').is_file()
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('')
+    code, _, stderr = run_main(capsys, logs / f'{GOOD[0]}.mcap', '--output-dir', blocker / 'x',
+                               '--params-file', PARAMS)
+    assert code == 1 and stderr.count('\n') == 1 and str(blocker / 'x') in stderr

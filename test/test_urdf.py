@@ -299,8 +299,8 @@ def test_the_cross_joint_states_encoder_writes_what_rclpy_reads():
     """One message and many: rclpy's deserializer reads back names, positions, velocities."""
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
-    from ujoint_ros.cdr import JointStatesEncoder
-    encoder = JointStatesEncoder('frame', joint_names('rear_'))
+    from ujoint_ros.cdr import MultiJointStateEncoder
+    encoder = MultiJointStateEncoder('frame', joint_names('rear_'))
     message = deserialize_message(encoder.encode(-5, 7, (1.5, -2.25), (3.0, 4.0)), JointState)
     assert (message.header.stamp.sec, message.header.stamp.nanosec) == (-5, 7)
     assert message.header.frame_id == 'frame'

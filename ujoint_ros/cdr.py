@@ -561,11 +561,13 @@ def _bulk_encode(layout, columns):
     return [blob[start:start + size] for start in range(0, count * size, size)]
 
 
-class JointStateEncoder:
+class SingleJointStateEncoder:
     """
-    Encode one-joint ``sensor_msgs/msg/JointState`` messages for a fixed frame id and joint.
+    Encode ``sensor_msgs/msg/JointState`` messages of a single joint, with or without effort.
 
-    The strings and counts are laid out once; each message costs one ``struct.pack``.
+    For the node's ``output_joint_states``: one position, one velocity and one effort or none
+    per message (:class:`MultiJointStateEncoder` is several joints, never an effort). The
+    strings and counts are laid out once; each message costs one ``struct.pack``.
     """
 
     def __init__(self, frame_id, joint_name):
@@ -687,6 +689,13 @@ class WrenchStampedEncoder:
         except struct.error as exc:
             raise _encode_failed(exc, 'WrenchStamped') from None
 
+    def encode_torque(self, sec, nanosec, tx, ty, tz):
+        """Return the CDR bytes of one message of torque (N*m) alone, its force zero."""
+        try:
+            return self._pack(self._header, sec, nanosec, self._frame, 0.0, 0.0, 0.0, tx, ty, tz)
+        except struct.error as exc:
+            raise _encode_failed(exc, 'WrenchStamped') from None
+
     def encode_many(self, sec, nanosec, fx, fy, fz, tx, ty, tz):
         """Return one message per row of the columns (numpy arrays of equal length N)."""
         count = len(fx)
@@ -719,12 +728,13 @@ def encode_joint_state(sec, nanosec, frame_id, names, position, velocity, effort
     return layout.tobytes()
 
 
-class JointStatesEncoder:
+class MultiJointStateEncoder:
     """
-    Encode ``sensor_msgs/msg/JointState`` messages of fixed joints: positions and velocities.
+    Encode ``sensor_msgs/msg/JointState`` messages of several fixed joints, without effort.
 
     For the node's ``cross_joint_states``: the frame id and the joint names are laid out once;
-    each message has one position and one velocity per joint and an empty effort array.
+    each message has one position and one velocity per joint and an empty effort array
+    (:class:`SingleJointStateEncoder` is one joint, with an effort when there is one).
     """
 
     def __init__(self, frame_id, joint_names):

@@ -3,7 +3,9 @@
 ``ujoint_identify``: fit the bend angle and yoke phase to a log of the two shafts' encoders.
 
 ``ujoint_identify BAG --input-topic T --input-joint A --output-joint B [--output-topic T2]
-[--start S] [--end E] [-o params.yaml] [--plot fit.png]``
+[--start S] [--end E] [-o params.yaml] [--plot fit.png]``; the joint names may come from the
+node's ``--params-file`` (``input_joint``, ``identify_output_joint``; repeated files merge in
+order, later values winning, as ROS merges them).
 
 Reads the log with :class:`ujoint_ros.bag.BagReader` (what ``ujoint_replay`` reads), decodes
 ``sensor_msgs/JointState`` with :mod:`ujoint_ros.cdr` and fits with
@@ -36,6 +38,7 @@ from ujoint_ros import cdr
 from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader,
                             DEFAULT_MAX_CHUNK_SIZE)
 from ujoint_ros.identify import identify, IdentifyError, output_angle, wrap
+from ujoint_ros.parameters import load_params_file
 
 PROG = 'ujoint_identify'
 
@@ -197,8 +200,16 @@ def build_parser():
                     "its input and output shafts' positions.")
     parser.add_argument('bag', type=Path, help='the log: a .mcap file or a rosbag2 directory')
     parser.add_argument('--input-topic', required=True, help='JointState topic of the input')
-    parser.add_argument('--input-joint', required=True, help='joint name of the input shaft')
-    parser.add_argument('--output-joint', required=True, help='joint name of the output shaft')
+    parser.add_argument('--input-joint',
+                        help='joint name of the input shaft (default: input_joint of the '
+                             '--params-file)')
+    parser.add_argument('--output-joint',
+                        help='joint name of the output shaft (default: identify_output_joint '
+                             'of the --params-file)')
+    parser.add_argument('--params-file', type=Path, action='append', metavar='FILE',
+                        help="the node's ros__parameters YAML, for the joint names left out; "
+                             'repeat it to merge several in order, later values winning, as '
+                             'ROS does')
     parser.add_argument('--output-topic',
                         help='JointState topic of the output (default: the input topic)')
     parser.add_argument('--start', type=float, default=None,
@@ -218,6 +229,28 @@ def build_parser():
     parser.add_argument('--plot', type=Path, help='draw the fit into this image (png, svg)')
     add_max_chunk_size_option(parser, 'log')
     return parser
+
+
+#: The joint options and the node parameter each defaults to.
+JOINT_PARAMETERS = (('input_joint', '--input-joint', 'input_joint'),
+                    ('output_joint', '--output-joint', 'identify_output_joint'))
+
+
+def joints_from_params(args):
+    """
+    Fill ``args.input_joint`` and ``args.output_joint`` left out from ``args.params_file``.
+
+    The files merge in order, later values winning (:func:`ujoint_ros.parameters.
+    load_params_file`, as ``ujoint_replay`` and the node read them). Returns the option still
+    missing ('' if none); raises ValueError naming a file that cannot be read.
+    """
+    values = load_params_file(args.params_file) if args.params_file else {}
+    for attribute, option, parameter in JOINT_PARAMETERS:
+        if not getattr(args, attribute):
+            setattr(args, attribute, values.get(parameter) or None)
+        if not getattr(args, attribute):
+            return option
+    return ''
 
 
 def run(args):
@@ -250,6 +283,16 @@ def main(argv=None) -> int:
         return done.code if isinstance(done.code, int) else 0
     if args.counts is not None and args.counts < 0:
         print(f'{PROG}: --counts must be >= 0; got {args.counts}', file=sys.stderr)
+        return 2
+    try:
+        missing = joints_from_params(args)
+    except ValueError as error:   # a params file that cannot be read: it names the file
+        print(f'{PROG}: {" ".join(str(error).split())}', file=sys.stderr)
+        return 1
+    if missing:
+        parser.print_usage(sys.stderr)
+        print(f'{PROG}: error: {missing} is required (or its parameter in a --params-file)',
+              file=sys.stderr)
         return 2
     started = time.perf_counter()
     try:

@@ -25,13 +25,14 @@ events; the executor on the main thread serves parameters and diagnostics. Each 
 choices was measured; the figures are in benchmarks/NOTES.md.
 """
 
+import importlib
 import math
+from operator import attrgetter
 import sys
 import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
@@ -52,7 +53,8 @@ from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARA
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
                                  no_answer_reason, REPAIR_REASONS)
 from ujoint_ros.stop_signals import StopSignals
-from ujoint_ros.urdf_joints import CrossJointState, is_cross_joint_states, joint_names
+from ujoint_ros.topics import make_encoder
+from ujoint_ros.urdf_joints import CrossJointState, is_cross_joint_states
 from visualization_msgs.msg import MarkerArray
 
 _ZERO3 = (0.0, 0.0, 0.0)
@@ -64,6 +66,24 @@ FIRST_SECOND = 1.0
 # What the input callback computes (UJointNode._work): the model's whole solution, its output
 # state alone, or no model call at all.
 _WORK_FULL, _WORK_STATE, _WORK_NONE = 'full solution', 'output state', 'input rules only'
+
+
+class NodeOutput:
+    """One output of the node: its row of topics.OUTPUTS, its publisher, how it is emitted."""
+
+    __slots__ = ('spec', 'publisher', 'emit')
+
+    def __init__(self, spec, publisher, emit):
+        """Hold ``spec`` (a topics.Output), its ``publisher``, ``emit`` (UJointNode._emitter)."""
+        self.spec = spec
+        self.publisher = publisher
+        self.emit = emit
+
+
+def message_class(msgtype):
+    """Return the rclpy message class of a type name such as 'sensor_msgs/msg/JointState'."""
+    package, interface, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.{interface}'), name)
 
 
 class StartupError(Exception):
@@ -126,38 +146,23 @@ class UJointNode(Node):
                                       values['shaft_angle_joint'])
         self._start_identification(values, joint)
         qos = qos_profile(values['qos_reliability'], values['qos_depth'])
-        base, cross = values['base_frame'], values['cross_frame']
-        self._encode_state = cdr.JointStateEncoder('', values['output_joint']).encode
-        self._encode_orientation = cdr.QuaternionStampedEncoder(base).encode
-        self._encode_cross_wrench = cdr.WrenchStampedEncoder(cross).encode
-        self._encode_base_wrench = cdr.WrenchStampedEncoder(base).encode
-
-        # The joint positions that move the URDF macro's tree (robot_state_publisher's input).
-        self._pub_cross_states = self.create_publisher(
-            JointState, topics.CROSS_JOINT_STATES, qos)
-        self._pub_state = self.create_publisher(JointState, topics.OUTPUT_JOINT_STATES, qos)
-        self._pub_orientation = self.create_publisher(
-            QuaternionStamped, topics.CROSS_ORIENTATION, qos)
-        self._pub_cross_wrench = self.create_publisher(WrenchStamped, topics.CROSS_WRENCH, qos)
-        self._pub_input_wrench = self.create_publisher(
-            WrenchStamped, topics.INPUT_SHAFT_WRENCH, qos)
-        self._pub_output_wrench = self.create_publisher(
-            WrenchStamped, topics.OUTPUT_SHAFT_WRENCH, qos)
-        self._encode_cross_states = cdr.JointStatesEncoder(
-            '', joint_names(values['urdf_prefix'])).encode
         self._cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
         # Inputs heard that are cross_joint_states (this node's own, when both topics are
         # remapped to one /joint_states): ignored, neither answered nor counted as received.
         self.cross_joint_states_ignored = 0
         self._seen_names, self._seen_is_cross = None, False
-        # The hot path publishes its bytes through the publishers' handles: rclpy's
-        # Publisher.publish wraps each call in Python and a handle context (measured:
-        # benchmarks/NOTES.md); the input thread holds the handles in use for as long as it runs.
-        hot = (self._pub_state, self._pub_orientation, self._pub_cross_wrench,
-               self._pub_input_wrench, self._pub_output_wrench, self._pub_cross_states)
-        (self._publish_state, self._publish_orientation, self._publish_cross_wrench,
-         self._publish_input_wrench, self._publish_output_wrench,
-         self._publish_cross_states) = (publisher.handle.publish_raw for publisher in hot)
+        # One publisher per output of topics.OUTPUTS (the table says its topic, type, frame,
+        # encoder, what it carries and when), each with the function that encodes and publishes
+        # it from the pipeline's output. The hot path publishes its bytes through the
+        # publishers' handles: rclpy's Publisher.publish wraps each call in Python and a handle
+        # context (measured: benchmarks/NOTES.md); the input thread holds the handles in use
+        # for as long as it runs.
+        self._outputs = {}
+        for output in topics.OUTPUTS:
+            publisher = self.create_publisher(message_class(output.msgtype), output.name, qos)
+            self._outputs[output.name] = NodeOutput(
+                output, publisher, self._emitter(output, publisher.handle.publish_raw))
+        hot = tuple(output.publisher for output in self._outputs.values())
         # Lazy publishing: an output that no subscription matches is neither encoded nor
         # published (a volatile sample with no reader goes nowhere), which saves CPU for each
         # output nobody reads (benchmarks/NOTES.md). Which outputs have a subscription is looked at
@@ -166,6 +171,7 @@ class UJointNode(Node):
         self._hot_publishers = hot
         self._hot_handles = tuple(publisher.handle for publisher in hot)
         self._subscribed = (False,) * len(hot)
+        self._serving = self._serving_without_effort = ()
         self._next_subscription_poll = -math.inf
         # What the callback computes follows from the same matches: the whole solution, the
         # output state alone (output_joint_states the only output subscribed: the model's
@@ -214,13 +220,46 @@ class UJointNode(Node):
         self._set_subscribed(self._matched_outputs())
 
     def _set_subscribed(self, subscribed):
-        """Serve the outputs flagged in ``subscribed`` (six bools), computing what they need."""
+        """Serve the outputs flagged in ``subscribed`` (a bool each), computing what they need."""
         self._subscribed = subscribed
-        state, *others = subscribed
-        if self._values['publish_markers'] or any(others):
+        served = [output for output, on in zip(self._outputs.values(), subscribed) if on]
+        # The subscribed outputs' (publish, encode, fields) in publishing order: all of them
+        # for an input with an effort, those published always for one without.
+        self._serving = tuple(output.emit for output in served)
+        self._serving_without_effort = tuple(output.emit for output in served
+                                             if output.spec.when != topics.WITH_EFFORT)
+        if self._values['publish_markers'] or any(
+                not topics.STATE_FIELDS.issuperset(output.spec.carries) for output in served):
             self._work = _WORK_FULL
         else:
-            self._work = _WORK_STATE if state else _WORK_NONE
+            self._work = _WORK_STATE if served else _WORK_NONE
+
+    def _emitter(self, output, publish):
+        """
+        Return ``(publish, encode, fields)``: ``publish(encode(sec, nanosec, *fields(out)))``.
+
+        ``fields`` takes a PipelineOutput to the encoder's arguments after the stamp: the
+        solution's fields that the output carries (``output.carries``), in order (a C
+        ``attrgetter``: no Python call of its own on the hot path); a wrench's moment goes to
+        ``encode_torque``, its force zero; ``cross_joints`` are the URDF macro's joints, moved
+        as the solution and the bend say.
+        """
+        encoder = make_encoder(output, self._values)
+        if output.carries == ('cross_joints',):
+            return publish, encoder.encode, self._cross_joint_state
+        fields = attrgetter(*(f'solution.{name}' for name in output.carries))
+        if len(output.carries) == 1:   # one vector (a quaternion, a moment): its components
+            encode = (encoder.encode_torque if output.encoder is cdr.WrenchStampedEncoder
+                      else encoder.encode)
+        else:   # several scalars (the output state): attrgetter gives their tuple
+            encode = encoder.encode
+        return publish, encode, fields
+
+    def _cross_joint_state(self, out):
+        """Return (positions, velocities) of the URDF macro's joints for a PipelineOutput."""
+        if out.bend is None:
+            return self._cross_joints.of(out.phi1, out.solution)
+        return self._cross_joints.of(out.phi1, out.solution, *out.bend[:2])   # a moving bend
 
     def _on_input(self, data):
         try:
@@ -258,32 +297,10 @@ class UJointNode(Node):
         if out is None:   # every input without outputs is counted as a drop
             self._warn_drop(layout)
             return
-        sec, nanosec, s = out.sec, out.nanosec, out.solution
-        torque = s.output_torque
-        state, orientation, cross, input_wrench, output_wrench, cross_states = self._subscribed
-        if state:
-            self._publish_state(
-                self._encode_state(sec, nanosec, s.output_angle, s.output_speed, torque))
-        if orientation:
-            self._publish_orientation(
-                self._encode_orientation(sec, nanosec, *s.cross_quaternion))
-        if cross:
-            self._publish_cross_wrench(
-                self._encode_cross_wrench(sec, nanosec, *_ZERO3, *s.cross_moment))
-        if torque is not None:
-            if input_wrench:
-                self._publish_input_wrench(
-                    self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.input_shaft_moment))
-            if output_wrench:
-                self._publish_output_wrench(
-                    self._encode_base_wrench(sec, nanosec, *_ZERO3, *s.output_shaft_moment))
-        if cross_states:
-            if out.bend is None:
-                position, velocity = self._cross_joints.of(out.phi1, s)
-            else:   # a moving bend: the instant's alpha and alpha-dot
-                position, velocity = self._cross_joints.of(out.phi1, s, *out.bend[:2])
-            self._publish_cross_states(
-                self._encode_cross_states(sec, nanosec, position, velocity))
+        sec, nanosec = out.sec, out.nanosec
+        for publish, encode, fields in (self._serving if out.solution.output_torque is not None
+                                        else self._serving_without_effort):
+            publish(encode(sec, nanosec, *fields(out)))
         if self._values['publish_markers']:
             self._publish_markers(out)
 

@@ -9,6 +9,7 @@ same ``ros__parameters`` YAML through :func:`load_params_file` and checks it wit
 
 import array
 import math
+import os
 from pathlib import Path
 from typing import NamedTuple, Optional
 
@@ -300,13 +301,35 @@ def config_path():
 
 def load_params_file(path, node_name=NODE_NAME, namespace=''):
     """
-    Read a ``ros__parameters`` YAML file the way ROS does for one node.
+    Read a ``ros__parameters`` YAML file, or several, the way ROS does for one node.
 
-    Sections apply in the file's order: ``/**`` (every node), then the node's name, then its
-    fully qualified name; later keys win. Nested keys become dotted names
-    (``estimator: {x: 1}`` gives ``estimator.x``). Returns the merged defaults with the file's
-    values over them; raises ValueError naming the file for a file that is not such YAML.
+    ``path`` is one file or a sequence of them, applied in order over the defaults: later
+    files win, as repeated ``--params-file`` do in ROS. Within a file, sections apply in its
+    order: ``/**`` (every node), then the node's name, then its fully qualified name; later keys
+    win. Nested keys become dotted names (``estimator: {x: 1}`` gives ``estimator.x``). Returns
+    the merged defaults with the files' values over them; raises ValueError naming the file for
+    a file that is not such YAML.
     """
+    values = defaults()
+    for one in params_paths(path):
+        values.update(_params_file_values(one, node_name, namespace))
+    return values
+
+
+def params_paths(path):
+    """Return ``path`` (one path, or a sequence of them) as a tuple of Paths."""
+    if isinstance(path, (str, bytes, os.PathLike)):
+        return (Path(os.fsdecode(path)),)
+    return tuple(Path(os.fsdecode(one)) for one in path)
+
+
+def params_files_label(path):
+    """Return one path, or several joined by ' + ' (their merge order), for messages."""
+    return ' + '.join(str(one) for one in params_paths(path))
+
+
+def _params_file_values(path, node_name, namespace):
+    """Return the values one parameters file sets for the node, without the defaults."""
     try:
         with open(path, encoding='utf-8') as stream:
             document = yaml.safe_load(stream)
@@ -316,7 +339,7 @@ def load_params_file(path, node_name=NODE_NAME, namespace=''):
         raise ValueError(f'{path}: a parameters file maps node names to ros__parameters')
     full_name = namespace.rstrip('/') + '/' + node_name
     wanted = {'/**', node_name, full_name, full_name.lstrip('/')}
-    values = defaults()
+    values = {}
     for key, section in document.items():
         if key not in wanted:
             continue

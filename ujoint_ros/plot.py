@@ -41,12 +41,11 @@ import numpy as np
 from ujoint_ros import cdr
 from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader,
                             DEFAULT_MAX_CHUNK_SIZE)
-from ujoint_ros.parameters import load_params_file
-from ujoint_ros.topics import OUTPUT_NAMES
-
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-QUATERNION_STAMPED = 'geometry_msgs/msg/QuaternionStamped'
-WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
+from ujoint_ros.parameters import load_params_file, params_paths
+from ujoint_ros.topics import (CROSS_ORIENTATION, CROSS_WRENCH, find_input_topic,
+                               INPUT_SHAFT_WRENCH, JOINT_STATE, normalize_namespace,
+                               OUTPUT_JOINT_STATES, output_namespaces, OUTPUT_SHAFT_WRENCH,
+                               output_topics)
 #: Size of the picture: 10 x 12 in at 100 dpi, 1000 x 1200 pixels.
 FIGURE_SIZE = (10.0, 12.0)
 DPI = 100
@@ -95,27 +94,23 @@ def _stamp(fields):
     return fields.sec * 1_000_000_000 + fields.nanosec
 
 
-def _normalize_namespace(namespace):
-    namespace = namespace.strip()
-    return '' if namespace in ('', '/') else '/' + namespace.strip('/')
-
-
 def _find_namespace(bag, topics, namespace):
     """Return the node's namespace: the one given, or the only one with outputs in the bag."""
+    msgtypes = {topic: info[0] for topic, info in topics.items()}
     if namespace is not None:
-        namespace = _normalize_namespace(namespace)
-        if topics.get(namespace + '/output_joint_states', (None,))[0] != JOINT_STATE:
+        try:
+            namespace = normalize_namespace(namespace)
+        except ValueError as error:
+            raise PlotError(f'{bag}: {error}') from None
+        state = output_topics(namespace)[OUTPUT_JOINT_STATES]
+        if msgtypes.get(state) != JOINT_STATE:
             raise PlotError(f'{bag}: no ujoint_node outputs under namespace {namespace or "/"} '
-                            f'(no {namespace}/output_joint_states); it has: '
-                            f'{", ".join(sorted(topics)) or "no topics"}')
+                            f'(no {state}); it has: {", ".join(sorted(topics)) or "no topics"}')
         return namespace
-    suffix = '/output_joint_states'
-    found = sorted(topic[:-len(suffix)] for topic, info in topics.items()
-                   if topic.endswith(suffix) and info[0] == JOINT_STATE
-                   and topic[:-len(suffix)] + '/cross_orientation' in topics)
+    found = output_namespaces(msgtypes)
     if not found:
-        raise PlotError(f'{bag}: no ujoint_node outputs (no <namespace>/output_joint_states '
-                        f'with cross_orientation); it has: '
+        raise PlotError(f'{bag}: no ujoint_node outputs (no <namespace>/{OUTPUT_JOINT_STATES} '
+                        f'with {CROSS_ORIENTATION}); it has: '
                         f'{", ".join(sorted(topics)) or "no topics"}')
     if len(found) > 1:
         raise PlotError(f'{bag}: outputs of several nodes ({", ".join(n or "/" for n in found)}'
@@ -124,18 +119,17 @@ def _find_namespace(bag, topics, namespace):
 
 
 def _find_input_topic(bag, topics, namespace, input_topic):
-    """Return the input topic: the one given, or the node's usual one if the bag has it."""
-    if input_topic is not None:
-        if topics.get(input_topic, (None,))[0] != JOINT_STATE:
-            raise PlotError(f'{bag}: no JointState topic {input_topic}; it has: '
-                            f'{", ".join(sorted(topics))}')
-        return input_topic
-    for candidate in (namespace + '/input_joint_states', '/joint_states'):
-        if topics.get(candidate, (None,))[0] == JOINT_STATE:
-            return candidate
-    outputs = {namespace + '/output_joint_states'}
-    others = [t for t, info in topics.items() if info[0] == JOINT_STATE and t not in outputs]
-    return others[0] if len(others) == 1 else None
+    """
+    Return the input topic: the one given, else the one the replay would take, else None.
+
+    None when the bag holds no input (an ``ujoint_replay`` output without ``--copy-input``):
+    the node's outputs are never taken for it (:func:`ujoint_ros.topics.find_input_topic`).
+    """
+    try:
+        return find_input_topic({topic: info[0] for topic, info in topics.items()}, namespace,
+                                input_topic)
+    except ValueError as error:
+        raise PlotError(f'{bag}: {error}') from None
 
 
 def _read(bag, topics_wanted, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
@@ -196,7 +190,7 @@ def load(bag, namespace=None, input_topic=None, input_joint=None, shaft_angle_jo
         raise PlotError(str(error)) from None
     namespace = _find_namespace(bag, topics, namespace)
     input_topic = _find_input_topic(bag, topics, namespace, input_topic)
-    names = {relative: namespace + '/' + relative for relative in OUTPUT_NAMES}
+    names = output_topics(namespace)
     wanted = [topic for topic in names.values() if topic in topics]
     if input_topic is not None:
         wanted.append(input_topic)
@@ -214,21 +208,21 @@ def load(bag, namespace=None, input_topic=None, input_joint=None, shaft_angle_jo
 
 
 def _assemble(bag, namespace, input_topic, input_joint, names, raws, shaft_angle_joint=None):
-    states = [cdr.decode_joint_state(raw) for raw in raws[names['output_joint_states']]]
+    states = [cdr.decode_joint_state(raw) for raw in raws[names[OUTPUT_JOINT_STATES]]]
     if not states:
-        raise PlotError(f'{bag}: {names["output_joint_states"]} holds no messages')
+        raise PlotError(f'{bag}: {names[OUTPUT_JOINT_STATES]} holds no messages')
     stamps = np.array([_stamp(f) for f in states], dtype=np.int64)
     output = Series(stamps, np.array([
         (f.position[0] if f.position else math.nan, f.velocity[0] if f.velocity else math.nan,
          f.effort[0] if f.effort else math.nan) for f in states], dtype=float))
     orientation = [cdr.decode_quaternion_stamped(raw)
-                   for raw in raws.get(names['cross_orientation'], [])]
+                   for raw in raws.get(names[CROSS_ORIENTATION], [])]
     quaternion = _at(stamps, np.array([_stamp(f) for f in orientation], dtype=np.int64),
                      np.array([(f.x, f.y, f.z, f.w) for f in orientation]).reshape(-1, 4),
-                     names['cross_orientation'], bag)
-    cross = _decode_wrenches(raws.get(names['cross_wrench'], []))
+                     names[CROSS_ORIENTATION], bag)
+    cross = _decode_wrenches(raws.get(names[CROSS_WRENCH], []))
     shafts = []
-    for relative in ('input_shaft_wrench', 'output_shaft_wrench'):
+    for relative in (INPUT_SHAFT_WRENCH, OUTPUT_SHAFT_WRENCH):
         series = _decode_wrenches(raws.get(names[relative], []))
         shafts.append(series if len(series.stamps) else None)
     starts = [int(stamps.min())]
@@ -279,7 +273,7 @@ def _assemble(bag, namespace, input_topic, input_joint, names, raws, shaft_angle
         source = 'rate of the cross\norientation: no input\ntopic in the bag'
         if shafts[0] is not None:
             torque1 = -_at(stamps, shafts[0].stamps, shafts[0].values[:, 2],
-                           names['input_shaft_wrench'], bag)
+                           names[INPUT_SHAFT_WRENCH], bag)
     return JointData(bag, namespace, input_topic, omega1, source, output, torque1, quaternion,
                      cross, shafts[0], shafts[1], min(starts), alpha)
 
@@ -314,24 +308,41 @@ def cross_roll(quaternion):
     return 2.0 * np.arctan2(np.hypot(x, y), np.hypot(z, w))
 
 
+def recorded_parameters(bag, namespace, params_file=None):
+    """
+    Return ``(values, label)`` of the bag's recorded parameters, or ``(None, None)``.
+
+    ``params_file`` is one file or several, merged in order, later values winning (as ROS
+    merges repeated ``--params-file``); without it, ``<bag>.yaml`` beside a ``.mcap`` if there
+    is one. Raises :class:`PlotError` for a file given that is missing or no parameters file.
+    """
+    if params_file:
+        paths = params_paths(params_file)
+        for path in paths:
+            if not path.is_file():
+                raise PlotError(f'{path}: no such parameters file')
+    else:
+        beside = Path(bag).with_suffix('.yaml')
+        if Path(bag).suffix != '.mcap' or not beside.is_file():
+            return None, None
+        paths = (beside,)
+    try:
+        values = load_params_file(paths, namespace=namespace or '')
+    except ValueError as error:
+        raise PlotError(str(error)) from None
+    return values, ' + '.join(path.name for path in paths)
+
+
 def shaft_angle_from(data, params_file=None, shaft_angle=None):
     """
     Return ``(a (rad), where it came from)`` by the order of the module docstring.
 
-    The recorded parameters are ``params_file`` or ``<bag>.yaml`` beside a ``.mcap``.
+    The recorded parameters are ``params_file`` (one or several) or ``<bag>.yaml`` beside a
+    ``.mcap`` (:func:`recorded_parameters`).
     """
-    candidates = [Path(params_file)] if params_file else []
-    if data.bag.suffix == '.mcap':
-        candidates.append(data.bag.with_suffix('.yaml'))
-    for path in candidates:
-        if path.is_file():
-            try:
-                values = load_params_file(path, namespace=data.namespace)
-            except ValueError as error:
-                raise PlotError(str(error)) from None
-            return float(values['shaft_angle']), f'recorded parameters {path.name}'
-        if params_file and path == Path(params_file):
-            raise PlotError(f'{path}: no such parameters file')
+    values, label = recorded_parameters(data.bag, data.namespace, params_file)
+    if values is not None:
+        return float(values['shaft_angle']), f'recorded parameters {label}'
     if shaft_angle is not None:
         return float(shaft_angle), '--shaft-angle'
     estimate = estimate_shaft_angle(speed_ratio(data))
@@ -342,16 +353,8 @@ def shaft_angle_from(data, params_file=None, shaft_angle=None):
 
 def input_joint_from(data_bag, namespace, params_file, name='input_joint'):
     """Return the input_joint (or ``name``) parameter of the recorded parameters, or ''."""
-    candidates = [Path(params_file)] if params_file else []
-    if Path(data_bag).suffix == '.mcap':
-        candidates.append(Path(data_bag).with_suffix('.yaml'))
-    for path in candidates:
-        if path.is_file():
-            try:
-                return load_params_file(path, namespace=namespace or '')[name]
-            except ValueError:
-                return ''
-    return ''
+    values, _ = recorded_parameters(data_bag, namespace, params_file)
+    return '' if values is None else values[name]
 
 
 def draw(data, shaft_angle, angle_source):
@@ -493,8 +496,10 @@ def build_parser():
                         '(default: input_joint of the recorded parameters)')
     parser.add_argument('--shaft-angle-joint', help='the input joint that carries a moving '
                         'bend (default: shaft_angle_joint of the recorded parameters)')
-    parser.add_argument('--params-file', type=Path, help='the parameters the bag was recorded '
-                        'with (default: <bag>.yaml beside a .mcap, if there is one)')
+    parser.add_argument('--params-file', type=Path, action='append', metavar='FILE',
+                        help='the parameters the bag was recorded with (default: <bag>.yaml '
+                        'beside a .mcap, if there is one); repeat it to merge several in order, '
+                        'later values winning, as ROS does')
     parser.add_argument('--shaft-angle', type=float, metavar='RAD',
                         help='shaft angle a (rad) when the bag has no recorded parameters')
     add_max_chunk_size_option(parser, 'bag')

@@ -22,9 +22,10 @@ import time
 from ujoint_ros import replay_many
 from ujoint_ros.bag import add_max_chunk_size_option, BagError, DEFAULT_CHUNK_SIZE
 from ujoint_ros.replay_engine import (COMPRESSIONS, default_output_path, failed_summary,
-                                      normalize_namespace, one_line, replay, replay_file,
-                                      ReplayError, ReplaySettings)
+                                      one_line, replay, replay_file, ReplayError,
+                                      ReplaySettings)
 from ujoint_ros.replay_summary import INTERRUPTED, PROG, summary_format, table, write_summary
+from ujoint_ros.topics import normalize_namespace
 
 #: Exit status of an interrupted replay (128 + SIGINT, as a shell reports it).
 EXIT_INTERRUPTED = 130
@@ -67,7 +68,8 @@ def build_parser():
                         help='the .mcap to write, for one log (default: <input stem>_ujoint.mcap '
                              'beside the input, or in --output-dir)')
     parser.add_argument('--output-dir', type=Path,
-                        help='write each output, <input stem>_ujoint.mcap, into this directory')
+                        help='write each output, <input stem>_ujoint.mcap, into this directory '
+                             '(made, with its parents, if missing)')
     parser.add_argument('-j', '--jobs', type=_positive_int, default=os.cpu_count() or 1,
                         help='worker processes for many logs (default: the number of CPUs, '
                              f'{os.cpu_count() or 1} here)')
@@ -79,9 +81,10 @@ def build_parser():
                         metavar='BYTES',
                         help='uncompressed chunk size of the output (default: %(default)s, '
                              "rosbag2's)")
-    parser.add_argument('--params-file', type=Path,
+    parser.add_argument('--params-file', type=Path, action='append', metavar='FILE',
                         help="ros__parameters YAML of the node (default: the package's "
-                             'config/ujoint.yaml)')
+                             'config/ujoint.yaml); repeat it to merge several in order, later '
+                             'values winning, as ROS does')
     parser.add_argument('--input-topic',
                         help='the input JointState topic (default: the only JointState topic, '
                              'else /input_joint_states, else /joint_states)')
@@ -110,9 +113,13 @@ def main(argv=None) -> int:
             summary_format(args.summary)
         except ValueError as error:
             return _usage_error(parser, str(error))
-    if args.output_dir is not None and not args.output_dir.is_dir():
-        print(f'{PROG}: {args.output_dir}: no such directory (--output-dir)', file=sys.stderr)
-        return 1
+    if args.output_dir is not None:
+        try:   # made with its parents when missing, as ros2 bag record -o does
+            args.output_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as error:   # a file of that name, or no permission
+            print(f'{PROG}: {args.output_dir}: cannot make the directory (--output-dir): '
+                  f'{error.strerror or error}', file=sys.stderr)
+            return 1
     if len(args.input) > 1 or replay_many.is_folder_of_logs(args.input[0]):
         if args.output is not None:
             return _usage_error(parser, '-o/--output names the output of one log; with many '

@@ -45,7 +45,6 @@ import collections
 import gc
 import os
 from pathlib import Path
-import re
 import sys
 import time
 from typing import NamedTuple, Optional
@@ -56,18 +55,14 @@ from ujoint_ros.bag import (BagError, BagReader, BagWriter, DEFAULT_CHUNK_SIZE,
                             DEFAULT_MAX_CHUNK_SIZE, message_definition)
 from ujoint_ros.model import empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, config_path, load_params_file, NODE_NAME,
-                                   SPEC_BY_NAME)
+                                   params_files_label, params_paths, SPEC_BY_NAME)
 from ujoint_ros.pipeline import DROP_MALFORMED, JointPipeline, no_answer_reason
 from ujoint_ros.replay_summary import INTERRUPTED, PROG, ReplaySummary
-from ujoint_ros.topics import OUTPUT_NAMES
-from ujoint_ros.urdf_joints import CrossJointState, joint_names
+from ujoint_ros.topics import (find_input_topic, input_candidates, JOINT_STATE, make_encoder,
+                               normalize_namespace, output_topics, OUTPUTS, WITH_EFFORT)
+from ujoint_ros.urdf_joints import CrossJointState
 import yaml
 
-JOINT_STATE = 'sensor_msgs/msg/JointState'
-QUATERNION_STAMPED = 'geometry_msgs/msg/QuaternionStamped'
-WRENCH_STAMPED = 'geometry_msgs/msg/WrenchStamped'
-#: Input topics tried, in order, when the bag has several JointState topics.
-PREFERRED_INPUT_TOPICS = ('/input_joint_states', '/joint_states')
 #: Inputs per block of the vectorized model: large enough that numpy's per-call cost vanishes,
 #: small enough that a block's messages take tens of MB at most.
 BLOCK_SIZE = 50_000
@@ -78,8 +73,6 @@ COMPRESSIONS = ('zstd', 'lz4', 'none')
 
 #: What every output file's name ends in (``<input stem>_ujoint.mcap``).
 OUTPUT_SUFFIX = '_ujoint.mcap'
-
-_NAMESPACE_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
 
 class ReplayError(Exception):
@@ -92,43 +85,6 @@ class NoAnswerError(ReplayError):
     def __init__(self, message, summary):
         super().__init__(message)
         self.summary = summary
-
-
-class OutputTopics(NamedTuple):
-    """Fully qualified names of the node's outputs under one namespace."""
-
-    state: str
-    orientation: str
-    cross_wrench: str
-    input_wrench: str
-    output_wrench: str
-    cross_states: str
-
-
-def output_topics(namespace=''):
-    """Return the :class:`OutputTopics` the node publishes under ``namespace`` ('' = root)."""
-    prefix = namespace.rstrip('/')
-    # OutputTopics' fields follow topics.OUTPUTS, in its order.
-    return OutputTopics(*(f'{prefix}/{name}' for name in OUTPUT_NAMES))
-
-
-def normalize_namespace(namespace):
-    """
-    Return ``namespace`` as a ROS 2 absolute namespace ('' for the root), or raise ValueError.
-
-    'rear', '/rear' and '/rear/' all give '/rear'; each token must be a valid ROS name token
-    (letters, digits, underscores, not starting with a digit).
-    """
-    text = namespace.strip()
-    if text in ('', '/'):
-        return ''
-    tokens = text.strip('/').split('/')
-    for token in tokens:
-        if not _NAMESPACE_TOKEN.fullmatch(token):
-            raise ValueError(
-                f'invalid namespace {namespace!r}: {token!r} is not a ROS name token (letters, '
-                'digits and underscores, not starting with a digit; no empty tokens)')
-    return '/' + '/'.join(tokens)
 
 
 def default_output_path(input_path):
@@ -144,7 +100,8 @@ class ReplaySettings(NamedTuple):
 
     input_path: Path
     output_path: Optional[Path] = None
-    params_file: Optional[Path] = None
+    #: the node's parameters files, merged in order (None: the package's config/ujoint.yaml)
+    params_file: Optional[tuple] = None
     input_topic: Optional[str] = None
     namespace: str = ''
     copy_input: bool = False
@@ -162,8 +119,10 @@ def load_parameters(params_file, namespace=''):
     """
     Return the node's parameter values from ``params_file`` and the (joint, settings) they give.
 
-    Raises ReplayError naming the file. Keys the node does not declare are left out, as the node
-    ignores them; they are returned as the third item so the caller can warn.
+    ``params_file`` is one file or a sequence of them, merged in order (later values win, as
+    ROS merges repeated ``--params-file``). Raises ReplayError naming the file. Keys the node
+    does not declare are left out, as the node ignores them; they are returned as the third
+    item so the caller can warn.
     """
     try:
         values = load_params_file(params_file, NODE_NAME, namespace)
@@ -174,40 +133,30 @@ def load_parameters(params_file, namespace=''):
     try:
         joint, settings = check_parameters(values)
     except ValueError as error:
-        raise ReplayError(f'{params_file}: {error}') from None
+        raise ReplayError(f'{params_files_label(params_file)}: {error}') from None
     return values, (joint, settings), ignored
 
 
-def choose_input_topic(bag_path, topics, requested=None):
+def choose_input_topic(bag_path, topics, requested=None, namespace=''):
     """
     Return the input topic of a bag whose ``topics`` are its :class:`TopicInfo` by name.
 
-    ``requested`` if given (it must be a JointState topic of the bag), else the bag's only
-    JointState topic, else /input_joint_states, else /joint_states. Raises ReplayError naming
-    the bag otherwise.
+    ``requested`` if given (it must be a JointState topic of the bag), else what
+    :func:`ujoint_ros.topics.find_input_topic` finds: the bag's only JointState topic that is
+    no node output, else ``<namespace>/input_joint_states``, else /joint_states. Raises
+    ReplayError naming the bag otherwise.
     """
-    joint_state_topics = sorted(name for name, info in topics.items()
-                                if info.msgtype == JOINT_STATE)
-    if requested is not None:
-        topic = requested if requested.startswith('/') else '/' + requested
-        info = topics.get(topic)
-        if info is None:
-            have = ', '.join(f'{name} ({topics[name].msgtype})' for name in sorted(topics))
-            raise ReplayError(f'{bag_path}: no topic {topic} in the bag (it has: '
-                              f'{have or "no topics"})')
-        if info.msgtype != JOINT_STATE:
-            held = info.msgtype or 'messages of unknown type'
-            raise ReplayError(f'{bag_path}: topic {topic} holds {held}, not {JOINT_STATE}')
+    msgtypes = {name: info.msgtype for name, info in topics.items()}
+    try:
+        topic = find_input_topic(msgtypes, namespace, requested)
+    except ValueError as error:
+        raise ReplayError(f'{bag_path}: {error}') from None
+    if topic is not None:
         return topic
-    if len(joint_state_topics) == 1:
-        return joint_state_topics[0]
-    for topic in PREFERRED_INPUT_TOPICS:
-        if topic in joint_state_topics:
-            return topic
-    if joint_state_topics:
-        listed = ', '.join(joint_state_topics)
-        raise ReplayError(f'{bag_path}: several JointState topics ({listed}); choose one with '
-                          '--input-topic')
+    candidates = input_candidates(msgtypes)
+    if candidates:
+        raise ReplayError(f'{bag_path}: several JointState topics ({", ".join(candidates)}); '
+                          'choose one with --input-topic')
     raise ReplayError(f'{bag_path}: no {JOINT_STATE} topic in the bag (it has: '
                       f'{", ".join(sorted(topics)) or "no topics"}); name one with '
                       '--input-topic')
@@ -322,25 +271,14 @@ class _Replayer:
         # block of 50,000 inputs costs the model time (benchmarks/NOTES.md).
         self._solution_arrays = None
         qos, depth = values['qos_reliability'], values['qos_depth']
-        topics = summary.topics
-        self.channel_state = writer.add_topic(topics.state, JOINT_STATE, qos, depth)
-        self.channel_orientation = writer.add_topic(topics.orientation, QUATERNION_STAMPED,
-                                                    qos, depth)
-        self.channel_cross = writer.add_topic(topics.cross_wrench, WRENCH_STAMPED, qos, depth)
-        self.channel_input = writer.add_topic(topics.input_wrench, WRENCH_STAMPED, qos, depth)
-        self.channel_output = writer.add_topic(topics.output_wrench, WRENCH_STAMPED, qos, depth)
-        self.channel_cross_states = writer.add_topic(topics.cross_states, JOINT_STATE, qos, depth)
-        self.channel_topics = {
-            self.channel_state: topics.state, self.channel_orientation: topics.orientation,
-            self.channel_cross: topics.cross_wrench, self.channel_input: topics.input_wrench,
-            self.channel_output: topics.output_wrench,
-            self.channel_cross_states: topics.cross_states}
-        self.encode_state = cdr.JointStateEncoder('', values['output_joint']).encode_many
-        self.encode_orientation = cdr.QuaternionStampedEncoder(values['base_frame']).encode_many
-        self.encode_cross = cdr.WrenchStampedEncoder(values['cross_frame']).encode_many
-        self.encode_base = cdr.WrenchStampedEncoder(values['base_frame']).encode_many
-        self.encode_cross_states = cdr.JointStatesEncoder(
-            '', joint_names(values['urdf_prefix'])).encode_many
+        # One channel and one bulk encoder per output of topics.OUTPUTS, in its order (the
+        # node's publishing order, and the order of the channels in the file).
+        self.outputs = []
+        self.channel_topics = {}
+        for output, topic in zip(OUTPUTS, summary.topics):
+            channel = writer.add_topic(topic, output.msgtype, qos, depth)
+            self.outputs.append((output, channel, make_encoder(output, values).encode_many))
+            self.channel_topics[channel] = topic
         self.cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
         # Copied topics keep their names; their channels come from the same writer.
         self.copy_channels = {topic: writer.add_topic(topic, msgtype, **keywords)
@@ -352,7 +290,7 @@ class _Replayer:
             # Imported here: live_identify imports scipy.optimize, 1.0-1.4 s of every replay's
             # start-up (a fifth of a 100k-message replay) that a replay without it never uses.
             from ujoint_ros.live_identify import ReplayIdentification
-            status_name = topics.state.rsplit('/', 1)[0] + '/' + NODE_NAME
+            status_name = summary.topics[0].rsplit('/', 1)[0] + '/' + NODE_NAME
             self.identification = summary.identification = ReplayIdentification(
                 values, status_name)
             self.channel_diagnostics = writer.add_topic(
@@ -509,36 +447,36 @@ class _Replayer:
             torque_rows, plain_rows = None, every
         else:
             torque_rows, plain_rows = np.flatnonzero(has_torque), np.flatnonzero(~has_torque)
+        cross_joints = None
         pieces = []
-        if torque_rows is not None:
-            w = torque_rows
-            pieces.append(piece(self.encode_state(sec[w], nanosec[w], angle[w], speed[w],
-                                                  solution.output_torque[w]),
-                                1, self.channel_state, w))
-        if plain_rows is not None:
-            o = plain_rows
-            pieces.append(piece(self.encode_state(sec[o], nanosec[o], angle[o], speed[o]),
-                                1, self.channel_state, o))
-        pieces.append(piece(self.encode_orientation(sec, nanosec,
-                                                    *solution.cross_quaternion.T),
-                            2, self.channel_orientation))
-        pieces.append(piece(self.encode_cross(sec, nanosec, zeros, zeros, zeros,
-                                              *solution.cross_moment.T),
-                            3, self.channel_cross))
-        if torque_rows is not None:
-            w = torque_rows
-            z = zeros[w]
-            pieces.append(piece(self.encode_base(sec[w], nanosec[w], z, z, z,
-                                                 *solution.input_shaft_moment[w].T),
-                                4, self.channel_input, w))
-            pieces.append(piece(self.encode_base(sec[w], nanosec[w], z, z, z,
-                                                 *solution.output_shaft_moment[w].T),
-                                5, self.channel_output, w))
-        position, velocity = self.cross_joints.of(phi1, solution, bend.get('shaft_angle'),
-                                                  bend.get('shaft_angle_rate', 0.0))
-        pieces.append(piece(self.encode_cross_states(sec, nanosec, np.stack(position, axis=-1),
-                                                     np.stack(velocity, axis=-1)),
-                            6, self.channel_cross_states))
+        for sub_order, (output, channel, encode) in enumerate(self.outputs, start=1):
+            if output.encoder is cdr.SingleJointStateEncoder:
+                # The output state: with its torque where the input had one, else without.
+                angle, speed, torque2 = (getattr(solution, name) for name in output.carries)
+                for rows, effort in ((torque_rows, torque2), (plain_rows, None)):
+                    if rows is not None:
+                        pieces.append(piece(encode(
+                            sec[rows], nanosec[rows], angle[rows], speed[rows],
+                            None if effort is None else effort[rows]), sub_order, channel, rows))
+                continue
+            rows = torque_rows if output.when == WITH_EFFORT else every
+            if rows is None:
+                continue
+            field, = output.carries
+            if output.encoder is cdr.QuaternionStampedEncoder:
+                columns = getattr(solution, field)[rows].T
+            elif output.encoder is cdr.WrenchStampedEncoder:   # the moment, with a zero force
+                z = zeros[rows]
+                columns = (z, z, z, *getattr(solution, field)[rows].T)
+            else:   # cross_joints: the URDF macro's joints, moved as the solution says
+                if cross_joints is None:
+                    position, velocity = self.cross_joints.of(
+                        phi1, solution, bend.get('shaft_angle'),
+                        bend.get('shaft_angle_rate', 0.0))
+                    cross_joints = (np.stack(position, axis=-1), np.stack(velocity, axis=-1))
+                columns = (cross_joints[0][rows], cross_joints[1][rows])
+            pieces.append(piece(encode(sec[rows], nanosec[rows], *columns), sub_order, channel,
+                                rows))
         return pieces
 
     def _copied_piece(self, copied):
@@ -563,12 +501,12 @@ def replay(settings, warn=None, stop=None):
     interruption does (the output then holds what was read).
     """
     warn = warn or (lambda text: print(f'{PROG}: warning: {text}', file=sys.stderr))
-    params_file = Path(settings.params_file) if settings.params_file else config_path()
+    params_file = params_paths(settings.params_file or config_path())
     namespace = settings.namespace
     values, (joint, estimator), ignored = load_parameters(params_file, namespace)
     if ignored:
-        warn(f'{params_file}: ignoring parameters the node does not declare: '
-             f'{", ".join(ignored)}')
+        warn(f'{params_files_label(params_file)}: ignoring parameters the node does not '
+             f'declare: {", ".join(ignored)}')
     input_path = Path(settings.input_path)
     output_path = Path(settings.output_path or default_output_path(input_path))
     topics_out = output_topics(namespace)
@@ -580,16 +518,18 @@ def replay(settings, warn=None, stop=None):
             for _ in bag.messages():
                 break
             raise ReplayError(f'{input_path}: the bag holds no messages')
-        input_topic = choose_input_topic(input_path, topics, settings.input_topic)
+        input_topic = choose_input_topic(input_path, topics, settings.input_topic, namespace)
         if not topics[input_topic].message_count:
             raise ReplayError(f'{input_path}: topic {input_topic} holds no messages')
-        copy_topics = copy_plan(input_path, topics, topics_out) if settings.copy_input else []
+        copy_topics = (copy_plan(input_path, topics, topics_out.values()) if settings.copy_input
+                       else [])
         check_output_path(output_path, input_path, settings.force)
         selected = None if settings.copy_input else [input_topic]
         total = sum(info.message_count for name, info in topics.items()
                     if selected is None or name in selected)
         messages = bag.messages(selected)
-        summary = ReplaySummary(input_path, output_path, input_topic, topics_out, joint)
+        summary = ReplaySummary(input_path, output_path, input_topic, list(topics_out.values()),
+                                joint)
         started = time.monotonic()
         progress = _progress_bar(total) if settings.progress else None
         gc_was_enabled = gc.isenabled()
@@ -630,7 +570,8 @@ def replay_file(input_path, output_path=None, params=None, *, input_topic=None, 
 
     ``input_path`` is a ``.mcap`` file or a rosbag2 directory; ``output_path`` the ``.mcap`` to
     write (default: ``<input stem>_ujoint.mcap`` beside the input); ``params`` a
-    ``ros__parameters`` YAML file of the node (default: the package's ``config/ujoint.yaml``).
+    ``ros__parameters`` YAML file of the node, or a list of them merged in order, later values
+    winning (default: the package's ``config/ujoint.yaml``).
     The keywords are the command line's options; ``stop``: see :func:`replay`.
 
     Never raises for a bad log: a log that cannot be replayed gives a dict with ``status``
@@ -643,7 +584,8 @@ def replay_file(input_path, output_path=None, params=None, *, input_topic=None, 
     settings = ReplaySettings(
         input_path=Path(input_path),
         output_path=Path(output_path) if output_path is not None else None,
-        params_file=Path(params) if params is not None else None, input_topic=input_topic,
+        params_file=params_paths(params) if params is not None else None,
+        input_topic=input_topic,
         namespace=normalize_namespace(namespace), copy_input=copy_input, force=force,
         compression=compression, chunk_size=chunk_size, max_chunk_size=max_chunk_size)
     started = time.monotonic()

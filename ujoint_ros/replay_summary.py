@@ -42,7 +42,7 @@ class ReplaySummary:
     """
 
     def __init__(self, input_path, output_path, input_topic, topics, joint):
-        """Start empty, for ``topics`` (:class:`OutputTopics`) and the :class:`CardanJoint`."""
+        """Start empty, for the output ``topics`` (full names, in order) and a ``CardanJoint``."""
         self.input_path = input_path
         self.output_path = output_path
         self.input_topic = input_topic
