@@ -169,6 +169,16 @@ def test_wrench_codec_agrees_with_rclpy(frame_id, sec, nanosec, values):
     assert len(decoded.force) == len(decoded.torque) == 3
 
 
+@SETTINGS
+@given(texts, secs, nanosecs, st.lists(floats, min_size=3, max_size=3))
+def test_wrench_of_a_torque_alone_has_a_zero_force(frame_id, sec, nanosec, torque):
+    """encode_torque (the node's shaft and cross moments) is rclpy's WrenchStamped, force 0."""
+    data = cdr.WrenchStampedEncoder(frame_id).encode_torque(sec, nanosec, *torque)
+    message = deserialize_message(data, WrenchStamped)
+    assert stamp_of(message) == (sec, nanosec) and message.header.frame_id == frame_id
+    assert wrench_of(message) == float_keys([0.0, 0.0, 0.0, *torque])
+
+
 def test_frame_id_lengths_cover_every_padding():
     """Every amount of padding before the doubles is placed as rclpy expects."""
     # Frame ids of 0..8 bytes put the doubles after 0..7 padding bytes.
@@ -180,7 +190,8 @@ def test_frame_id_lengths_cover_every_padding():
         data = cdr.WrenchStampedEncoder(frame_id).encode(1, 2, 1, 2, 3, 4, 5, 6)
         assert wrench_of(deserialize_message(data, WrenchStamped)) == float_keys(range(1, 7))
         for name_length in range(9):
-            data = cdr.SingleJointStateEncoder(frame_id, 'n' * name_length).encode(1, 2, 3.0, 4.0, 5.0)
+            encoder = cdr.SingleJointStateEncoder(frame_id, 'n' * name_length)
+            data = encoder.encode(1, 2, 3.0, 4.0, 5.0)
             message = deserialize_message(data, JointState)
             assert list(message.position) == [3.0] and list(message.effort) == [5.0]
             assert cdr.decode_joint_state(serialize_message(message)).velocity == (4.0,)

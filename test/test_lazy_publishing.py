@@ -3,8 +3,8 @@
 Lazy publishing: the node encodes and publishes only the outputs that a subscription matches.
 
 The node runs in-process in a probe's context, and its input callback is called directly with
-serialized inputs, so that every encode it makes can be counted, output by output; the outputs
-still go out over real DDS to the probe.
+serialized inputs, so that every output it encodes and publishes can be counted (its emit
+function does both); the outputs still go out over real DDS to the probe.
 """
 
 import time
@@ -37,14 +37,13 @@ def node_and_probe():
         node = UJointNode(context=probe.context,
                           parameter_overrides=[Parameter('shaft_angle', value=0.4)])
         encodes = dict.fromkeys(OUTPUTS, 0)
-        for name in OUTPUTS:   # count each encode, then do it
+        for name in OUTPUTS:   # count each encode and publish, then do them
             output = node._outputs[name]
-            publish, encode, fields = output.emit
 
-            def counted(*arguments, _name=name, _encode=encode):
+            def counted(*arguments, _name=name, _emit=output.emit):
                 encodes[_name] += 1
-                return _encode(*arguments)
-            output.emit = (publish, counted, fields)
+                return _emit(*arguments)
+            output.emit = counted
         try:
             yield node, probe, encodes
         finally:

@@ -411,8 +411,8 @@ def test_repeated_params_files_merge_in_order_later_values_winning(tmp_path, cap
     rng = np.random.default_rng(21)
     stamps, phi, omega, torque = shaft_motion(300, rng)
     bag = write_bag(tmp_path / 'robot.mcap', [
-        ('/joint_states', joint_state(t, ['wheel', 'drive_shaft'], [0.0, p], [0.0, w],
-                                      [0.0, m]), t) for t, p, w, m in zip(stamps, phi, omega, torque)])
+        ('/joint_states', joint_state(t, ['wheel', 'drive_shaft'], [0.0, p], [0.0, w], [0.0, m]),
+         t) for t, p, w, m in zip(stamps, phi, omega, torque)])
     mine = tmp_path / 'mine.yaml'   # the joint's name, and a geometry the second file changes
     mine.write_text('/**:\n  ros__parameters:\n    input_joint: drive_shaft\n'
                     '    shaft_angle: 0.4\n    output_joint: prop\n')

@@ -13,8 +13,9 @@ model), CDR out. Topics (all relative, so namespaces and remaps work):
   input carries an effort), ``cross_joint_states`` (sensor_msgs/JointState: the joints
   ``urdf_prefix`` + cross_joint and output_pin_joint of ``urdf/cardan_joint.urdf.xacro``, see
   :mod:`ujoint_ros.urdf_joints`), ``markers`` (visualization_msgs/MarkerArray, when enabled)
-  and ``/diagnostics`` at 1 Hz. Each of the six outputs is encoded and published only while a
-  subscription matches it (lazy publishing, looked at every 0.1 s). Inputs that are
+  and ``/diagnostics`` at 1 Hz. The six outputs are the rows of :data:`ujoint_ros.topics.OUTPUTS`
+  (topic, type, frame, encoder, the solution's fields, when); each is encoded and published only
+  while a subscription matches it (lazy publishing, looked at every 0.1 s). Inputs that are
   ``cross_joint_states`` (of this node or another, on a shared ``/joint_states``) are ignored.
 
 The hot path takes raw bytes and publishes bytes that :mod:`ujoint_ros.cdr` encodes: building
@@ -223,8 +224,8 @@ class UJointNode(Node):
         """Serve the outputs flagged in ``subscribed`` (a bool each), computing what they need."""
         self._subscribed = subscribed
         served = [output for output, on in zip(self._outputs.values(), subscribed) if on]
-        # The subscribed outputs' (publish, encode, fields) in publishing order: all of them
-        # for an input with an effort, those published always for one without.
+        # The subscribed outputs' emit functions in publishing order: all of them for an input
+        # with an effort, those published always for one without.
         self._serving = tuple(output.emit for output in served)
         self._serving_without_effort = tuple(output.emit for output in served
                                              if output.spec.when != topics.WITH_EFFORT)
@@ -236,30 +237,41 @@ class UJointNode(Node):
 
     def _emitter(self, output, publish):
         """
-        Return ``(publish, encode, fields)``: ``publish(encode(sec, nanosec, *fields(out)))``.
+        Return ``emit(sec, nanosec, solution, out)``: encode and publish ``output`` for an input.
 
-        ``fields`` takes a PipelineOutput to the encoder's arguments after the stamp: the
-        solution's fields that the output carries (``output.carries``), in order (a C
-        ``attrgetter``: no Python call of its own on the hot path); a wrench's moment goes to
-        ``encode_torque``, its force zero; ``cross_joints`` are the URDF macro's joints, moved
-        as the solution and the bend say.
+        The solution's fields that the output carries (``output.carries``) go to its encoder in
+        order, each taken by a C ``attrgetter``: three scalars (the output state) one by one, a
+        vector (a quaternion, a moment) as its components, a wrench's moment through
+        ``encode_torque`` (its force zero); ``cross_joints`` are the URDF macro's joints, moved
+        as the solution and the bend (of ``out``, the PipelineOutput) say. The scalars go one by
+        one: a star-call of a tuple of them took 0.25 us more a message (CPython 3.11).
         """
         encoder = make_encoder(output, self._values)
+        encode = encoder.encode
         if output.carries == ('cross_joints',):
-            return publish, encoder.encode, self._cross_joint_state
-        fields = attrgetter(*(f'solution.{name}' for name in output.carries))
-        if len(output.carries) == 1:   # one vector (a quaternion, a moment): its components
-            encode = (encoder.encode_torque if output.encoder is cdr.WrenchStampedEncoder
-                      else encoder.encode)
-        else:   # several scalars (the output state): attrgetter gives their tuple
-            encode = encoder.encode
-        return publish, encode, fields
+            node = self   # its _cross_joints follow the parameters
 
-    def _cross_joint_state(self, out):
-        """Return (positions, velocities) of the URDF macro's joints for a PipelineOutput."""
-        if out.bend is None:
-            return self._cross_joints.of(out.phi1, out.solution)
-        return self._cross_joints.of(out.phi1, out.solution, *out.bend[:2])   # a moving bend
+            def emit(sec, nanosec, solution, out):
+                if out.bend is None:
+                    position, velocity = node._cross_joints.of(out.phi1, solution)
+                else:   # a moving bend: the instant's alpha and alpha-dot
+                    position, velocity = node._cross_joints.of(out.phi1, solution,
+                                                               *out.bend[:2])
+                publish(encode(sec, nanosec, position, velocity))
+            return emit
+        if len(output.carries) == 3:   # three scalars: the output state
+            first, second, third = (attrgetter(name) for name in output.carries)
+
+            def emit(sec, nanosec, solution, out):
+                publish(encode(sec, nanosec, first(solution), second(solution), third(solution)))
+            return emit
+        vector, = (attrgetter(name) for name in output.carries)
+        if output.encoder is cdr.WrenchStampedEncoder:
+            encode = encoder.encode_torque
+
+        def emit(sec, nanosec, solution, out):
+            publish(encode(sec, nanosec, *vector(solution)))
+        return emit
 
     def _on_input(self, data):
         try:
@@ -297,10 +309,10 @@ class UJointNode(Node):
         if out is None:   # every input without outputs is counted as a drop
             self._warn_drop(layout)
             return
-        sec, nanosec = out.sec, out.nanosec
-        for publish, encode, fields in (self._serving if out.solution.output_torque is not None
-                                        else self._serving_without_effort):
-            publish(encode(sec, nanosec, *fields(out)))
+        sec, nanosec, s = out.sec, out.nanosec, out.solution
+        for emit in (self._serving if s.output_torque is not None
+                     else self._serving_without_effort):
+            emit(sec, nanosec, s, out)
         if self._values['publish_markers']:
             self._publish_markers(out)
 

@@ -55,7 +55,7 @@ from ujoint_ros.parameters import defaults
 from ujoint_ros.topics import OUTPUTS
 
 #: Output topics of the node, relative to its namespace, with their message types.
-OUTPUT_TOPICS = OUTPUTS
+OUTPUT_TOPICS = tuple((output.name, output.msgtype) for output in OUTPUTS)
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 STRING = 'std_msgs/msg/String'
 
