@@ -38,7 +38,7 @@ from ujoint_ros import cdr
 from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader,
                             DEFAULT_MAX_CHUNK_SIZE)
 from ujoint_ros.identify import identify, IdentifyError, output_angle, wrap
-from ujoint_ros.parameters import load_params_file
+from ujoint_ros.parameters import add_params_file_option, load_params_file
 
 PROG = 'ujoint_identify'
 
@@ -206,10 +206,8 @@ def build_parser():
     parser.add_argument('--output-joint',
                         help='joint name of the output shaft (default: identify_output_joint '
                              'of the --params-file)')
-    parser.add_argument('--params-file', type=Path, action='append', metavar='FILE',
-                        help="the node's ros__parameters YAML, for the joint names left out; "
-                             'repeat it to merge several in order, later values winning, as '
-                             'ROS does')
+    add_params_file_option(parser, "the node's ros__parameters YAML, for the joint names left "
+                                   'out')
     parser.add_argument('--output-topic',
                         help='JointState topic of the output (default: the input topic)')
     parser.add_argument('--start', type=float, default=None,

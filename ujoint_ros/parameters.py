@@ -316,6 +316,17 @@ def load_params_file(path, node_name=NODE_NAME, namespace=''):
     return values
 
 
+def add_params_file_option(parser, meaning):
+    """
+    Add the repeatable ``--params-file FILE`` to an argparse ``parser``; ``meaning`` says what for.
+
+    Its value is None or the list of files in the order given, for :func:`load_params_file`.
+    """
+    parser.add_argument('--params-file', type=Path, action='append', metavar='FILE',
+                        help=f'{meaning}; repeat it to merge several in order, later values '
+                             'winning, as ROS does')
+
+
 def params_paths(path):
     """Return ``path`` (one path, or a sequence of them) as a tuple of Paths."""
     if isinstance(path, (str, bytes, os.PathLike)):

@@ -39,9 +39,9 @@ from typing import NamedTuple, Optional
 import numpy as np
 
 from ujoint_ros import cdr
-from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader,
-                            DEFAULT_MAX_CHUNK_SIZE)
-from ujoint_ros.parameters import load_params_file, params_paths
+from ujoint_ros.bag import BagError, BagReader, DEFAULT_MAX_CHUNK_SIZE
+from ujoint_ros.cli_args import add_max_chunk_size_option
+from ujoint_ros.parameters import add_params_file_option, load_params_file, params_paths
 from ujoint_ros.topics import (CROSS_ORIENTATION, CROSS_WRENCH, find_input_topic,
                                INPUT_SHAFT_WRENCH, JOINT_STATE, normalize_namespace,
                                OUTPUT_JOINT_STATES, output_namespaces, OUTPUT_SHAFT_WRENCH,
@@ -496,10 +496,8 @@ def build_parser():
                         '(default: input_joint of the recorded parameters)')
     parser.add_argument('--shaft-angle-joint', help='the input joint that carries a moving '
                         'bend (default: shaft_angle_joint of the recorded parameters)')
-    parser.add_argument('--params-file', type=Path, action='append', metavar='FILE',
-                        help='the parameters the bag was recorded with (default: <bag>.yaml '
-                        'beside a .mcap, if there is one); repeat it to merge several in order, '
-                        'later values winning, as ROS does')
+    add_params_file_option(parser, 'the parameters the bag was recorded with (default: '
+                                   '<bag>.yaml beside a .mcap, if there is one)')
     parser.add_argument('--shaft-angle', type=float, metavar='RAD',
                         help='shaft angle a (rad) when the bag has no recorded parameters')
     add_max_chunk_size_option(parser, 'bag')

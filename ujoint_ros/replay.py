@@ -20,7 +20,9 @@ import sys
 import time
 
 from ujoint_ros import replay_many
-from ujoint_ros.bag import add_max_chunk_size_option, BagError, DEFAULT_CHUNK_SIZE
+from ujoint_ros.bag import BagError, DEFAULT_CHUNK_SIZE
+from ujoint_ros.cli_args import add_max_chunk_size_option
+from ujoint_ros.parameters import add_params_file_option
 from ujoint_ros.replay_engine import (COMPRESSIONS, default_output_path, failed_summary,
                                       one_line, replay, replay_file, ReplayError,
                                       ReplaySettings)
@@ -81,10 +83,8 @@ def build_parser():
                         metavar='BYTES',
                         help='uncompressed chunk size of the output (default: %(default)s, '
                              "rosbag2's)")
-    parser.add_argument('--params-file', type=Path, action='append', metavar='FILE',
-                        help="ros__parameters YAML of the node (default: the package's "
-                             'config/ujoint.yaml); repeat it to merge several in order, later '
-                             'values winning, as ROS does')
+    add_params_file_option(parser, "ros__parameters YAML of the node (default: the package's "
+                                   'config/ujoint.yaml)')
     parser.add_argument('--input-topic',
                         help='the input JointState topic (default: the only JointState topic, '
                              'else /input_joint_states, else /joint_states)')
