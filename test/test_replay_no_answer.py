@@ -10,8 +10,9 @@ exit 0, a silent empty result.
 
 from pathlib import Path
 
+import numpy as np
 import pytest
-from test_replay import joint_state, params_file, run_replay, write_bag
+from test_replay import joint_state, params_file, run_replay, shaft_motion, write_bag
 from ujoint_ros import cdr
 
 T0 = 1_700_000_000 * 1_000_000_000
@@ -110,3 +111,18 @@ def test_force_over_an_old_output_leaves_none(tmp_path, capsys, copy_input):
     argv = [bag, '-o', out, '--force'] + (['--copy-input'] if copy_input else [])
     code, _, stderr = run_replay(capsys, *argv)
     assert_refused(code, stderr, out, 'set input_joint to one of:')
+
+
+def test_a_replay_output_is_refused_as_input_saying_its_topics_are_outputs(tmp_path, capsys):
+    """Replaying a replay's output: its JointStates are outputs, never taken for the input."""
+    rng = np.random.default_rng(5)
+    stamps, phi, omega, torque = shaft_motion(50, rng)
+    bag = write_bag(tmp_path / 'log.mcap', [
+        ('/joint_states', joint_state(t, ['shaft'], [p], [w]), t)
+        for t, p, w in zip(stamps, phi, omega)])
+    first = tmp_path / 'log_ujoint.mcap'
+    assert run_replay(capsys, bag, '-o', first)[0] == 0
+    code, _, stderr = run_replay(capsys, first, '-o', tmp_path / 'again.mcap')
+    assert code == 1 and stderr.count('\n') == 1
+    assert 'ujoint_node outputs, not an input' in stderr and '/cross_joint_states' in stderr
+    assert not (tmp_path / 'again.mcap').exists()

@@ -157,6 +157,10 @@ def choose_input_topic(bag_path, topics, requested=None, namespace=''):
     if candidates:
         raise ReplayError(f'{bag_path}: several JointState topics ({", ".join(candidates)}); '
                           'choose one with --input-topic')
+    outputs = sorted(name for name, msgtype in msgtypes.items() if msgtype == JOINT_STATE)
+    if outputs:   # a replay's own output, say: no input in it
+        raise ReplayError(f'{bag_path}: its JointState topics ({", ".join(outputs)}) are '
+                          'ujoint_node outputs, not an input; name one with --input-topic')
     raise ReplayError(f'{bag_path}: no {JOINT_STATE} topic in the bag (it has: '
                       f'{", ".join(sorted(topics)) or "no topics"}); name one with '
                       '--input-topic')
