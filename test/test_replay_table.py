@@ -203,7 +203,7 @@ def write_mixed_log(path, count=3000):
     stamps = 1_700_000_000 * 10**9 + index * 1_000_000
     speed = np.where(index % 5 == 0, np.nan, 8.0 + np.sin(index / 300.0))
     effort = np.where(index % 7 == 0, np.nan, 1.0 + 0.5 * np.cos(index / 200.0))
-    datas = cdr.JointStateEncoder('', 'input_shaft').encode_many(
+    datas = cdr.SingleJointStateEncoder('', 'input_shaft').encode_many(
         stamps // 10**9, stamps % 10**9, np.mod(0.008 * index, 2 * np.pi) - np.pi, speed,
         effort)
     with BagWriter(path) as bag:

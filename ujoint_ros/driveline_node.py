@@ -24,7 +24,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from ujoint_ros import cdr
+from ujoint_ros import cdr, rclpy_private
 from ujoint_ros.driveline_outputs import DrivelineOutputs
 from ujoint_ros.driveline_parameters import (driveline_of, DRIVELINE_PARAMETERS,
                                              INPUT_JOINT_STATES, NODE_NAME, SPEC_BY_NAME, SPECS)
@@ -63,7 +63,8 @@ class DrivelineNode(Node):
         qos = qos_profile(self._values['qos_reliability'], self._values['qos_depth'])
         self._publishers_in_order = [self.create_publisher(_TYPES[msgtype], name, qos)
                                      for name, msgtype in self.outputs.topics]
-        self._publish = [publisher.handle.publish_raw for publisher in self._publishers_in_order]
+        self._publish = [rclpy_private.bytes_publisher(publisher)
+                         for publisher in self._publishers_in_order]
         self.received = 0
         self._last_input: Optional[float] = None
         self.input = InputThread(self, JointState, INPUT_JOINT_STATES, self._on_input, qos,

@@ -70,14 +70,15 @@ class DrivelineOutputs:
                             (joint_topic(i + 1, 'output_shaft_acceleration'), ACCEL_STAMPED),
                             (joint_topic(i + 1, 'cross_orientation'), QUATERNION_STAMPED),
                             (joint_topic(i + 1, 'cross_wrench'), WRENCH_STAMPED)]
-            self._encode_output.append(cdr.JointStateEncoder('', self.shaft_names[i + 1]).encode)
+            self._encode_output.append(
+                cdr.SingleJointStateEncoder('', self.shaft_names[i + 1]).encode)
             # AccelStamped is laid out as WrenchStamped: a header and two Vector3.
             self._encode_acceleration.append(
                 cdr.WrenchStampedEncoder(shaft_link_name(prefix, i + 2)).encode)
             self._encode_cross_wrench.append(
                 cdr.WrenchStampedEncoder(cross_link_name(prefix, i + 1)).encode)
         self._encode_orientation = cdr.QuaternionStampedEncoder(driveline.frame).encode
-        self._encode_crosses = cdr.JointStatesEncoder('', self.cross_names).encode
+        self._encode_crosses = cdr.MultiJointStateEncoder('', self.cross_names).encode
         #: the last accepted input's PipelineOutput and DrivelineSolution, or None
         self.last: Optional[tuple[Any, DrivelineSolution]] = None
 
