@@ -12,7 +12,6 @@ import numpy as np
 from PIL import Image
 import pytest
 
-from model_reference import pin_frames
 from ujoint_ros import cdr, replay
 from ujoint_ros.bag import BagReader, BagWriter
 from ujoint_ros.plot import cross_roll, estimate_shaft_angle, load, main, plot

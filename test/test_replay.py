@@ -21,7 +21,7 @@ from replay_helpers import (assert_outputs_match, default_values, JOINT_STATE, j
                             open_both_ways, OUTPUTS, params_file, read_with_anyreader,
                             read_with_mcap, reference, run_replay, shaft_motion, single_joint_bag,
                             T0, TYPESTORE, write_bag)
-from ujoint_ros import cdr, replay_engine
+from ujoint_ros import cdr, replay, replay_engine
 from ujoint_ros.bag import BagWriter
 import yaml
 
