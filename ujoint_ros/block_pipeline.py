@@ -1,0 +1,372 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+The input rules and the estimator over a block of decoded inputs, for the offline replay.
+
+:class:`BlockPipeline` wraps a :class:`ujoint_ros.pipeline.JointPipeline` and does, for a whole
+:class:`ujoint_ros.cdr_block.JointStateBlock`, what ``JointPipeline.accept_read`` does message by
+message, with the same counts and the same numbers, bit for bit:
+
+- the rules that depend on a message's layout alone (``JointPipeline.joint_index``) are masks:
+  worked out once per layout, they pick the input joint's position, velocity and effort out of
+  the block's columns, or drop every message of that layout at once;
+- the rules on values (non-finite position, zero stamp, duplicate stamp, non-finite velocity or
+  effort, stamp backwards, gap, out of range) and the estimator run in one loop over the
+  remaining messages, on plain floats in local variables. The estimator is a recursion (each
+  estimate depends on the last), so it cannot be a numpy expression without changing its
+  rounding; the loop does the very operations of ``InputEstimator.step``, in the same order,
+  with its state read from the pipeline's :class:`InputEstimator` before the block and written
+  back after it, so the state carries from block to block (and to and from the per-message
+  path), restarting at gaps and backward stamps exactly as there.
+
+Only the fixed bend is handled (``shaft_angle_joint`` empty): :func:`supports` says whether a
+pipeline can go through here; the replay takes the per-message path otherwise.
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from ujoint_ros.estimator import _TWO_PI
+from ujoint_ros.pipeline import (DROP_DUPLICATE_STAMP, DROP_MALFORMED, DROP_NON_FINITE_POSITION,
+                                 DROP_OUT_OF_RANGE, DROP_WARMUP, LARGEST_INPUT,
+                                 REPAIR_GAP, REPAIR_NON_FINITE_EFFORT,
+                                 REPAIR_NON_FINITE_VELOCITY, REPAIR_STAMP_BACKWARDS,
+                                 REPAIR_ZERO_STAMP)
+
+#: The InputEstimator attributes that make its state, saved and restored around a block.
+_STATE = ('_last_t', '_count', '_last_position', '_last_dt', '_offset', '_speed',
+          '_acceleration', '_fading', '_velocity_count', '_velocity_t', '_velocity',
+          '_velocity_acceleration', '_velocity_fading')
+
+
+class AcceptedBlock(NamedTuple):
+    """The accepted inputs of a block, in order: what ``accept_read`` returned for each."""
+
+    #: the accepted messages' places in the block (int64)
+    index: np.ndarray
+    #: output stamp (s, ns; int64): the header stamp, or the log time for a zero stamp
+    sec: np.ndarray
+    nanosec: np.ndarray
+    #: the model's inputs: angle (rad), speed (rad/s), acceleration (rad/s^2), torque (N*m, 0
+    #: where ``has_torque`` is false: no finite effort)
+    phi1: np.ndarray
+    omega1: np.ndarray
+    epsilon1: np.ndarray
+    torque1: np.ndarray
+    has_torque: np.ndarray
+
+
+def supports(pipeline):
+    """Return whether :class:`BlockPipeline` gives ``pipeline``'s results (fixed bend only)."""
+    return not pipeline.shaft_angle_joint
+
+
+class BlockPipeline:
+    """``pipeline.accept_read`` over blocks; ``pipeline`` keeps the counts and the state."""
+
+    def __init__(self, pipeline):
+        """Wrap ``pipeline`` (a JointPipeline for which :func:`supports` is true)."""
+        if not supports(pipeline):
+            raise ValueError('the block path takes a fixed bend only (no shaft_angle_joint)')
+        self.pipeline = pipeline
+        #: layout -> (position, velocity, effort value indices) or a drop reason
+        self._meaning = {}
+
+    def _indices(self, layout):
+        meaning = self._meaning.get(id(layout))
+        if meaning is None or meaning[0] is not layout:
+            index = self.pipeline.joint_index(layout.name, *layout.counts)
+            at = index if index.__class__ is str else layout.value_indices(index)
+            meaning = self._meaning[id(layout)] = (layout, at)
+        return meaning[1]
+
+    def accept(self, block, log_times):
+        """
+        Apply the rules and the estimator to ``block`` (a JointStateBlock); return the accepted.
+
+        ``log_times`` (int ns, one per message) stand in for zero stamps, as the receive time
+        does in the node. Counts go to the pipeline's ``drops``, ``repairs`` and ``accepted``.
+        """
+        pipeline = self.pipeline
+        drops = pipeline.drops
+        count = len(block.layouts)
+        if block.errors:
+            drops[DROP_MALFORMED] += len(block.errors)
+        nan = math.nan
+        phi = np.full(count, nan)
+        velocity = np.full(count, nan)
+        has_velocity = np.zeros(count, dtype=bool)
+        effort = np.full(count, nan)
+        has_effort = np.zeros(count, dtype=bool)
+        valid = np.zeros(count, dtype=bool)
+        if block.common is not None:
+            layout, rows, doubles = block.common
+            at = self._indices(layout)
+            if at.__class__ is str:
+                drops[at] += len(rows)
+            else:
+                valid[rows] = True
+                # value indices count the header word, sec, nanosec and position count first
+                position_at, velocity_at, effort_at = at
+                phi[rows] = doubles[:, position_at - 4]
+                if velocity_at is not None:
+                    velocity[rows] = doubles[:, velocity_at - 5]
+                    has_velocity[rows] = True
+                if effort_at is not None:
+                    effort[rows] = doubles[:, effort_at - 6]
+                    has_effort[rows] = True
+        for k, flat in enumerate(block.values):
+            if flat is None:
+                continue
+            at = self._indices(block.layouts[k])
+            if at.__class__ is str:
+                drops[at] += 1
+                continue
+            valid[k] = True
+            position_at, velocity_at, effort_at = at
+            phi[k] = flat[position_at]
+            if velocity_at is not None:
+                velocity[k] = flat[velocity_at]
+                has_velocity[k] = True
+            if effort_at is not None:
+                effort[k] = flat[effort_at]
+                has_effort[k] = True
+        chosen = np.flatnonzero(valid)
+        return self._run(chosen, block.sec[chosen].tolist(), block.nanosec[chosen].tolist(),
+                         phi[chosen].tolist(), velocity[chosen].tolist(),
+                         has_velocity[chosen].tolist(), effort[chosen].tolist(),
+                         has_effort[chosen].tolist(), [log_times[k] for k in chosen.tolist()])
+
+    def _run(self, chosen, secs, nanosecs, phis, velocities, has_velocities, efforts,
+             has_efforts, log_times):
+        """
+        The value rules and the estimator, message by message: ``_accept_values`` inlined.
+
+        Each statement mirrors one of ``JointPipeline._accept_values`` and
+        ``InputEstimator.step`` / ``_update_position`` / ``_update_velocity``: keep them
+        together (test/test_block_pipeline.py compares the two paths bit for bit).
+        """
+        pipeline = self.pipeline
+        estimator = pipeline.estimator
+        drops, repairs = pipeline.drops, pipeline.repairs
+        isfinite, remainder, exp = math.isfinite, math.remainder, math.exp
+        omega_c = estimator._omega_c
+        max_gap = estimator._max_gap
+        zero_epsilon = estimator._zero_epsilon
+        max_gap_ns = pipeline._max_gap_ns
+        last_stamp_ns = pipeline._last_stamp_ns
+        origin_ns = pipeline._origin_ns
+        (last_t, count, last_position, last_dt, offset, speed, acceleration, fading,
+         velocity_count, velocity_t, velocity_state, velocity_acceleration,
+         velocity_fading) = (getattr(estimator, name) for name in _STATE)
+        reset_reason = estimator.last_reset_reason
+        n_non_finite_position = n_duplicate = n_warmup = n_out_of_range = 0
+        n_zero_stamp = n_non_finite_velocity = n_non_finite_effort = n_backwards = n_gap = 0
+        kept = []
+        out_sec, out_nanosec, out_phi, out_omega, out_epsilon, out_torque, out_has_torque = (
+            [], [], [], [], [], [], [])
+        for k in range(len(secs)):
+            phi1 = phis[k]
+            if not isfinite(phi1):
+                n_non_finite_position += 1
+                continue
+            sec = secs[k]
+            nanosec = nanosecs[k]
+            if sec == 0 and nanosec == 0:
+                n_zero_stamp += 1
+                sec, nanosec = divmod(int(log_times[k]), 1_000_000_000)
+            stamp_ns = sec * 1_000_000_000 + nanosec
+            previous_ns = last_stamp_ns
+            if stamp_ns == previous_ns:
+                n_duplicate += 1
+                continue
+            last_stamp_ns = stamp_ns
+            measured_speed = velocities[k] if has_velocities[k] else None
+            if measured_speed is not None and not isfinite(measured_speed):
+                n_non_finite_velocity += 1
+                measured_speed = None
+            torque1 = efforts[k] if has_efforts[k] else None
+            if torque1 is not None and not isfinite(torque1):
+                n_non_finite_effort += 1
+                torque1 = None
+            if previous_ns is not None and (
+                    stamp_ns < previous_ns or stamp_ns - previous_ns > max_gap_ns):
+                if stamp_ns < previous_ns:
+                    n_backwards += 1
+                else:
+                    n_gap += 1
+                # estimator.reset() (the bend's estimator is unused on a fixed bend)
+                reset_reason = None
+                last_t = None
+                count = 0
+                last_position = last_dt = offset = speed = acceleration = 0.0
+                fading = False
+                velocity_count = 0
+                velocity_t = velocity_state = velocity_acceleration = 0.0
+                velocity_fading = False
+                origin_ns = None
+            if origin_ns is None:
+                origin_ns = stamp_ns
+            t = (stamp_ns - origin_ns) * 1e-9
+            # -- InputEstimator.step(t, phi1, measured_speed) --
+            new_reason = None
+            if last_t is not None:
+                dt = t - last_t
+                if dt == 0.0:
+                    # ValueError in step: nothing changed; the pipeline drops a duplicate
+                    n_duplicate += 1
+                    continue
+                if dt < 0.0:
+                    new_reason = 'backwards'
+                elif dt > max_gap:
+                    new_reason = 'gap'
+                if new_reason is not None:
+                    last_t = None
+                    count = 0
+                    last_position = last_dt = offset = speed = acceleration = 0.0
+                    fading = False
+                    velocity_count = 0
+                    velocity_t = velocity_state = velocity_acceleration = 0.0
+                    velocity_fading = False
+            reset_reason = new_reason
+            # -- _update_position(t, phi1) --
+            position_count = count
+            count = position_count + 1
+            if position_count == 0:
+                last_position = phi1
+                speed_known = False
+            else:
+                dt = t - last_t
+                difference = phi1 - last_position
+                if not isfinite(difference):
+                    difference = remainder(phi1, _TWO_PI) - remainder(last_position, _TWO_PI)
+                step = remainder(difference, _TWO_PI)
+                last_position = phi1
+                if position_count == 1:
+                    speed = step / dt
+                    acceleration = 0.0
+                elif position_count == 2:
+                    chord_speed = step / dt
+                    acceleration = 2.0 * (chord_speed - speed) / (dt + last_dt)
+                    speed = chord_speed + 0.5 * acceleration * dt
+                else:
+                    predicted_acceleration = acceleration
+                    speed_predicted = speed + predicted_acceleration * dt
+                    residual = step - offset - dt * (speed + 0.5 * predicted_acceleration * dt)
+                    theta = exp(-omega_c * dt)
+                    one_minus = 1.0 - theta
+                    g = 1.0 - theta * theta * theta
+                    h = 1.5 * one_minus * one_minus * (1.0 + theta)
+                    gain_k = one_minus * one_minus * one_minus
+                    if not fading:
+                        m = position_count
+                        scale = 1.0 / ((m + 1) * (m + 2) * (m + 3))
+                        g_growing = 3.0 * (3 * m * m + 3 * m + 2) * scale
+                        if g_growing > g:
+                            g = g_growing
+                            h = 18.0 * (2 * m + 1) * scale
+                            gain_k = 60.0 * scale
+                        else:
+                            fading = True
+                    offset = (g - 1.0) * residual
+                    speed = speed_predicted + h * residual / dt
+                    acceleration = predicted_acceleration + gain_k * residual / (dt * dt)
+                last_dt = dt
+                speed_known = True
+            last_t = t
+            if measured_speed is not None:
+                # -- _update_velocity(t, measured_speed) --
+                previous_count = velocity_count
+                dt = t - velocity_t
+                if previous_count and dt > max_gap:
+                    previous_count = 0
+                    velocity_fading = False
+                velocity_count = previous_count + 1
+                velocity_t = t
+                if previous_count == 0:
+                    velocity_state = measured_speed
+                    velocity_acceleration = 0.0
+                elif previous_count == 1:
+                    velocity_acceleration = (measured_speed - velocity_state) / dt
+                    velocity_state = measured_speed
+                else:
+                    velocity_predicted = velocity_state + velocity_acceleration * dt
+                    residual = measured_speed - velocity_predicted
+                    theta = exp(-omega_c * dt)
+                    g = 1.0 - theta * theta
+                    h = (1.0 - theta) * (1.0 - theta)
+                    if not velocity_fading:
+                        m = previous_count
+                        scale = 1.0 / ((m + 1) * (m + 2))
+                        g_growing = 2.0 * (2 * m + 1) * scale
+                        if g_growing > g:
+                            g = g_growing
+                            h = 6.0 * scale
+                        else:
+                            velocity_fading = True
+                    velocity_state = velocity_predicted + g * residual
+                    velocity_acceleration += h * residual / dt
+                omega1 = measured_speed
+                epsilon1 = 0.0 if zero_epsilon else velocity_acceleration
+            elif speed_known:
+                omega1 = speed
+                epsilon1 = 0.0 if zero_epsilon else acceleration
+            else:
+                omega1 = None
+            # -- back in _accept_values --
+            if reset_reason == 'backwards':
+                n_backwards += 1
+            elif reset_reason == 'gap':
+                n_gap += 1
+            if omega1 is None:
+                n_warmup += 1
+                continue
+            if not (abs(omega1) <= LARGEST_INPUT and abs(epsilon1) <= LARGEST_INPUT
+                    and (torque1 is None or abs(torque1) <= LARGEST_INPUT)):
+                n_out_of_range += 1
+                if not (isfinite(omega1) and isfinite(epsilon1)):
+                    reset_reason = None   # estimator.reset(): its state overflowed
+                    last_t = None
+                    count = 0
+                    last_position = last_dt = offset = speed = acceleration = 0.0
+                    fading = False
+                    velocity_count = 0
+                    velocity_t = velocity_state = velocity_acceleration = 0.0
+                    velocity_fading = False
+                continue
+            kept.append(k)
+            out_sec.append(sec)
+            out_nanosec.append(nanosec)
+            out_phi.append(phi1)
+            out_omega.append(omega1)
+            out_epsilon.append(epsilon1)
+            if torque1 is None:
+                out_torque.append(0.0)
+                out_has_torque.append(False)
+            else:
+                out_torque.append(torque1)
+                out_has_torque.append(True)
+        for name, value in zip(_STATE, (
+                last_t, count, last_position, last_dt, offset, speed, acceleration, fading,
+                velocity_count, velocity_t, velocity_state, velocity_acceleration,
+                velocity_fading)):
+            setattr(estimator, name, value)
+        estimator.last_reset_reason = reset_reason
+        pipeline._last_stamp_ns = last_stamp_ns
+        pipeline._origin_ns = origin_ns
+        pipeline.accepted += len(kept)
+        for counter, reason, number in (
+                (drops, DROP_NON_FINITE_POSITION, n_non_finite_position),
+                (drops, DROP_DUPLICATE_STAMP, n_duplicate), (drops, DROP_WARMUP, n_warmup),
+                (drops, DROP_OUT_OF_RANGE, n_out_of_range),
+                (repairs, REPAIR_ZERO_STAMP, n_zero_stamp),
+                (repairs, REPAIR_NON_FINITE_VELOCITY, n_non_finite_velocity),
+                (repairs, REPAIR_NON_FINITE_EFFORT, n_non_finite_effort),
+                (repairs, REPAIR_STAMP_BACKWARDS, n_backwards), (repairs, REPAIR_GAP, n_gap)):
+            if number:
+                counter[reason] += number
+        return AcceptedBlock(
+            chosen[np.array(kept, dtype=np.int64)], np.array(out_sec, dtype=np.int64),
+            np.array(out_nanosec, dtype=np.int64), np.array(out_phi, dtype=np.float64),
+            np.array(out_omega, dtype=np.float64), np.array(out_epsilon, dtype=np.float64),
+            np.array(out_torque, dtype=np.float64), np.array(out_has_torque, dtype=bool))
