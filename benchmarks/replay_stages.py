@@ -38,7 +38,7 @@ from ujoint_ros.bag import BagReader, BagWriter  # noqa: E402
 from ujoint_ros.estimator import InputEstimator  # noqa: E402
 from ujoint_ros.model import empty_solution, JointSolution  # noqa: E402
 from ujoint_ros.pipeline import JointPipeline  # noqa: E402
-from ujoint_ros.replay import BLOCK_SIZE, load_parameters  # noqa: E402
+from ujoint_ros.replay_engine import BLOCK_SIZE, load_parameters  # noqa: E402
 from ujoint_ros.urdf_joints import CrossJointState, joint_names  # noqa: E402
 
 

@@ -1307,6 +1307,54 @@ class _ChunkedWriter:
                 self._finish_chunk()
             start = stop
 
+    def add_records(self, blob, ends, channel_ids, log_times) -> None:
+        """
+        Append message records built by the caller: :meth:`add_messages` without building them.
+
+        ``blob`` holds whole MCAP message records back to back (headers filled, publish times
+        equal to the log times), ``ends`` (int64 array) where each ends in it, ``channel_ids``
+        and ``log_times`` (int64 arrays) each record's. Chunks are cut and indexed as
+        :meth:`add_messages` does. Nothing is checked here.
+        """
+        import numpy as np   # only writers pay the import
+        count = len(ends)
+        starts = np.empty_like(ends)
+        starts[0] = 0
+        starts[1:] = ends[:-1]
+        start = 0
+        while start < count:
+            base = self._chunk_bytes
+            limit = self._chunk_size - base + int(starts[start])
+            stop = max(min(int(np.searchsorted(ends, limit, side='right')) + 1, count),
+                       start + 1)
+            first_byte = int(starts[start])
+            self._pieces.append(blob[first_byte:int(ends[stop - 1])])
+            offsets = starts[start:stop] - first_byte + base
+            logs = log_times[start:stop]
+            block = channel_ids[start:stop]
+            # First appearance order, as mcap's writer makes its indexes and counts.
+            _, first = np.unique(block, return_index=True)
+            for channel_id in block[np.sort(first)].tolist():
+                taken = block == channel_id
+                self._index(channel_id, logs[taken].tolist(), offsets[taken].tolist())
+            low, high = int(logs.min()), int(logs.max())
+            if self._chunk_messages == 0:
+                self._chunk_start, self._chunk_end = low, high
+            else:
+                self._chunk_start = min(self._chunk_start, low)
+                self._chunk_end = max(self._chunk_end, high)
+            if self._message_count == 0:
+                self._start_time, self._end_time = low, high
+            else:
+                self._start_time = min(self._start_time, low)
+                self._end_time = max(self._end_time, high)
+            self._chunk_messages += stop - start
+            self._message_count += stop - start
+            self._chunk_bytes = base + int(ends[stop - 1]) - first_byte
+            if self._chunk_bytes > self._chunk_size:
+                self._finish_chunk()
+            start = stop
+
     def add_message(self, channel_id: int, sequence: int, data: bytes, log_time: int,
                     publish_time: int) -> None:
         """Append one message; what :meth:`add_messages` does for one, without numpy."""
@@ -1608,6 +1656,45 @@ class BagWriter:
             raise BagError(self.path, f'write failed: {err.strerror or err}') from None
         self._message_count += count
         low, high = min(log_times), max(log_times)
+        if self._start_time is None or low < self._start_time:
+            self._start_time = low
+        if self._end_time is None or high > self._end_time:
+            self._end_time = high
+
+    def next_sequence(self, channel_id: int) -> int:
+        """Return the sequence number the next message of ``channel_id`` gets (from 1)."""
+        return self._channels[channel_id].count + 1
+
+    def write_records(self, blob: bytes, ends, channel_ids, log_times) -> None:
+        """
+        Append message records the caller built: the file ``write_many`` would give for them.
+
+        ``blob`` holds MCAP message records back to back, each with its channel id, its
+        sequence (from :meth:`next_sequence` on, per channel, in order, modulo 2**32), its log
+        time and a publish time equal to it; ``ends`` (int64 array) where each record ends in
+        ``blob``; ``channel_ids`` and ``log_times`` (int64 arrays) each record's. For the
+        replay, which builds a block's records with numpy (``ujoint_ros.cdr_block``).
+        """
+        writer = self._require_open()
+        import numpy as np
+        count = len(ends)
+        if not count:
+            return
+        ids, counts = np.unique(channel_ids, return_counts=True)
+        unknown = set(ids.tolist()) - self._channels.keys()
+        if unknown:
+            raise ValueError(f'unknown channel id {min(unknown)!r}; use the ids add_topic() '
+                             'returns')
+        low, high = int(log_times.min()), int(log_times.max())
+        for value in (low, high):
+            _check_time(value, 'log_time')
+        for channel_id, taken in zip(ids.tolist(), counts.tolist()):
+            self._channels[channel_id].count += taken
+        try:
+            writer.add_records(blob, ends, channel_ids, log_times)
+        except OSError as err:
+            raise BagError(self.path, f'write failed: {err.strerror or err}') from None
+        self._message_count += count
         if self._start_time is None or low < self._start_time:
             self._start_time = low
         if self._end_time is None or high > self._end_time:

@@ -186,15 +186,14 @@ class RecordLayout:
         Return the records of ``count`` inputs as one bytes object.
 
         ``stamps`` (sec, nanosec) are every output's; ``columns`` maps (output k, field) to an
-        array; ``sequences[k]`` is output k's first sequence number; ``log_times`` (uint64 ns)
-        is every record's log and publish time.
+        array (or a number); ``sequences[k]`` are output k's sequence numbers (int64, taken
+        modulo 2**32); ``log_times`` (int64 ns) every record's log and publish time.
         """
         rows = np.empty(count, dtype=self.dtype)
         rows.view(np.uint8).reshape(count, self.size)[:] = self.template
-        ramp = np.arange(count, dtype=np.int64)
         sec, nanosec = stamps
         for k in range(len(self.channels)):
-            rows[f'{k}.sequence'] = (ramp + sequences[k]) & 0xFFFFFFFF
+            rows[f'{k}.sequence'] = sequences[k] & 0xFFFFFFFF
             rows[f'{k}.log_time'] = log_times
             rows[f'{k}.publish_time'] = log_times
             rows[f'{k}.sec'] = sec

@@ -51,7 +51,7 @@ import time
 from typing import NamedTuple, Optional
 
 import numpy as np
-from ujoint_ros import cdr
+from ujoint_ros import cdr, replay_blocks
 from ujoint_ros.bag import (BagError, BagReader, BagWriter, DEFAULT_CHUNK_SIZE,
                             DEFAULT_MAX_CHUNK_SIZE, message_definition)
 from ujoint_ros.model import empty_solution, JointSolution
@@ -309,6 +309,9 @@ def copy_plan(input_path, topics, outputs):
 class _Replayer:
     """One pass over the input: the pipeline message by message, the model per block."""
 
+    #: whether :meth:`run` may take the block path (tests compare it with the per-message one)
+    block_path = True
+
     def __init__(self, writer, summary, joint, settings, values, input_topic, copy_topics):
         self.writer = writer
         self.summary = summary
@@ -366,7 +369,14 @@ class _Replayer:
         callable asked every PROGRESS_STEP messages, returns true). Everything read before
         it is answered and written; it is returned, not raised, so that the caller reports it
         after finishing the output.
+
+        A replay that copies nothing, identifies nothing and has a fixed bend takes the block
+        path (:mod:`ujoint_ros.replay_blocks`): the same output, bytes and counts, at a
+        fraction of the cost; ``block_path=False`` keeps it message by message.
         """
+        if self.block_path and replay_blocks.supported(self):
+            return replay_blocks.BlockReplay(self, BLOCK_SIZE, PROGRESS_STEP).run(
+                messages, progress, stop)
         summary = self.summary
         pipeline = self.pipeline
         process = pipeline.accept_read

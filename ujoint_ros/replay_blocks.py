@@ -1,0 +1,211 @@
+# SPDX-License-Identifier: Apache-2.0
+"""
+The replay's block path: a block of inputs decoded, ruled, solved, encoded and written at once.
+
+The per-message path of ``replay_engine._Replayer`` spends most of its time in Python per
+message: decoding, the input rules, the estimator, and handing the writer one bytes object per
+output. Here a block of ``block_size`` read messages goes through
+
+1. :func:`ujoint_ros.cdr_block.decode_joint_states` (numpy over the repeating layout);
+2. :class:`ujoint_ros.block_pipeline.BlockPipeline` (layout rules as masks, the value rules and
+   the estimator in one loop on floats, its state carried from block to block);
+3. ``CardanJoint.solve`` on the block's accepted inputs, as the per-message path calls it;
+4. :class:`ujoint_ros.cdr_block.RecordLayout`: the MCAP records of each input's outputs in the
+   node's publishing order, headers and CDR bodies, filled as one numpy structured array, and
+   ``BagWriter.write_records`` cutting them into chunks.
+
+The blocks are the per-message path's (``block_size`` messages read), so the model sees the
+very same arrays, and the output file is the same, byte for byte
+(test/test_replay_blocks.py). Taken when the replay copies no input topic, identifies nothing
+and has a fixed bend (:func:`supported`); the per-message path does the rest.
+"""
+
+import collections
+from itertools import islice
+
+import numpy as np
+from ujoint_ros import cdr
+from ujoint_ros.bag import BagError
+from ujoint_ros.block_pipeline import BlockPipeline, supports
+from ujoint_ros.cdr_block import decode_joint_states, RecordLayout
+from ujoint_ros.model import empty_solution, JointSolution
+
+
+def supported(replayer):
+    """Return whether ``replayer`` (a ``replay_engine._Replayer``) can take the block path."""
+    return (not replayer.copy and replayer.identification is None
+            and supports(replayer.pipeline))
+
+
+class BlockReplay:
+    """The block path of one replay, around its ``_Replayer`` (channels, encoders, summary)."""
+
+    def __init__(self, replayer, block_size, progress_step):
+        """Lay out the records of an input with and without torque."""
+        self.replayer = replayer
+        self.block_size = block_size
+        self.progress_step = progress_step
+        self.block_pipeline = BlockPipeline(replayer.pipeline)
+        r = replayer
+        state_layouts = r.encode_state.__self__._layouts
+        orientation = r.encode_orientation.__self__._layout
+        cross = r.encode_cross.__self__._layout
+        base = r.encode_base.__self__._layout
+        cross_states = r.encode_cross_states.__self__._layout
+        # The node's publishing order (the per-message path's order keys 1..6).
+        self.plain = RecordLayout([
+            (r.channel_state, state_layouts[False]), (r.channel_orientation, orientation),
+            (r.channel_cross, cross), (r.channel_cross_states, cross_states)])
+        self.torque = RecordLayout([
+            (r.channel_state, state_layouts[True]), (r.channel_orientation, orientation),
+            (r.channel_cross, cross), (r.channel_input, base), (r.channel_output, base),
+            (r.channel_cross_states, cross_states)])
+        self.joint_count = len(r.encode_cross_states.__self__.joint_names)
+
+    def run(self, messages, progress=None, stop=None):
+        """``_Replayer.run`` for the block path: same returns, counts, progress and stops."""
+        summary = self.replayer.summary
+        iterator = iter(messages)
+        datas, log_times = [], []
+        append_data, append_log = datas.append, log_times.append
+        read = 0
+        next_progress = 1 if stop is not None else self.progress_step   # a stop asked at once
+        error = None
+        try:
+            while True:
+                wanted = min(self.block_size - len(datas), next_progress - read - len(datas))
+                before = len(datas)
+                # Only the input topic is read on this path (no --copy-input).
+                for _topic, _msgtype, data, log_time, _publish_time in islice(iterator, wanted):
+                    append_data(data)
+                    append_log(log_time)
+                ended = len(datas) - before < wanted
+                if len(datas) >= self.block_size:
+                    read += len(datas)
+                    summary.read = read
+                    self._flush(datas, log_times)
+                    datas.clear()
+                    log_times.clear()
+                if ended:
+                    break
+                if read + len(datas) >= next_progress:
+                    next_progress += self.progress_step
+                    if progress is not None:
+                        progress.update(read + len(datas) - progress.n)
+                    if stop is not None and stop():
+                        error = KeyboardInterrupt()
+                        break
+        except BagError as bag_error:
+            error = bag_error
+        except KeyboardInterrupt:
+            error = KeyboardInterrupt()
+        read += len(datas)
+        summary.read = read
+        self._flush(datas, log_times)
+        if progress is not None:
+            progress.update(read - progress.n)
+        return error
+
+    def _flush(self, datas, log_times):
+        """Decode, rule, solve, encode and write one block; update the summary."""
+        replayer = self.replayer
+        summary = replayer.summary
+        pipeline = replayer.pipeline
+        summary.inputs += len(datas)
+        if datas:
+            accepted = self.block_pipeline.accept(decode_joint_states(datas), log_times)
+        summary.accepted = pipeline.accepted
+        summary.drops = collections.Counter(pipeline.drops)
+        summary.repairs = collections.Counter(pipeline.repairs)
+        if datas and len(accepted.index):
+            times = np.array(log_times, dtype=np.int64)[accepted.index]
+            self._write(accepted, times)
+
+    def _write(self, accepted, log_times):
+        """Solve the accepted inputs and write their outputs, as ``_solve_block`` does."""
+        replayer = self.replayer
+        count = len(accepted.index)
+        sec, nanosec = cdr._check_stamp_columns(accepted.sec, accepted.nanosec, count)
+        phi1, omega1, torque = accepted.phi1, accepted.omega1, accepted.torque1
+        has_torque = accepted.has_torque
+        arrays = replayer._solution_arrays
+        if arrays is None or len(arrays.output_angle) < count:
+            arrays = replayer._solution_arrays = empty_solution(max(count, self.block_size))
+        solution = replayer.joint.solve(phi1, omega1, accepted.epsilon1, torque, check=False,
+                                        out=JointSolution(*(v[:count] for v in arrays)))
+        replayer.summary.add_solutions(omega1, torque, has_torque, solution)
+        position, velocity = replayer.cross_joints.of(phi1, solution, None, 0.0)
+        position = np.stack(position, axis=-1)
+        velocity = np.stack(velocity, axis=-1)
+        writer = replayer.writer
+        sequence_base = {}
+        for channel in self.torque.channels:
+            sequence_base[channel] = writer.next_sequence(channel)
+        torque_rows = np.flatnonzero(has_torque)
+        plain_rows = np.flatnonzero(~has_torque)
+        blobs = {}
+        for layout, rows in ((self.plain, plain_rows), (self.torque, torque_rows)):
+            if not len(rows):
+                continue
+            columns = {(0, 'position'): solution.output_angle[rows],
+                       (0, 'velocity'): solution.output_speed[rows]}
+            if layout is self.torque:
+                columns[(0, 'effort')] = solution.output_torque[rows]
+            columns.update(((1, name), solution.cross_quaternion[rows, axis])
+                           for axis, name in enumerate('xyzw'))
+            columns.update(((2, name), solution.cross_moment[rows, axis])
+                           for axis, name in enumerate(('tx', 'ty', 'tz')))
+            columns.update(((2, name), 0.0) for name in ('fx', 'fy', 'fz'))
+            if layout is self.torque:
+                for k, moment in ((3, solution.input_shaft_moment),
+                                  (4, solution.output_shaft_moment)):
+                    columns.update(((k, name), moment[rows, axis])
+                                   for axis, name in enumerate(('tx', 'ty', 'tz')))
+                    columns.update(((k, name), 0.0) for name in ('fx', 'fy', 'fz'))
+            last = len(layout.channels) - 1
+            for index in range(self.joint_count):
+                columns[(last, f'position{index}')] = position[rows, index]
+                columns[(last, f'velocity{index}')] = velocity[rows, index]
+            # Channels every input has are numbered over all inputs, the shaft wrenches over
+            # the inputs with a torque.
+            sequences = [sequence_base[channel] + (
+                np.arange(len(rows)) if channel in (replayer.channel_input,
+                                                    replayer.channel_output) else rows)
+                         for channel in layout.channels]
+            blobs[layout] = layout.fill(len(rows), (sec[rows], nanosec[rows]), columns,
+                                        sequences, log_times[rows])
+        self._hand_over(blobs, has_torque, log_times)
+        # Each layout's inputs wrote one message on each of its channels.
+        for layout, rows in ((self.plain, plain_rows), (self.torque, torque_rows)):
+            for channel in layout.channels:
+                replayer.summary.written[replayer.channel_topics[channel]] += len(rows)
+
+    def _hand_over(self, blobs, has_torque, log_times):
+        """Interleave the two layouts' records in input order and give them to the writer."""
+        writer = self.replayer.writer
+        plain, torque = self.plain, self.torque
+        records_per_input = np.where(has_torque, len(torque.channels), len(plain.channels))
+        if len(blobs) == 1:
+            (layout, blob), = blobs.items()
+            count = len(has_torque)
+            sizes = np.tile(np.array(layout.record_sizes, dtype=np.int64), count)
+            channels = np.tile(np.array(layout.channels, dtype=np.int64), count)
+        else:
+            # Both kinds: scatter each kind's bytes (and records) where its inputs are.
+            input_bytes = np.where(has_torque, torque.size, plain.size)
+            torque_bytes = np.repeat(has_torque, input_bytes)
+            joined = np.empty(len(torque_bytes), dtype=np.uint8)
+            joined[torque_bytes] = np.frombuffer(blobs[torque], dtype=np.uint8)
+            joined[~torque_bytes] = np.frombuffer(blobs[plain], dtype=np.uint8)
+            blob = joined.tobytes()
+            torque_records = np.repeat(has_torque, records_per_input)
+            sizes = np.empty(len(torque_records), dtype=np.int64)
+            channels = np.empty(len(torque_records), dtype=np.int64)
+            torque_count = int(has_torque.sum())
+            plain_count = len(has_torque) - torque_count
+            sizes[torque_records] = np.tile(torque.record_sizes, torque_count)
+            sizes[~torque_records] = np.tile(plain.record_sizes, plain_count)
+            channels[torque_records] = np.tile(torque.channels, torque_count)
+            channels[~torque_records] = np.tile(plain.channels, plain_count)
+        writer.write_records(blob, np.cumsum(sizes), channels,
+                             np.repeat(log_times, records_per_input))
