@@ -132,19 +132,115 @@ class BlockPipeline:
                 effort[k] = flat[effort_at]
                 has_effort[k] = True
         chosen = np.flatnonzero(valid)
-        return self._run(chosen, block.sec[chosen].tolist(), block.nanosec[chosen].tolist(),
-                         phi[chosen].tolist(), velocity[chosen].tolist(),
-                         has_velocity[chosen].tolist(), effort[chosen].tolist(),
-                         has_effort[chosen].tolist(), [log_times[k] for k in chosen.tolist()])
+        return self._values(chosen, block.sec[chosen], block.nanosec[chosen], phi[chosen],
+                            velocity[chosen], has_velocity[chosen], effort[chosen],
+                            has_effort[chosen], log_times)
 
-    def _run(self, chosen, secs, nanosecs, phis, velocities, has_velocities, efforts,
-             has_efforts, log_times):
+    def _values(self, chosen, sec, nanosec, phi, velocity, has_velocity, effort, has_effort,
+                log_times):
         """
-        The value rules and the estimator, message by message: ``_accept_values`` inlined.
+        The rules on values as masks (``_accept_values`` up to the estimator), then the loop.
 
-        Each statement mirrors one of ``JointPipeline._accept_values`` and
-        ``InputEstimator.step`` / ``_update_position`` / ``_update_velocity``: keep them
-        together (test/test_block_pipeline.py compares the two paths bit for bit).
+        What makes this exact: a message dropped for its position changes nothing; the last
+        stamp a message is compared with is the previous remaining message's (a duplicate has
+        that very stamp), so duplicates, backward stamps and gaps are comparisons of neighbours;
+        the estimator's time origin is the stamp where it last started again.
+        """
+        pipeline = self.pipeline
+        drops, repairs = pipeline.drops, pipeline.repairs
+        finite = np.isfinite(phi)
+        if not finite.all():
+            drops[DROP_NON_FINITE_POSITION] += int(np.count_nonzero(~finite))
+            chosen, sec, nanosec, phi = chosen[finite], sec[finite], nanosec[finite], phi[finite]
+            velocity, has_velocity = velocity[finite], has_velocity[finite]
+            effort, has_effort = effort[finite], has_effort[finite]
+        count = len(chosen)
+        zero = (sec == 0) & (nanosec == 0)
+        if zero.any():
+            # The receive time stands in, as int ns (a log time may exceed int64's range).
+            repairs[REPAIR_ZERO_STAMP] += int(np.count_nonzero(zero))
+            sec, nanosec = sec.copy(), nanosec.copy()
+            for k in np.flatnonzero(zero).tolist():
+                sec[k], nanosec[k] = divmod(int(log_times[int(chosen[k])]), 1_000_000_000)
+        stamps = sec * 1_000_000_000 + nanosec
+        last_stamp_ns = pipeline._last_stamp_ns
+        previous = np.empty(count, dtype=np.int64)
+        has_previous = np.ones(count, dtype=bool)
+        if count:
+            previous[1:] = stamps[:-1]
+            if last_stamp_ns is None:
+                previous[0] = 0
+                has_previous[0] = False
+            else:
+                previous[0] = last_stamp_ns
+        fresh = ~(has_previous & (stamps == previous))
+        if not fresh.all():
+            drops[DROP_DUPLICATE_STAMP] += int(np.count_nonzero(~fresh))
+        # stamp_ns - previous_ns > max_gap_ns, for ints: > its floor.
+        backwards = fresh & has_previous & (stamps < previous)
+        gap = fresh & has_previous & ~backwards & (
+            stamps - previous > math.floor(pipeline._max_gap_ns))
+        bad_velocity = fresh & has_velocity & ~np.isfinite(velocity)
+        bad_effort = fresh & has_effort & ~np.isfinite(effort)
+        for counter, reason, mask in (
+                (repairs, REPAIR_NON_FINITE_VELOCITY, bad_velocity),
+                (repairs, REPAIR_NON_FINITE_EFFORT, bad_effort),
+                (repairs, REPAIR_STAMP_BACKWARDS, backwards), (repairs, REPAIR_GAP, gap)):
+            number = int(np.count_nonzero(mask))
+            if number:
+                counter[reason] += number
+        if count:
+            pipeline._last_stamp_ns = int(stamps[-1])
+        # What reaches the estimator: the fresh messages.
+        restart = (backwards | gap)[fresh]
+        chosen, sec, nanosec, phi, stamps = (
+            chosen[fresh], sec[fresh], nanosec[fresh], phi[fresh], stamps[fresh])
+        speed_given = (has_velocity & ~bad_velocity)[fresh]
+        velocity = velocity[fresh]
+        has_torque = (has_effort & ~bad_effort)[fresh]
+        torque = np.where(has_torque, effort[fresh], 0.0)
+        fresh_count = len(chosen)
+        # The time origin of each message: the stamp where the estimator last started again.
+        origin_ns = pipeline._origin_ns
+        starts = restart.copy()
+        if fresh_count and origin_ns is None:
+            starts[0] = True
+        at = np.maximum.accumulate(np.where(starts, np.arange(fresh_count), -1))
+        origins = np.where(at >= 0, stamps[np.maximum(at, 0)],
+                           0 if origin_ns is None else origin_ns)
+        if fresh_count:
+            pipeline._origin_ns = int(origins[-1])
+        # (stamp_ns - origin_ns) * 1e-9 as Python computes it: exact while the difference
+        # stays below 2**53 ns (104 days), else rounded to nearest as Python's int -> float.
+        times = ((stamps - origins).astype(np.float64) * 1e-9).tolist()
+        if speed_given.all():
+            speeds = velocity.tolist()
+        elif not speed_given.any():
+            speeds = [None] * fresh_count
+        else:
+            speeds = [v if given else None
+                      for v, given in zip(velocity.tolist(), speed_given.tolist())]
+        torque_fits = (np.abs(torque) <= LARGEST_INPUT).tolist()
+        kept, omega, epsilon = self._run(times, phi.tolist(), speeds, restart.tolist(),
+                                         torque_fits)
+        kept = np.array(kept, dtype=np.int64)
+        pipeline.accepted += len(kept)
+        return AcceptedBlock(
+            chosen[kept], sec[kept], nanosec[kept], phi[kept],
+            np.array(omega, dtype=np.float64), np.array(epsilon, dtype=np.float64),
+            torque[kept], has_torque[kept])
+
+    def _run(self, times, phis, speeds, restarts, torque_fits):
+        """
+        The estimator over the fresh messages: ``InputEstimator.step`` inlined, with its drops.
+
+        ``times`` the estimator's stamps (s since its origin), ``phis`` the angles, ``speeds``
+        the measured speeds or None, ``restarts`` where the pipeline starts the estimator again
+        (backward stamp, gap), ``torque_fits`` whether the torque, if any, is at most
+        LARGEST_INPUT. Returns (kept places, omega1s, epsilon1s). Each statement
+        mirrors one of ``JointPipeline._accept_values`` and ``InputEstimator.step`` /
+        ``_update_position`` / ``_update_velocity``: keep them together
+        (test/test_block_pipeline.py compares the two paths bit for bit).
         """
         pipeline = self.pipeline
         estimator = pipeline.estimator
@@ -153,49 +249,20 @@ class BlockPipeline:
         omega_c = estimator._omega_c
         max_gap = estimator._max_gap
         zero_epsilon = estimator._zero_epsilon
-        max_gap_ns = pipeline._max_gap_ns
-        last_stamp_ns = pipeline._last_stamp_ns
-        origin_ns = pipeline._origin_ns
         (last_t, count, last_position, last_dt, offset, speed, acceleration, fading,
          velocity_count, velocity_t, velocity_state, velocity_acceleration,
          velocity_fading) = (getattr(estimator, name) for name in _STATE)
         reset_reason = estimator.last_reset_reason
-        n_non_finite_position = n_duplicate = n_warmup = n_out_of_range = 0
-        n_zero_stamp = n_non_finite_velocity = n_non_finite_effort = n_backwards = n_gap = 0
-        kept = []
-        out_sec, out_nanosec, out_phi, out_omega, out_epsilon, out_torque, out_has_torque = (
-            [], [], [], [], [], [], [])
-        for k in range(len(secs)):
-            phi1 = phis[k]
-            if not isfinite(phi1):
-                n_non_finite_position += 1
-                continue
-            sec = secs[k]
-            nanosec = nanosecs[k]
-            if sec == 0 and nanosec == 0:
-                n_zero_stamp += 1
-                sec, nanosec = divmod(int(log_times[k]), 1_000_000_000)
-            stamp_ns = sec * 1_000_000_000 + nanosec
-            previous_ns = last_stamp_ns
-            if stamp_ns == previous_ns:
-                n_duplicate += 1
-                continue
-            last_stamp_ns = stamp_ns
-            measured_speed = velocities[k] if has_velocities[k] else None
-            if measured_speed is not None and not isfinite(measured_speed):
-                n_non_finite_velocity += 1
-                measured_speed = None
-            torque1 = efforts[k] if has_efforts[k] else None
-            if torque1 is not None and not isfinite(torque1):
-                n_non_finite_effort += 1
-                torque1 = None
-            if previous_ns is not None and (
-                    stamp_ns < previous_ns or stamp_ns - previous_ns > max_gap_ns):
-                if stamp_ns < previous_ns:
-                    n_backwards += 1
-                else:
-                    n_gap += 1
-                # estimator.reset() (the bend's estimator is unused on a fixed bend)
+        n_duplicate = n_warmup = n_out_of_range = n_backwards = n_gap = 0
+        kept, omegas, epsilons = [], [], []
+        keep, keep_omega, keep_epsilon = kept.append, omegas.append, epsilons.append
+        # exp(-omega_c dt) of the last dt: the velocity filter's dt is the position filter's
+        # whenever every sample has a velocity, and a steady stream repeats its dt.
+        theta_dt = theta_last = None
+        for k, (t, phi1, measured_speed, restart, torque_fits_k) in enumerate(zip(
+                times, phis, speeds, restarts, torque_fits)):
+            if restart:
+                # the pipeline's estimator.reset() (the bend's estimator is unused here)
                 reset_reason = None
                 last_t = None
                 count = 0
@@ -204,10 +271,6 @@ class BlockPipeline:
                 velocity_count = 0
                 velocity_t = velocity_state = velocity_acceleration = 0.0
                 velocity_fading = False
-                origin_ns = None
-            if origin_ns is None:
-                origin_ns = stamp_ns
-            t = (stamp_ns - origin_ns) * 1e-9
             # -- InputEstimator.step(t, phi1, measured_speed) --
             new_reason = None
             if last_t is not None:
@@ -253,7 +316,10 @@ class BlockPipeline:
                     predicted_acceleration = acceleration
                     speed_predicted = speed + predicted_acceleration * dt
                     residual = step - offset - dt * (speed + 0.5 * predicted_acceleration * dt)
-                    theta = exp(-omega_c * dt)
+                    if dt != theta_dt:
+                        theta_dt = dt
+                        theta_last = exp(-omega_c * dt)
+                    theta = theta_last
                     one_minus = 1.0 - theta
                     g = 1.0 - theta * theta * theta
                     h = 1.5 * one_minus * one_minus * (1.0 + theta)
@@ -292,7 +358,10 @@ class BlockPipeline:
                 else:
                     velocity_predicted = velocity_state + velocity_acceleration * dt
                     residual = measured_speed - velocity_predicted
-                    theta = exp(-omega_c * dt)
+                    if dt != theta_dt:
+                        theta_dt = dt
+                        theta_last = exp(-omega_c * dt)
+                    theta = theta_last
                     g = 1.0 - theta * theta
                     h = (1.0 - theta) * (1.0 - theta)
                     if not velocity_fading:
@@ -322,7 +391,7 @@ class BlockPipeline:
                 n_warmup += 1
                 continue
             if not (abs(omega1) <= LARGEST_INPUT and abs(epsilon1) <= LARGEST_INPUT
-                    and (torque1 is None or abs(torque1) <= LARGEST_INPUT)):
+                    and torque_fits_k):
                 n_out_of_range += 1
                 if not (isfinite(omega1) and isfinite(epsilon1)):
                     reset_reason = None   # estimator.reset(): its state overflowed
@@ -334,39 +403,19 @@ class BlockPipeline:
                     velocity_t = velocity_state = velocity_acceleration = 0.0
                     velocity_fading = False
                 continue
-            kept.append(k)
-            out_sec.append(sec)
-            out_nanosec.append(nanosec)
-            out_phi.append(phi1)
-            out_omega.append(omega1)
-            out_epsilon.append(epsilon1)
-            if torque1 is None:
-                out_torque.append(0.0)
-                out_has_torque.append(False)
-            else:
-                out_torque.append(torque1)
-                out_has_torque.append(True)
+            keep(k)
+            keep_omega(omega1)
+            keep_epsilon(epsilon1)
         for name, value in zip(_STATE, (
                 last_t, count, last_position, last_dt, offset, speed, acceleration, fading,
                 velocity_count, velocity_t, velocity_state, velocity_acceleration,
                 velocity_fading)):
             setattr(estimator, name, value)
         estimator.last_reset_reason = reset_reason
-        pipeline._last_stamp_ns = last_stamp_ns
-        pipeline._origin_ns = origin_ns
-        pipeline.accepted += len(kept)
         for counter, reason, number in (
-                (drops, DROP_NON_FINITE_POSITION, n_non_finite_position),
                 (drops, DROP_DUPLICATE_STAMP, n_duplicate), (drops, DROP_WARMUP, n_warmup),
                 (drops, DROP_OUT_OF_RANGE, n_out_of_range),
-                (repairs, REPAIR_ZERO_STAMP, n_zero_stamp),
-                (repairs, REPAIR_NON_FINITE_VELOCITY, n_non_finite_velocity),
-                (repairs, REPAIR_NON_FINITE_EFFORT, n_non_finite_effort),
                 (repairs, REPAIR_STAMP_BACKWARDS, n_backwards), (repairs, REPAIR_GAP, n_gap)):
             if number:
                 counter[reason] += number
-        return AcceptedBlock(
-            chosen[np.array(kept, dtype=np.int64)], np.array(out_sec, dtype=np.int64),
-            np.array(out_nanosec, dtype=np.int64), np.array(out_phi, dtype=np.float64),
-            np.array(out_omega, dtype=np.float64), np.array(out_epsilon, dtype=np.float64),
-            np.array(out_torque, dtype=np.float64), np.array(out_has_torque, dtype=bool))
+        return kept, omegas, epsilons

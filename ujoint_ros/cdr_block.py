@@ -113,8 +113,11 @@ def decode_joint_states(datas):
             else:
                 doubles = np.empty((len(rows), 0))
             common = (first, rows, doubles)
-            for k in rows.tolist():
-                layouts[k] = first
+            if len(rows) == count:
+                layouts = [first] * count
+            else:
+                for k in rows.tolist():
+                    layouts[k] = first
     alone = np.ones(count, dtype=bool)
     alone[rows] = False
     for k in np.flatnonzero(alone).tolist():

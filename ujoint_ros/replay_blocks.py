@@ -66,32 +66,30 @@ class BlockReplay:
         """``_Replayer.run`` for the block path: same returns, counts, progress and stops."""
         summary = self.replayer.summary
         iterator = iter(messages)
-        datas, log_times = [], []
-        append_data, append_log = datas.append, log_times.append
+        # BagMessage tuples of the block; list.extend keeps what a damaged input yielded
+        # before its BagError.
+        block = []
         read = 0
         next_progress = 1 if stop is not None else self.progress_step   # a stop asked at once
         error = None
         try:
             while True:
-                wanted = min(self.block_size - len(datas), next_progress - read - len(datas))
-                before = len(datas)
+                wanted = min(self.block_size - len(block), next_progress - read - len(block))
+                before = len(block)
                 # Only the input topic is read on this path (no --copy-input).
-                for _topic, _msgtype, data, log_time, _publish_time in islice(iterator, wanted):
-                    append_data(data)
-                    append_log(log_time)
-                ended = len(datas) - before < wanted
-                if len(datas) >= self.block_size:
-                    read += len(datas)
+                block.extend(islice(iterator, wanted))
+                ended = len(block) - before < wanted
+                if len(block) >= self.block_size:
+                    read += len(block)
                     summary.read = read
-                    self._flush(datas, log_times)
-                    datas.clear()
-                    log_times.clear()
+                    self._flush(block)
+                    block.clear()
                 if ended:
                     break
-                if read + len(datas) >= next_progress:
+                if read + len(block) >= next_progress:
                     next_progress += self.progress_step
                     if progress is not None:
-                        progress.update(read + len(datas) - progress.n)
+                        progress.update(read + len(block) - progress.n)
                     if stop is not None and stop():
                         error = KeyboardInterrupt()
                         break
@@ -99,15 +97,17 @@ class BlockReplay:
             error = bag_error
         except KeyboardInterrupt:
             error = KeyboardInterrupt()
-        read += len(datas)
+        read += len(block)
         summary.read = read
-        self._flush(datas, log_times)
+        self._flush(block)
         if progress is not None:
             progress.update(read - progress.n)
         return error
 
-    def _flush(self, datas, log_times):
-        """Decode, rule, solve, encode and write one block; update the summary."""
+    def _flush(self, block):
+        """Decode, rule, solve, encode and write one block of messages; update the summary."""
+        datas = [message[2] for message in block]
+        log_times = [message[3] for message in block]
         replayer = self.replayer
         summary = replayer.summary
         pipeline = replayer.pipeline
