@@ -118,7 +118,7 @@ def test_a_scale_log_stream_is_decoded_by_numpy_and_matches():
                                     []) for k in range(3000)]
     log_times = [T0 + k * 10**6 for k in range(3000)]
     block = decode_joint_states(datas)
-    assert block.common is not None and len(block.common[1]) == 3000 and not block.errors
+    assert block.common is not None and len(block.common.rows) == 3000 and not block.errors
     joint = CardanJoint(0.5)
 
     def make():
@@ -153,7 +153,7 @@ def streams(draw):
     """A stream of (CDR bytes, log time) with every kind of input the rules handle."""
     count = draw(st.integers(1, 60))
     finite = st.floats(-1e3, 1e3, allow_nan=False)
-    odd = st.sampled_from([math.nan, math.inf, -math.inf, 1e150])
+    odd = st.sampled_from([math.nan, math.inf, -math.inf, 1e150, 1.5e308, -1.5e308])
     value = st.one_of(finite, finite, finite, finite, odd)
     stamp = T0
     datas, log_times = [], []

@@ -33,6 +33,8 @@ from ujoint_ros.pipeline import (DROP_DUPLICATE_STAMP, DROP_MALFORMED, DROP_NON_
                                  REPAIR_NON_FINITE_VELOCITY, REPAIR_STAMP_BACKWARDS,
                                  REPAIR_ZERO_STAMP)
 
+#: pi: an angle step within [-pi, pi] is its own remainder modulo 2 pi (_TWO_PI = 2 * _PI)
+_PI = math.pi
 #: The InputEstimator attributes that make its state, saved and restored around a block.
 _STATE = ('_last_t', '_count', '_last_position', '_last_dt', '_offset', '_speed',
           '_acceleration', '_fading', '_velocity_count', '_velocity_t', '_velocity',
@@ -100,20 +102,20 @@ class BlockPipeline:
         has_effort = np.zeros(count, dtype=bool)
         valid = np.zeros(count, dtype=bool)
         if block.common is not None:
-            layout, rows, doubles = block.common
-            at = self._indices(layout)
+            common = block.common
+            rows = common.rows
+            at = self._indices(common.layout)
             if at.__class__ is str:
                 drops[at] += len(rows)
             else:
                 valid[rows] = True
-                # value indices count the header word, sec, nanosec and position count first
                 position_at, velocity_at, effort_at = at
-                phi[rows] = doubles[:, position_at - 4]
+                phi[rows] = common.column(position_at)
                 if velocity_at is not None:
-                    velocity[rows] = doubles[:, velocity_at - 5]
+                    velocity[rows] = common.column(velocity_at)
                     has_velocity[rows] = True
                 if effort_at is not None:
-                    effort[rows] = doubles[:, effort_at - 6]
+                    effort[rows] = common.column(effort_at)
                     has_effort[rows] = True
         for k, flat in enumerate(block.values):
             if flat is None:
@@ -299,11 +301,13 @@ class BlockPipeline:
                 last_position = phi1
                 speed_known = False
             else:
-                dt = t - last_t
+                # dt = t - last_t: computed above (a position count implies a last stamp)
                 difference = phi1 - last_position
-                if not isfinite(difference):
+                if difference - difference != 0.0:   # not finite (inf - inf and NaN are NaN)
                     difference = remainder(phi1, _TWO_PI) - remainder(last_position, _TWO_PI)
-                step = remainder(difference, _TWO_PI)
+                # remainder(x, 2 pi) is x itself for |x| <= pi (IEEE remainder, n = 0)
+                step = (difference if -_PI <= difference <= _PI
+                        else remainder(difference, _TWO_PI))
                 last_position = phi1
                 if position_count == 1:
                     speed = step / dt
@@ -390,8 +394,8 @@ class BlockPipeline:
             if omega1 is None:
                 n_warmup += 1
                 continue
-            if not (abs(omega1) <= LARGEST_INPUT and abs(epsilon1) <= LARGEST_INPUT
-                    and torque_fits_k):
+            if not (-LARGEST_INPUT <= omega1 <= LARGEST_INPUT
+                    and -LARGEST_INPUT <= epsilon1 <= LARGEST_INPUT and torque_fits_k):
                 n_out_of_range += 1
                 if not (isfinite(omega1) and isfinite(epsilon1)):
                     reset_reason = None   # estimator.reset(): its state overflowed

@@ -39,8 +39,7 @@ class JointStateBlock(NamedTuple):
     (``errors[k]`` then holds its :class:`cdr.CdrError`); ``sec`` and ``nanosec`` (int64) its
     stamp (0 where it did not decode); ``values[k]`` the flat tuple of
     :func:`cdr.read_joint_state` for messages decoded alone, None for the rows of ``common``.
-    ``common`` is (layout, row indices, the rows' values as an (n, doubles) float64 array in the
-    order of ``layout.unpack``'s doubles: positions, velocities, efforts) or None.
+    ``common`` is the :class:`CommonRows` of the messages decoded by numpy, or None.
     """
 
     layouts: list
@@ -49,6 +48,30 @@ class JointStateBlock(NamedTuple):
     nanosec: np.ndarray
     values: list
     common: object
+
+
+class CommonRows(NamedTuple):
+    """The messages of a block that share ``layout``: their places, their bytes."""
+
+    layout: object
+    #: the messages' places in the block (int64)
+    rows: np.ndarray
+    #: their bytes, an (n, layout.size) uint8 array
+    raw: np.ndarray
+    #: byte offset of each double of the layout, in ``layout.unpack``'s order
+    value_offsets: list
+
+    def column(self, value_index):
+        """Return the float64 column of ``values[value_index]`` as read_joint_state indexes it."""
+        # values: header word, sec, nanosec, position count, positions, velocity count, ...
+        position_count, velocity_count, _ = self.layout.counts
+        double = value_index - 4
+        if double >= position_count:
+            double -= 1
+        if double >= position_count + velocity_count:
+            double -= 1
+        at = self.value_offsets[double]
+        return self.raw[:, at:at + 8].copy().view('<f8')[:, 0]
 
 
 def _value_offsets(layout):
@@ -103,16 +126,10 @@ def decode_joint_states(datas):
                 alike &= raw[:, offset:offset + 4].copy().view('<u4')[:, 0] == expected
             rows = candidates[alike]
         if len(rows):
-            taken = raw[alike]
+            taken = raw if len(rows) == len(chosen) else raw[alike]
             sec[rows] = taken[:, 4:8].copy().view('<i4')[:, 0]
             nanosec[rows] = taken[:, 8:12].copy().view('<u4')[:, 0]
-            if value_offsets:
-                columns = np.array(value_offsets)[:, None] + np.arange(8)
-                doubles = np.ascontiguousarray(
-                    taken[:, columns].reshape(len(rows), -1)).view('<f8')
-            else:
-                doubles = np.empty((len(rows), 0))
-            common = (first, rows, doubles)
+            common = CommonRows(first, rows, taken, value_offsets)
             if len(rows) == count:
                 layouts = [first] * count
             else:

@@ -153,15 +153,14 @@ class BlockReplay:
                 columns[(0, 'effort')] = solution.output_torque[rows]
             columns.update(((1, name), solution.cross_quaternion[rows, axis])
                            for axis, name in enumerate('xyzw'))
+            # The forces stay the template's zeros.
             columns.update(((2, name), solution.cross_moment[rows, axis])
                            for axis, name in enumerate(('tx', 'ty', 'tz')))
-            columns.update(((2, name), 0.0) for name in ('fx', 'fy', 'fz'))
             if layout is self.torque:
                 for k, moment in ((3, solution.input_shaft_moment),
                                   (4, solution.output_shaft_moment)):
                     columns.update(((k, name), moment[rows, axis])
                                    for axis, name in enumerate(('tx', 'ty', 'tz')))
-                    columns.update(((k, name), 0.0) for name in ('fx', 'fy', 'fz'))
             last = len(layout.channels) - 1
             for index in range(self.joint_count):
                 columns[(last, f'position{index}')] = position[rows, index]
