@@ -112,7 +112,7 @@ def main(argv=None):
                         help='the rosbag2 directory of the log (written if missing, kept)')
     parser.add_argument('--rounds', type=int, default=3)
     parser.add_argument('--profile', type=Path, metavar='FILE',
-                        help="also profile one replay (cProfile) into FILE")
+                        help='also profile one replay (cProfile) into FILE')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix='ujoint_replay_speed_') as folder:

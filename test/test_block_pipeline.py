@@ -40,7 +40,7 @@ def bits(value):
 
 
 def per_message(pipeline, datas, log_times):
-    """Return [(sec, nanosec, bits of phi1, omega1, epsilon1, torque or None)] message by message."""
+    """Return [(sec, nanosec, bits of phi1, omega1, epsilon1, torque or None)] per message."""
     rows = []
     for data, log_time in zip(datas, log_times):
         try:
@@ -59,7 +59,7 @@ def by_blocks(pipeline, datas, log_times, cuts):
     """Return per_message's rows through the block path, the stream cut at ``cuts``."""
     block = BlockPipeline(pipeline)
     rows = []
-    bounds = [0, *sorted(set(c for c in cuts if 0 < c < len(datas))), len(datas)]
+    bounds = [0, *sorted({c for c in cuts if 0 < c < len(datas)}), len(datas)]
     for start, stop in zip(bounds, bounds[1:]):
         accepted = block.accept(decode_joint_states(datas[start:stop]), log_times[start:stop])
         for k in range(len(accepted.index)):
@@ -92,12 +92,12 @@ def fixture_pipeline(name):
     """Return a factory of the JointPipeline the replay makes for fixture ``name``."""
     values = load_params_file(FIXTURES / f'{name}.yaml', NODE_NAME, '')
     values = {key: value for key, value in values.items() if key in SPEC_BY_NAME}
-    joint, settings_ = check_parameters(values)[:2] if False else check_parameters(values)
+    joint, settings_ = check_parameters(values)
     return lambda: JointPipeline(joint, settings_, values['input_joint'],
                                  values['shaft_angle_joint']), values
 
 
-@pytest.mark.parametrize('entry', [e for e in MANIFEST['fixtures']], ids=lambda e: e['name'])
+@pytest.mark.parametrize('entry', list(MANIFEST['fixtures']), ids=lambda e: e['name'])
 def test_fixture_streams_give_the_same_accepted_inputs(entry):
     make, values = fixture_pipeline(entry['name'])
     if values['shaft_angle_joint']:
@@ -150,7 +150,7 @@ def test_layouts_that_do_not_repeat_go_message_by_message():
 
 @st.composite
 def streams(draw):
-    """A stream of (CDR bytes, log time) with every kind of input the rules handle."""
+    """Draw a stream of (CDR bytes, log time) with every kind of input the rules handle."""
     count = draw(st.integers(1, 60))
     finite = st.floats(-1e3, 1e3, allow_nan=False)
     odd = st.sampled_from([math.nan, math.inf, -math.inf, 1e150, 1.5e308, -1.5e308])

@@ -54,7 +54,7 @@ def test_fixtures_give_the_same_file(tmp_path, entry):
 
 
 def mixed_log(path, count, rng, **writer_options):
-    """A log with efforts on some inputs and every kind of input the rules handle."""
+    """Write a log with efforts on some inputs and every kind of input the rules handle."""
     stamps, phi, omega, torque = shaft_motion(count, rng)
     messages = []
     for k, (t, p, w, m) in enumerate(zip(stamps, phi, omega, torque)):

@@ -141,7 +141,7 @@ class BlockPipeline:
     def _values(self, chosen, sec, nanosec, phi, velocity, has_velocity, effort, has_effort,
                 log_times):
         """
-        The rules on values as masks (``_accept_values`` up to the estimator), then the loop.
+        Apply the rules on values as masks (``_accept_values`` up to the estimator), then loop.
 
         What makes this exact: a message dropped for its position changes nothing; the last
         stamp a message is compared with is the previous remaining message's (a duplicate has
@@ -234,7 +234,7 @@ class BlockPipeline:
 
     def _run(self, times, phis, speeds, restarts, torque_fits):
         """
-        The estimator over the fresh messages: ``InputEstimator.step`` inlined, with its drops.
+        Run the estimator over the fresh messages: ``InputEstimator.step`` inlined, and drops.
 
         ``times`` the estimator's stamps (s since its origin), ``phis`` the angles, ``speeds``
         the measured speeds or None, ``restarts`` where the pipeline starts the estimator again
