@@ -73,7 +73,9 @@ def by_blocks(pipeline, datas, log_times, cuts):
 def state(pipeline):
     """Return everything of the pipeline that carries from one message to the next."""
     estimator = pipeline.estimator
-    return ({name: getattr(estimator, name) for name in _STATE},
+    # Floats by their bits: a state that overflowed holds NaNs, and NaN != NaN.
+    return ({name: bits(value) if isinstance(value, float) else value
+             for name, value in ((name, getattr(estimator, name)) for name in _STATE)},
             estimator.last_reset_reason, pipeline._last_stamp_ns, pipeline._origin_ns,
             dict(+pipeline.drops), dict(+pipeline.repairs), pipeline.accepted)
 
