@@ -4,21 +4,20 @@ Where the replay's CPU goes, stage by stage, on one log: each stage run alone, i
 
 ``.venv/bin/python benchmarks/replay_stages.py LOG`` (a log of ``tools/scale_logs.py``, its
 parameters file beside it as ``LOG.yaml``; ``benchmarks/replay_speed.py --log LOG`` writes one)
-runs the replay's stages one after the other over the whole log, each timed with
-``time.process_time``, and prints CPU seconds per stage and per million messages:
+runs the per-message path's stages one after the other over the whole log, each timed with
+``time.process_time``, and prints CPU seconds per stage and per message:
 
 - ``read``: ``BagReader.messages`` on the input topic (decompression and MCAP records included);
-- ``decode``: ``cdr.read_joint_state`` of every message (per-message path), or
-  ``cdr_block.decode_joint_states`` of each block (``--block``);
-- ``rules``: the input rules and the estimator together (``JointPipeline.accept_read`` per
-  message, or ``block_pipeline.BlockPipeline.accept`` per block); ``estimator`` alone is the
-  same samples through ``InputEstimator.step`` (per-message path only);
+- ``decode``: ``cdr.read_joint_state`` of every message;
+- ``rules``: the input rules and the estimator together (``JointPipeline.accept_read``);
+  ``estimator`` alone is the same samples through ``InputEstimator.step``;
 - ``model``: ``CardanJoint.solve`` over each block of accepted inputs;
 - ``encode``: the outputs' ``encode_many`` (their CDR bytes);
 - ``write``: ordering the outputs and ``BagWriter.write_many`` (MCAP records, zstd, indexes).
 
-The stages are the replay's, not the replay itself (``benchmarks/replay_speed.py`` times that):
-their sum differs from it by the replay's own loop and bookkeeping.
+These stages are the replay's, not the replay itself (``benchmarks/replay_speed.py`` times
+that): their sum differs from it by the replay's own loop and bookkeeping. ``--block`` times
+the block path's stages inside one real replay instead (see :func:`block_stages`).
 """
 
 import argparse
@@ -57,13 +56,63 @@ class Clock:
         self._started = (stage, now) if stage else None
 
 
+def block_stages(log):
+    """
+    Time the block path's stages inside one real replay of ``log``; print them.
+
+    Each per-block call is wrapped (a few hundred calls, so the wrappers cost nothing):
+    ``decode_joint_states``, ``BlockPipeline.accept`` (of which the estimator loop ``_run``),
+    the model, the records (``RecordLayout.fill``), zstd and the rest of ``write_records``;
+    ``read`` is what remains of the replay's CPU (the reader, the block loop, set-up).
+    """
+    from ujoint_ros import bag, block_pipeline, cdr_block, replay_blocks, replay_engine
+    from ujoint_ros.model import CardanJoint
+    seconds = {}
+
+    def timed(name, function):
+        def wrapper(*arguments, **keywords):
+            started = time.process_time()
+            try:
+                return function(*arguments, **keywords)
+            finally:
+                seconds[name] = seconds.get(name, 0.0) + time.process_time() - started
+        return wrapper
+
+    replay_blocks.decode_joint_states = timed('decode', cdr_block.decode_joint_states)
+    block_pipeline.BlockPipeline.accept = timed('rules', block_pipeline.BlockPipeline.accept)
+    block_pipeline.BlockPipeline._run = timed('estimator', block_pipeline.BlockPipeline._run)
+    CardanJoint.solve = timed('model', CardanJoint.solve)
+    cdr_block.RecordLayout.fill = timed('encode', cdr_block.RecordLayout.fill)
+    bag.BagWriter.write_records = timed('write', bag.BagWriter.write_records)
+    compress = bag._COMPRESSION['zstd']
+    bag._COMPRESSION['zstd'] = (compress[0], timed('zstd', compress[1]))
+    gc.disable()
+    with tempfile.TemporaryDirectory() as folder:
+        started = time.process_time()
+        summary = replay_engine.replay(replay_engine.ReplaySettings(
+            input_path=log, output_path=Path(folder) / 'out.mcap',
+            params_file=log.with_suffix('.yaml')))
+        total = time.process_time() - started
+    count = summary.read
+    seconds['write'] -= seconds['zstd']
+    seconds['rules'] -= seconds['estimator']
+    seconds['read'] = total - sum(seconds.values())
+    print(f'{count} messages, block path, one replay: {total:.3f} CPU s; CPU s (us per message)')
+    for stage in ('read', 'decode', 'rules', 'estimator', 'model', 'encode', 'write', 'zstd'):
+        print(f'  {stage:<10} {seconds[stage]:7.3f} s ({seconds[stage] / count * 1e6:6.2f} us)')
+    return 0
+
+
 def main(argv=None):
     """Run the stages over the log; print one line per stage."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
     parser.add_argument('log', type=Path)
     parser.add_argument('--topic', default='/joint_states')
-    parser.add_argument('--block', action='store_true', help='the block path instead')
+    parser.add_argument('--block', action='store_true',
+                        help='the block path, timed inside one replay, instead')
     args = parser.parse_args(argv)
+    if args.block:
+        return block_stages(args.log)
     values, (joint, estimator_settings), _ = load_parameters(args.log.with_suffix('.yaml'))
     # As the replay does: no cyclic collector over the millions of objects of the pass.
     gc.disable()
@@ -78,40 +127,26 @@ def main(argv=None):
     pipeline = JointPipeline(joint, estimator_settings, values['input_joint'],
                              values['shaft_angle_joint'])
     blocks = []   # (sec, nanosec, phi1, omega1, epsilon1, log times) of accepted inputs
-    if args.block:
-        from ujoint_ros.block_pipeline import BlockPipeline
-        from ujoint_ros.cdr_block import decode_joint_states
-        block_pipeline = BlockPipeline(pipeline)
-        for start in range(0, count, BLOCK_SIZE):
-            clock('decode')
-            decoded = decode_joint_states(datas[start:start + BLOCK_SIZE])
-            clock('rules')
-            accepted = block_pipeline.accept(decoded, log_times[start:start + BLOCK_SIZE])
-            clock(None)
-            blocks.append((accepted.sec, accepted.nanosec, accepted.phi1, accepted.omega1,
-                           accepted.epsilon1, [log_times[start + k]
-                                               for k in accepted.index.tolist()]))
-    else:
-        clock('decode')
-        reads = [cdr.read_joint_state(data) for data in datas]
-        clock('rules')
-        rows = [pipeline.accept_read(*read, log_time)
-                for read, log_time in zip(reads, log_times)]
-        clock(None)
-        kept = [(row, log_time) for row, log_time in zip(rows, log_times) if row is not None]
-        estimator = InputEstimator(estimator_settings)
-        at = reads[0][0].value_indices(reads[0][0].name.index(values['input_joint']))
-        samples = [((values[1] - reads[0][1]) + (values[2] - reads[0][2]) * 1e-9,
-                    values[at[0]], values[at[1]]) for _, _, _, values in reads]
-        clock('estimator')
-        for sample in samples:
-            estimator.step(*sample)
-        clock(None)
-        for start in range(0, len(kept), BLOCK_SIZE):
-            part = kept[start:start + BLOCK_SIZE]
-            sec, nanosec, phi1, omega1, epsilon1 = (np.array(c) for c in zip(
-                *[row[:5] for row, _ in part]))
-            blocks.append((sec, nanosec, phi1, omega1, epsilon1, [t for _, t in part]))
+    clock('decode')
+    reads = [cdr.read_joint_state(data) for data in datas]
+    clock('rules')
+    rows = [pipeline.accept_read(*read, log_time)
+            for read, log_time in zip(reads, log_times)]
+    clock(None)
+    kept = [(row, log_time) for row, log_time in zip(rows, log_times) if row is not None]
+    estimator = InputEstimator(estimator_settings)
+    at = reads[0][0].value_indices(reads[0][0].name.index(values['input_joint']))
+    samples = [((values[1] - reads[0][1]) + (values[2] - reads[0][2]) * 1e-9,
+                values[at[0]], values[at[1]]) for _, _, _, values in reads]
+    clock('estimator')
+    for sample in samples:
+        estimator.step(*sample)
+    clock(None)
+    for start in range(0, len(kept), BLOCK_SIZE):
+        part = kept[start:start + BLOCK_SIZE]
+        sec, nanosec, phi1, omega1, epsilon1 = (np.array(c) for c in zip(
+            *[row[:5] for row, _ in part]))
+        blocks.append((sec, nanosec, phi1, omega1, epsilon1, [t for _, t in part]))
     encode_state = cdr.JointStateEncoder('', values['output_joint']).encode_many
     encode_orientation = cdr.QuaternionStampedEncoder(values['base_frame']).encode_many
     encode_cross = cdr.WrenchStampedEncoder(values['cross_frame']).encode_many

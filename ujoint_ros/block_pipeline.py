@@ -265,7 +265,6 @@ class BlockPipeline:
                 times, phis, speeds, restarts, torque_fits)):
             if restart:
                 # the pipeline's estimator.reset() (the bend's estimator is unused here)
-                reset_reason = None
                 last_t = None
                 count = 0
                 last_position = last_dt = offset = speed = acceleration = 0.0
@@ -274,18 +273,21 @@ class BlockPipeline:
                 velocity_t = velocity_state = velocity_acceleration = 0.0
                 velocity_fading = False
             # -- InputEstimator.step(t, phi1, measured_speed) --
-            new_reason = None
+            reset_reason = None
             if last_t is not None:
                 dt = t - last_t
-                if dt == 0.0:
-                    # ValueError in step: nothing changed; the pipeline drops a duplicate
-                    n_duplicate += 1
-                    continue
-                if dt < 0.0:
-                    new_reason = 'backwards'
-                elif dt > max_gap:
-                    new_reason = 'gap'
-                if new_reason is not None:
+                if not 0.0 < dt <= max_gap:   # rare: a repeated stamp, or a restart
+                    if dt == 0.0:
+                        # ValueError in step: nothing changed; the pipeline drops a duplicate
+                        n_duplicate += 1
+                        continue
+                    # counted where _accept_values counts last_reset_reason: step goes on
+                    if dt < 0.0:
+                        reset_reason = 'backwards'
+                        n_backwards += 1
+                    else:
+                        reset_reason = 'gap'
+                        n_gap += 1
                     last_t = None
                     count = 0
                     last_position = last_dt = offset = speed = acceleration = 0.0
@@ -293,7 +295,6 @@ class BlockPipeline:
                     velocity_count = 0
                     velocity_t = velocity_state = velocity_acceleration = 0.0
                     velocity_fading = False
-            reset_reason = new_reason
             # -- _update_position(t, phi1) --
             position_count = count
             count = position_count + 1
@@ -309,14 +310,7 @@ class BlockPipeline:
                 step = (difference if -_PI <= difference <= _PI
                         else remainder(difference, _TWO_PI))
                 last_position = phi1
-                if position_count == 1:
-                    speed = step / dt
-                    acceleration = 0.0
-                elif position_count == 2:
-                    chord_speed = step / dt
-                    acceleration = 2.0 * (chord_speed - speed) / (dt + last_dt)
-                    speed = chord_speed + 0.5 * acceleration * dt
-                else:
+                if position_count > 2:
                     predicted_acceleration = acceleration
                     speed_predicted = speed + predicted_acceleration * dt
                     residual = step - offset - dt * (speed + 0.5 * predicted_acceleration * dt)
@@ -341,30 +335,31 @@ class BlockPipeline:
                     offset = (g - 1.0) * residual
                     speed = speed_predicted + h * residual / dt
                     acceleration = predicted_acceleration + gain_k * residual / (dt * dt)
+                elif position_count == 1:
+                    speed = step / dt
+                    acceleration = 0.0
+                else:
+                    chord_speed = step / dt
+                    acceleration = 2.0 * (chord_speed - speed) / (dt + last_dt)
+                    speed = chord_speed + 0.5 * acceleration * dt
                 last_dt = dt
                 speed_known = True
             last_t = t
             if measured_speed is not None:
                 # -- _update_velocity(t, measured_speed) --
                 previous_count = velocity_count
-                dt = t - velocity_t
-                if previous_count and dt > max_gap:
+                velocity_dt = t - velocity_t
+                if previous_count and velocity_dt > max_gap:
                     previous_count = 0
                     velocity_fading = False
                 velocity_count = previous_count + 1
                 velocity_t = t
-                if previous_count == 0:
-                    velocity_state = measured_speed
-                    velocity_acceleration = 0.0
-                elif previous_count == 1:
-                    velocity_acceleration = (measured_speed - velocity_state) / dt
-                    velocity_state = measured_speed
-                else:
-                    velocity_predicted = velocity_state + velocity_acceleration * dt
+                if previous_count > 1:
+                    velocity_predicted = velocity_state + velocity_acceleration * velocity_dt
                     residual = measured_speed - velocity_predicted
-                    if dt != theta_dt:
-                        theta_dt = dt
-                        theta_last = exp(-omega_c * dt)
+                    if velocity_dt != theta_dt:
+                        theta_dt = velocity_dt
+                        theta_last = exp(-omega_c * velocity_dt)
                     theta = theta_last
                     g = 1.0 - theta * theta
                     h = (1.0 - theta) * (1.0 - theta)
@@ -378,22 +373,22 @@ class BlockPipeline:
                         else:
                             velocity_fading = True
                     velocity_state = velocity_predicted + g * residual
-                    velocity_acceleration += h * residual / dt
+                    velocity_acceleration += h * residual / velocity_dt
+                elif previous_count == 1:
+                    velocity_acceleration = (measured_speed - velocity_state) / velocity_dt
+                    velocity_state = measured_speed
+                else:
+                    velocity_state = measured_speed
+                    velocity_acceleration = 0.0
                 omega1 = measured_speed
                 epsilon1 = 0.0 if zero_epsilon else velocity_acceleration
             elif speed_known:
                 omega1 = speed
                 epsilon1 = 0.0 if zero_epsilon else acceleration
             else:
-                omega1 = None
-            # -- back in _accept_values --
-            if reset_reason == 'backwards':
-                n_backwards += 1
-            elif reset_reason == 'gap':
-                n_gap += 1
-            if omega1 is None:
                 n_warmup += 1
                 continue
+            # -- back in _accept_values --
             if not (-LARGEST_INPUT <= omega1 <= LARGEST_INPUT
                     and -LARGEST_INPUT <= epsilon1 <= LARGEST_INPUT and torque_fits_k):
                 n_out_of_range += 1
