@@ -1205,8 +1205,10 @@ class _ChunkedWriter:
         self._chunk_messages = 0
         self._chunk_start = 0
         self._chunk_end = 0
-        # channel id -> (log times, offsets in the chunk), in the order of first appearance
+        # channel id -> (log times, offsets in the chunk), in the order of first appearance;
+        # with _index_arrays, the lists may hold numpy arrays of them (add_records) too
         self._indexes: Dict[int, Tuple[list, list]] = {}
+        self._index_arrays = False
 
     def start(self, profile: str, library: str) -> None:
         self._stream.write(_MAGIC + _record_bytes(Header(profile=profile, library=library)))
@@ -1307,14 +1309,14 @@ class _ChunkedWriter:
                 self._finish_chunk()
             start = stop
 
-    def add_records(self, blob, ends, channel_ids, log_times) -> None:
+    def add_records(self, blob, ends, channel_ids, log_times, channels) -> None:
         """
         Append message records built by the caller: :meth:`add_messages` without building them.
 
         ``blob`` holds whole MCAP message records back to back (headers filled, publish times
         equal to the log times), ``ends`` (int64 array) where each ends in it, ``channel_ids``
-        and ``log_times`` (int64 arrays) each record's. Chunks are cut and indexed as
-        :meth:`add_messages` does. Nothing is checked here.
+        and ``log_times`` (int64 arrays) each record's, ``channels`` the distinct channel ids.
+        Chunks are cut and indexed as :meth:`add_messages` does. Nothing is checked here.
         """
         import numpy as np   # only writers pay the import
         count = len(ends)
@@ -1329,14 +1331,24 @@ class _ChunkedWriter:
                        start + 1)
             first_byte = int(starts[start])
             self._pieces.append(blob[first_byte:int(ends[stop - 1])])
-            offsets = starts[start:stop] - first_byte + base
-            logs = log_times[start:stop]
+            offsets = (starts[start:stop] - first_byte + base).astype('<u8')
+            logs = log_times[start:stop].astype('<u8')
             block = channel_ids[start:stop]
-            # First appearance order, as mcap's writer makes its indexes and counts.
-            _, first = np.unique(block, return_index=True)
-            for channel_id in block[np.sort(first)].tolist():
-                taken = block == channel_id
-                self._index(channel_id, logs[taken].tolist(), offsets[taken].tolist())
+            # First appearance order, as mcap's writer makes its indexes and counts; the
+            # index entries stay numpy arrays (see _finish_chunk).
+            self._index_arrays = True
+            masks = [(int(np.argmax(mask)), channel_id, mask) for channel_id, mask in
+                     ((channel_id, block == channel_id) for channel_id in channels)
+                     if mask.any()]
+            for _, channel_id, mask in sorted(masks):
+                index = self._indexes.get(channel_id)
+                if index is None:
+                    index = self._indexes[channel_id] = ([], [])
+                taken = logs[mask]
+                index[0].append(taken)
+                index[1].append(offsets[mask])
+                self._channel_counts[channel_id] = (self._channel_counts.get(channel_id, 0)
+                                                    + len(taken))
             low, high = int(logs.min()), int(logs.max())
             if self._chunk_messages == 0:
                 self._chunk_start, self._chunk_end = low, high
@@ -1408,6 +1420,10 @@ class _ChunkedWriter:
         at = index_start
         for channel_id, (logs, offsets) in self._indexes.items():
             # A MessageIndex record packed at once (mcap.records writes two fields at a time).
+            if self._index_arrays:
+                logs = np.concatenate([np.asarray(x, dtype='<u8').reshape(-1) for x in logs])
+                offsets = np.concatenate([np.asarray(x, dtype='<u8').reshape(-1)
+                                          for x in offsets])
             entries = np.empty((len(logs), 2), dtype='<u8')
             entries[:, 0] = logs
             entries[:, 1] = offsets
@@ -1691,7 +1707,7 @@ class BagWriter:
         for channel_id, taken in zip(ids.tolist(), counts.tolist()):
             self._channels[channel_id].count += taken
         try:
-            writer.add_records(blob, ends, channel_ids, log_times)
+            writer.add_records(blob, ends, channel_ids, log_times, ids.tolist())
         except OSError as err:
             raise BagError(self.path, f'write failed: {err.strerror or err}') from None
         self._message_count += count
