@@ -1189,6 +1189,11 @@ class _ChunkedWriter:
         self._stream = stream
         self._chunk_size = chunk_size
         self._compression, self._compress = _COMPRESSION[compression]
+        if self._compress is zstandard.compress:
+            # One compressor for the file's chunks, the same bytes as zstandard.compress (level
+            # 3) without a new context per chunk (15-20 % of its time); one per writer, as a
+            # compressor is not to be shared between threads.
+            self._compress = zstandard.ZstdCompressor(level=3).compress
         self._schemas: List[Schema] = []
         self._channels: List[Channel] = []
         self._metadata_indexes: List[MetadataIndex] = []
