@@ -86,16 +86,17 @@ def make_log(path, messages):
                     '--messages', str(messages)], check=True, capture_output=True)
 
 
-def run_subject(subject, log, output, messages):
+def run_subject(subject, log, output, messages, trees):
     """Run one subject in a process of its own; return (work CPU s, process CPU s)."""
-    script = {'raw': RAW, 'deserialize': DESERIALIZE, 'replay': REPLAY}[subject]
+    script = {'raw': RAW, 'deserialize': DESERIALIZE}.get(subject, REPLAY)
     arguments = [str(log)]
-    if subject == 'replay':
+    if script is REPLAY:
         arguments += [str(output), str(log.with_suffix('.yaml')), str(messages)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    done = subprocess.run([sys.executable, '-c', script, *arguments], cwd=ROOT, check=True,
+    tree = trees.get(subject, ROOT)
+    done = subprocess.run([sys.executable, '-c', script, *arguments], cwd=tree, check=True,
                           capture_output=True, text=True,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+                          env=dict(os.environ, PYTHONPATH=str(tree)))
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     count, work = done.stdout.split()
     if int(count) != messages:
@@ -114,19 +115,24 @@ def main(argv=None):
     parser.add_argument('--profile', type=Path, metavar='FILE',
                         help='also profile one replay (cProfile) into FILE')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
+    parser.add_argument('--before', type=Path, metavar='TREE',
+                        help='also run the replay of this source tree (e.g. `git archive '
+                             'COMMIT | tar -x -C TREE`) as subject replay_before')
     args = parser.parse_args(argv)
+    subjects = SUBJECTS + (('replay_before',) if args.before else ())
+    trees = {'replay_before': args.before.resolve()} if args.before else {}
     with tempfile.TemporaryDirectory(prefix='ujoint_replay_speed_') as folder:
         log = args.log or Path(folder) / 'log'
         if not log.exists():
             make_log(log, args.messages)
         output = Path(folder) / 'out.mcap'
-        work = {subject: [] for subject in SUBJECTS}
-        whole = {subject: [] for subject in SUBJECTS}
+        work = {subject: [] for subject in subjects}
+        whole = {subject: [] for subject in subjects}
         for round_ in range(args.rounds):
             # Alternate the order, so that neither side always runs first in a round.
-            order = SUBJECTS if round_ % 2 == 0 else SUBJECTS[::-1]
+            order = subjects if round_ % 2 == 0 else subjects[::-1]
             for subject in order:
-                seconds, process = run_subject(subject, log, output, args.messages)
+                seconds, process = run_subject(subject, log, output, args.messages, trees)
                 work[subject].append(seconds)
                 whole[subject].append(process)
         if args.profile is not None:
@@ -136,6 +142,9 @@ def main(argv=None):
     # Rate ratio replay / other = other's CPU / replay's CPU, round by round.
     ratios = {other: statistics.median(o / r for o, r in zip(work[other], work['replay']))
               for other in ('raw', 'deserialize')}
+    if args.before:
+        ratios['before'] = statistics.median(
+            o / r for o, r in zip(work['raw'], work['replay_before']))
     figures = {
         'messages': args.messages, 'rounds': args.rounds,
         'work_cpu_s': {s: statistics.median(v) for s, v in work.items()},
@@ -146,18 +155,26 @@ def main(argv=None):
         'replay_over_deserialize': ratios['deserialize'],
         'load_average': os.getloadavg(),
     }
+    if args.before:
+        figures['replay_before_over_raw'] = ratios['before']
+        figures['replay_before_over_raw_rounds'] = [
+            o / r for o, r in zip(work['raw'], work['replay_before'])]
     if args.json:
         print(json.dumps(figures, indent=1))
         return 0
     print(f'{args.messages} messages, {args.rounds} rounds, load average '
           + ' '.join(f'{x:.2f}' for x in figures['load_average']))
-    for subject in SUBJECTS:
+    for subject in subjects:
         print(f'  {subject:<12} work {figures["work_cpu_s"][subject]:7.3f} CPU s '
               f'({figures["rate_msg_per_s"][subject]:9,.0f} msg/s), whole process '
               f'{figures["process_cpu_s"][subject]:7.3f} CPU s')
     rounds = ', '.join(f'{x:.3f}' for x in figures['replay_over_raw_rounds'])
     print(f'  replay / raw read {figures["replay_over_raw"]:.3f} (rounds {rounds}); '
           f'replay / read+deserialize {figures["replay_over_deserialize"]:.3f}')
+    if args.before:
+        rounds = ', '.join(f'{x:.3f}' for x in figures['replay_before_over_raw_rounds'])
+        print(f'  replay_before / raw read {figures["replay_before_over_raw"]:.3f} '
+              f'(rounds {rounds})')
     return 0
 
 
