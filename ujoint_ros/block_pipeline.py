@@ -261,20 +261,15 @@ class BlockPipeline:
         # exp(-omega_c dt) of the last dt: the velocity filter's dt is the position filter's
         # whenever every sample has a velocity, and a steady stream repeats its dt.
         theta_dt = theta_last = None
+        overflowed = False
         for k, (t, phi1, measured_speed, restart, torque_fits_k) in enumerate(zip(
                 times, phis, speeds, restarts, torque_fits)):
-            if restart:
-                # the pipeline's estimator.reset() (the bend's estimator is unused here)
-                last_t = None
-                count = 0
-                last_position = last_dt = offset = speed = acceleration = 0.0
-                fading = False
-                velocity_count = 0
-                velocity_t = velocity_state = velocity_acceleration = 0.0
-                velocity_fading = False
+            if overflowed:
+                restart = True
+                overflowed = False
             # -- InputEstimator.step(t, phi1, measured_speed) --
             reset_reason = None
-            if last_t is not None:
+            if not restart and last_t is not None:
                 dt = t - last_t
                 if not 0.0 < dt <= max_gap:   # rare: a repeated stamp, or a restart
                     if dt == 0.0:
@@ -288,13 +283,17 @@ class BlockPipeline:
                     else:
                         reset_reason = 'gap'
                         n_gap += 1
-                    last_t = None
-                    count = 0
-                    last_position = last_dt = offset = speed = acceleration = 0.0
-                    fading = False
-                    velocity_count = 0
-                    velocity_t = velocity_state = velocity_acceleration = 0.0
-                    velocity_fading = False
+                    restart = True
+            if restart:
+                # estimator.reset(): by the pipeline (backward stamp, gap, overflow at the
+                # last sample) or by step itself; the bend's estimator is unused here
+                last_t = None
+                count = 0
+                last_position = last_dt = offset = speed = acceleration = 0.0
+                fading = False
+                velocity_count = 0
+                velocity_t = velocity_state = velocity_acceleration = 0.0
+                velocity_fading = False
             # -- _update_position(t, phi1) --
             position_count = count
             count = position_count + 1
@@ -393,14 +392,11 @@ class BlockPipeline:
                     and -LARGEST_INPUT <= epsilon1 <= LARGEST_INPUT and torque_fits_k):
                 n_out_of_range += 1
                 if not (isfinite(omega1) and isfinite(epsilon1)):
-                    reset_reason = None   # estimator.reset(): its state overflowed
+                    # estimator.reset(): its state overflowed; done before the next sample
+                    # (or after the block), which then skips step's stamp checks
+                    reset_reason = None
                     last_t = None
-                    count = 0
-                    last_position = last_dt = offset = speed = acceleration = 0.0
-                    fading = False
-                    velocity_count = 0
-                    velocity_t = velocity_state = velocity_acceleration = 0.0
-                    velocity_fading = False
+                    overflowed = True
                 continue
             keep(k)
             keep_omega(omega1)
@@ -411,6 +407,8 @@ class BlockPipeline:
                 velocity_fading)):
             setattr(estimator, name, value)
         estimator.last_reset_reason = reset_reason
+        if overflowed:
+            estimator.reset()
         for counter, reason, number in (
                 (drops, DROP_DUPLICATE_STAMP, n_duplicate), (drops, DROP_WARMUP, n_warmup),
                 (drops, DROP_OUT_OF_RANGE, n_out_of_range),

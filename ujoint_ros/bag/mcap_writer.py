@@ -166,18 +166,7 @@ class ChunkedWriter:
                     self._index(channel_id, [logs[k] for k in taken],
                                 [offsets[k] for k in taken])
             low, high = min(logs), max(logs)
-            if self._chunk_messages == 0:
-                self._chunk_start, self._chunk_end = low, high
-            else:
-                self._chunk_start = min(self._chunk_start, low)
-                self._chunk_end = max(self._chunk_end, high)
-            if self._message_count == 0:
-                self._start_time, self._end_time = low, high
-            else:
-                self._start_time = min(self._start_time, low)
-                self._end_time = max(self._end_time, high)
-            self._chunk_messages += stop - start
-            self._message_count += stop - start
+            self._count_messages(stop - start, low, high)
             self._chunk_bytes = base + int(ends[stop - 1] - starts[start])
             if self._chunk_bytes > self._chunk_size:
                 self._finish_chunk()
@@ -250,22 +239,26 @@ class ChunkedWriter:
                 self._channel_counts[channel_id] = (self._channel_counts.get(channel_id, 0)
                                                     + len(taken))
             low, high = int(logs.min()), int(logs.max())
-            if self._chunk_messages == 0:
-                self._chunk_start, self._chunk_end = low, high
-            else:
-                self._chunk_start = min(self._chunk_start, low)
-                self._chunk_end = max(self._chunk_end, high)
-            if self._message_count == 0:
-                self._start_time, self._end_time = low, high
-            else:
-                self._start_time = min(self._start_time, low)
-                self._end_time = max(self._end_time, high)
-            self._chunk_messages += stop - start
-            self._message_count += stop - start
+            self._count_messages(stop - start, low, high)
             self._chunk_bytes = base + int(ends[stop - 1]) - first_byte
             if self._chunk_bytes > self._chunk_size:
                 self._finish_chunk()
             start = stop
+
+    def _count_messages(self, count: int, low: int, high: int) -> None:
+        """Count ``count`` messages added to the chunk, log times from ``low`` to ``high``."""
+        if self._chunk_messages == 0:
+            self._chunk_start, self._chunk_end = low, high
+        else:
+            self._chunk_start = min(self._chunk_start, low)
+            self._chunk_end = max(self._chunk_end, high)
+        if self._message_count == 0:
+            self._start_time, self._end_time = low, high
+        else:
+            self._start_time = min(self._start_time, low)
+            self._end_time = max(self._end_time, high)
+        self._chunk_messages += count
+        self._message_count += count
 
     def _index(self, channel_id: int, logs: Sequence[int], offsets: Sequence[int]) -> None:
         index = self._indexes.get(channel_id)
