@@ -11,21 +11,17 @@ written file uses DDS: run it inside ``/tmp/isolated``.
 
 import math
 
+from identify_signals import drive_input, encoders, JOINT_STATE, T0, true_output, write_one_topic
 import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
-from test_identify import drive_input, encoders, true_output
 from ujoint_ros import cdr, replay, replay_engine
 from ujoint_ros.bag import BagWriter
 from ujoint_ros.identify_cli import main
 import yaml
 
-T0 = 1_717_000_000_000_000_000   # ns
-JOINT_STATE = 'sensor_msgs/msg/JointState'
 A, BETA = math.radians(25.0), 0.6
-#: ROS domain of the DDS test here (this helper's range is 14-17).
-DOMAIN = 14
 
 
 def motion(duration=10.0, a=A, beta=BETA, sign=1, **profile):
@@ -33,19 +29,6 @@ def motion(duration=10.0, a=A, beta=BETA, sign=1, **profile):
     t, phi1, omega1 = drive_input(duration=duration, **profile)
     x, y = encoders(phi1, true_output(phi1, a, beta), sign=sign, offset=0.5)
     return t, x, y, omega1
-
-
-def write_one_topic(path, t, x, y, omega=None):
-    """Write both joints in each message of /joint_states; speeds when ``omega`` is given."""
-    with BagWriter(path) as bag:
-        channel = bag.add_topic('/joint_states', JOINT_STATE)
-        for k in range(t.size):
-            stamp = T0 + int(round(t[k] * 1e9))
-            speeds = [] if omega is None else [omega[k], omega[k]]
-            bag.write(channel, cdr.encode_joint_state(
-                stamp // 1_000_000_000, stamp % 1_000_000_000, '', ['motor', 'wheel'],
-                [x[k], y[k]], speeds, []), stamp)
-    return path
 
 
 def write_two_topics(path, t, x, y, skew_ns=0):
@@ -117,7 +100,7 @@ def test_replay_runs_with_the_written_parameters_file(tmp_path, capsys):
     assert (tmp_path / 'out.mcap').stat().st_size > 0
 
 
-def test_node_loads_the_written_parameters_file(tmp_path, capsys):
+def test_node_loads_the_written_parameters_file(tmp_path, capsys, ros_domain):
     """A UJointNode started with --params-file of the written file has its geometry (DDS)."""
     import rclpy
     from ujoint_ros.node import UJointNode
@@ -128,7 +111,7 @@ def test_node_loads_the_written_parameters_file(tmp_path, capsys):
     assert identify_cli(capsys, *one_topic_args(bag), '-o', params)[0] == 0
     values = yaml.safe_load(params.read_text())['/**']['ros__parameters']
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN,
+    rclpy.init(context=context, domain_id=ros_domain,
                args=['ujoint_node', '--ros-args', '--params-file', str(params)])
     try:
         node = UJointNode(context=context)

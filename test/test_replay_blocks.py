@@ -143,3 +143,19 @@ def test_generated_logs_give_the_same_file(tmp_path_factory, steps, block_size):
         both_paths(folder, bag, chunk_size=1024)
     finally:
         replay_engine.BLOCK_SIZE = saved
+
+
+def test_a_table_output_is_the_same_on_both_paths(tmp_path, monkeypatch):
+    pyarrow_parquet = pytest.importorskip('pyarrow.parquet')
+    monkeypatch.setattr(replay_engine, 'BLOCK_SIZE', 700)
+    bag = mixed_log(tmp_path / 'in.mcap', 2000, np.random.default_rng(6))
+    tables = []
+    for path in ('block', 'message'):
+        out = tmp_path / path / 'out.parquet'
+        out.parent.mkdir()
+        monkeypatch.setattr(replay_engine._Replayer, 'block_path', path == 'block')
+        summary = replay_engine.replay_file(bag, out, output_format='parquet')
+        assert summary['status'] == 'ok', summary
+        tables.append(pyarrow_parquet.read_table(out))
+    assert tables[0].num_rows > 1500
+    assert tables[0].equals(tables[1])

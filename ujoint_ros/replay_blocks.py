@@ -41,11 +41,17 @@ class BlockReplay:
     """The block path of one replay, around its ``_Replayer`` (channels, encoders, summary)."""
 
     def __init__(self, replayer, block_size, progress_step):
-        """Lay out the records of an input with and without torque."""
+        """Wrap ``replayer``; lay out its records (none for a table output)."""
         self.replayer = replayer
         self.block_size = block_size
         self.progress_step = progress_step
         self.block_pipeline = BlockPipeline(replayer.pipeline)
+        self.plain = self.torque = None
+        if replayer.table is None:
+            self._lay_out_records(replayer)
+
+    def _lay_out_records(self, replayer):
+        """Lay out the MCAP records of an input with and without torque."""
         r = replayer
         state_layouts = r.encode_state.__self__._layouts
         orientation = r.encode_orientation.__self__._layout
@@ -135,6 +141,13 @@ class BlockReplay:
                                         out=JointSolution(*(v[:count] for v in arrays)))
         replayer.summary.add_solutions(omega1, torque, has_torque, solution)
         position, velocity = replayer.cross_joints.of(phi1, solution, None, 0.0)
+        if replayer.table is not None:   # --format parquet: the block's row group, no messages
+            replayer.table.write(sec=sec, nanosec=nanosec, log_time=log_times.tolist(),
+                                 phi1=phi1, omega1=omega1, epsilon1=accepted.epsilon1,
+                                 torque1=torque, has_torque=has_torque, solution=solution,
+                                 cross_position=position, cross_velocity=velocity, bend=None)
+            replayer.summary.table_rows += count
+            return
         position = np.stack(position, axis=-1)
         velocity = np.stack(velocity, axis=-1)
         writer = replayer.writer
