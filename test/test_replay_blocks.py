@@ -17,7 +17,7 @@ from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
-from test_replay import joint_state, params_file, shaft_motion, T0, write_bag
+from replay_helpers import joint_state, params_file, shaft_motion, T0, write_bag
 from ujoint_ros import replay_engine
 import yaml
 
