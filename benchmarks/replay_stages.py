@@ -65,7 +65,10 @@ def block_stages(log):
     the model, the records (``RecordLayout.fill``), zstd and the rest of ``write_records``;
     ``read`` is what remains of the replay's CPU (the reader, the block loop, set-up).
     """
+    from types import SimpleNamespace
+
     from ujoint_ros import bag, block_pipeline, cdr_block, replay_blocks, replay_engine
+    from ujoint_ros.bag import mcap_writer
     from ujoint_ros.model import CardanJoint
     seconds = {}
 
@@ -84,8 +87,13 @@ def block_stages(log):
     CardanJoint.solve = timed('model', CardanJoint.solve)
     cdr_block.RecordLayout.fill = timed('encode', cdr_block.RecordLayout.fill)
     bag.BagWriter.write_records = timed('write', bag.BagWriter.write_records)
-    compress = bag._COMPRESSION['zstd']
-    bag._COMPRESSION['zstd'] = (compress[0], timed('zstd', compress[1]))
+    compressor = mcap_writer.zstandard.ZstdCompressor
+
+    class TimedCompressor:
+        def __init__(self, **keywords):
+            self.compress = timed('zstd', compressor(**keywords).compress)
+    mcap_writer.zstandard = SimpleNamespace(compress=mcap_writer.zstandard.compress,
+                                            ZstdCompressor=TimedCompressor)
     gc.disable()
     with tempfile.TemporaryDirectory() as folder:
         started = time.process_time()
