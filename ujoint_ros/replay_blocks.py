@@ -31,6 +31,13 @@ from ujoint_ros.cdr_block import decode_joint_states, RecordLayout
 from ujoint_ros.model import empty_solution, JointSolution
 
 
+def progress_asks_stop(progress, done, stop):
+    """Move ``progress`` (a tqdm bar, or None) to ``done`` messages; return what stop() says."""
+    if progress is not None:
+        progress.update(done - progress.n)
+    return stop is not None and bool(stop())
+
+
 def supported(replayer):
     """Return whether ``replayer`` (a ``replay_engine._Replayer``) can take the block path."""
     return (not replayer.copy and replayer.identification is None
@@ -94,9 +101,7 @@ class BlockReplay:
                     break
                 if read + len(block) >= next_progress:
                     next_progress += self.progress_step
-                    if progress is not None:
-                        progress.update(read + len(block) - progress.n)
-                    if stop is not None and stop():
+                    if progress_asks_stop(progress, read + len(block), stop):
                         error = KeyboardInterrupt()
                         break
         except BagError as bag_error:

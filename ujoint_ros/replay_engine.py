@@ -446,9 +446,7 @@ class _Replayer:
                     index = 0
                 if read + index >= next_progress:
                     next_progress += PROGRESS_STEP
-                    if progress is not None:
-                        progress.update(read + index - progress.n)
-                    if stop is not None and stop():
+                    if replay_blocks.progress_asks_stop(progress, read + index, stop):
                         error = KeyboardInterrupt()
                         break
         except BagError as bag_error:

@@ -143,11 +143,7 @@ class ChunkedWriter:
         start = 0
         while start < count:
             base = self._chunk_bytes
-            # Up to and including the message that takes the chunk past chunk_size, where
-            # mcap's writer cuts it.
-            limit = self._chunk_size - base + int(starts[start])
-            stop = max(min(int(np.searchsorted(ends, limit, side='right')) + 1, count),
-                       start + 1)
+            stop = self._chunk_stop(starts, ends, start)
             pieces = [b''] * (2 * (stop - start))
             pieces[0::2] = [header_bytes[k:k + size]
                             for k in range(start * size, stop * size, size)]
@@ -215,9 +211,7 @@ class ChunkedWriter:
         start = 0
         while start < count:
             base = self._chunk_bytes
-            limit = self._chunk_size - base + int(starts[start])
-            stop = max(min(int(np.searchsorted(ends, limit, side='right')) + 1, count),
-                       start + 1)
+            stop = self._chunk_stop(starts, ends, start)
             first_byte = int(starts[start])
             self._pieces.append(blob[first_byte:int(ends[stop - 1])])
             offsets = (starts[start:stop] - first_byte + base).astype('<u8')
@@ -244,6 +238,20 @@ class ChunkedWriter:
             if self._chunk_bytes > self._chunk_size:
                 self._finish_chunk()
             start = stop
+
+    def _chunk_stop(self, starts: Any, ends: Any, start: int) -> int:
+        """
+        Return where the chunk in progress ends among the messages from ``start`` on.
+
+        ``starts`` and ``ends`` are where each message's record starts and ends (int64 arrays).
+
+        The chunk takes up to and including the message that takes it past chunk_size, where
+        mcap's writer cuts it; at least one message.
+        """
+        import numpy as np
+        limit = self._chunk_size - self._chunk_bytes + int(starts[start])
+        return max(min(int(np.searchsorted(ends, limit, side='right')) + 1, len(ends)),
+                   start + 1)
 
     def _count_messages(self, count: int, low: int, high: int) -> None:
         """Count ``count`` messages added to the chunk, log times from ``low`` to ``high``."""
