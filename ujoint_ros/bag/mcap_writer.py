@@ -57,6 +57,11 @@ class ChunkedWriter:
         self._stream = stream
         self._chunk_size = chunk_size
         self._compression, self._compress = COMPRESSION[compression]
+        if self._compress is zstandard.compress:
+            # One compressor for the file's chunks, the same bytes as zstandard.compress (level
+            # 3) without a new context per chunk (15-20 % of its time); one per writer, as a
+            # compressor is not to be shared between threads.
+            self._compress = zstandard.ZstdCompressor(level=3).compress
         self._schemas: List[Schema] = []
         self._channels: List[Channel] = []
         self._metadata_indexes: List[MetadataIndex] = []
@@ -73,8 +78,10 @@ class ChunkedWriter:
         self._chunk_messages = 0
         self._chunk_start = 0
         self._chunk_end = 0
-        # channel id -> (log times, offsets in the chunk), in the order of first appearance
+        # channel id -> (log times, offsets in the chunk), in the order of first appearance;
+        # with _index_arrays, the lists may hold numpy arrays of them (add_records) too
         self._indexes: Dict[int, Tuple[list, list]] = {}
+        self._index_arrays = False
 
     def start(self, profile: str, library: str) -> None:
         self._stream.write(MAGIC + record_bytes(Header(profile=profile, library=library)))
@@ -136,11 +143,7 @@ class ChunkedWriter:
         start = 0
         while start < count:
             base = self._chunk_bytes
-            # Up to and including the message that takes the chunk past chunk_size, where
-            # mcap's writer cuts it.
-            limit = self._chunk_size - base + int(starts[start])
-            stop = max(min(int(np.searchsorted(ends, limit, side='right')) + 1, count),
-                       start + 1)
+            stop = self._chunk_stop(starts, ends, start)
             pieces = [b''] * (2 * (stop - start))
             pieces[0::2] = [header_bytes[k:k + size]
                             for k in range(start * size, stop * size, size)]
@@ -159,18 +162,7 @@ class ChunkedWriter:
                     self._index(channel_id, [logs[k] for k in taken],
                                 [offsets[k] for k in taken])
             low, high = min(logs), max(logs)
-            if self._chunk_messages == 0:
-                self._chunk_start, self._chunk_end = low, high
-            else:
-                self._chunk_start = min(self._chunk_start, low)
-                self._chunk_end = max(self._chunk_end, high)
-            if self._message_count == 0:
-                self._start_time, self._end_time = low, high
-            else:
-                self._start_time = min(self._start_time, low)
-                self._end_time = max(self._end_time, high)
-            self._chunk_messages += stop - start
-            self._message_count += stop - start
+            self._count_messages(stop - start, low, high)
             self._chunk_bytes = base + int(ends[stop - 1] - starts[start])
             if self._chunk_bytes > self._chunk_size:
                 self._finish_chunk()
@@ -201,6 +193,81 @@ class ChunkedWriter:
         if self._chunk_bytes > self._chunk_size:
             self._finish_chunk()
 
+    def add_records(self, blob: bytes, ends: Any, channel_ids: Any, log_times: Any,
+                    channels: Sequence[int]) -> None:
+        """
+        Append message records built by the caller: :meth:`add_messages` without building them.
+
+        ``blob`` holds whole MCAP message records back to back (headers filled, publish times
+        equal to the log times), ``ends`` (int64 array) where each ends in it, ``channel_ids``
+        and ``log_times`` (int64 arrays) each record's, ``channels`` the distinct channel ids.
+        Chunks are cut and indexed as :meth:`add_messages` does. Nothing is checked here.
+        """
+        import numpy as np   # only writers pay the import
+        count = len(ends)
+        starts = np.empty_like(ends)
+        starts[0] = 0
+        starts[1:] = ends[:-1]
+        start = 0
+        while start < count:
+            base = self._chunk_bytes
+            stop = self._chunk_stop(starts, ends, start)
+            first_byte = int(starts[start])
+            self._pieces.append(blob[first_byte:int(ends[stop - 1])])
+            offsets = (starts[start:stop] - first_byte + base).astype('<u8')
+            logs = log_times[start:stop].astype('<u8')
+            block = channel_ids[start:stop]
+            # First appearance order, as mcap's writer makes its indexes and counts; the
+            # index entries stay numpy arrays (see _finish_chunk).
+            self._index_arrays = True
+            masks = [(int(np.argmax(mask)), channel_id, mask) for channel_id, mask in
+                     ((channel_id, block == channel_id) for channel_id in channels)
+                     if mask.any()]
+            for _, channel_id, mask in sorted(masks, key=lambda found: found[0]):
+                index = self._indexes.get(channel_id)
+                if index is None:
+                    index = self._indexes[channel_id] = ([], [])
+                taken = logs[mask]
+                index[0].append(taken)
+                index[1].append(offsets[mask])
+                self._channel_counts[channel_id] = (self._channel_counts.get(channel_id, 0)
+                                                    + len(taken))
+            low, high = int(logs.min()), int(logs.max())
+            self._count_messages(stop - start, low, high)
+            self._chunk_bytes = base + int(ends[stop - 1]) - first_byte
+            if self._chunk_bytes > self._chunk_size:
+                self._finish_chunk()
+            start = stop
+
+    def _chunk_stop(self, starts: Any, ends: Any, start: int) -> int:
+        """
+        Return where the chunk in progress ends among the messages from ``start`` on.
+
+        ``starts`` and ``ends`` are where each message's record starts and ends (int64 arrays).
+
+        The chunk takes up to and including the message that takes it past chunk_size, where
+        mcap's writer cuts it; at least one message.
+        """
+        import numpy as np
+        limit = self._chunk_size - self._chunk_bytes + int(starts[start])
+        return max(min(int(np.searchsorted(ends, limit, side='right')) + 1, len(ends)),
+                   start + 1)
+
+    def _count_messages(self, count: int, low: int, high: int) -> None:
+        """Count ``count`` messages added to the chunk, log times from ``low`` to ``high``."""
+        if self._chunk_messages == 0:
+            self._chunk_start, self._chunk_end = low, high
+        else:
+            self._chunk_start = min(self._chunk_start, low)
+            self._chunk_end = max(self._chunk_end, high)
+        if self._message_count == 0:
+            self._start_time, self._end_time = low, high
+        else:
+            self._start_time = min(self._start_time, low)
+            self._end_time = max(self._end_time, high)
+        self._chunk_messages += count
+        self._message_count += count
+
     def _index(self, channel_id: int, logs: Sequence[int], offsets: Sequence[int]) -> None:
         index = self._indexes.get(channel_id)
         if index is None:
@@ -229,9 +296,13 @@ class ChunkedWriter:
         at = index_start
         for channel_id, (logs, offsets) in self._indexes.items():
             # A MessageIndex record packed at once (mcap.records writes two fields at a time).
-            entries = np.empty((len(logs), 2), dtype='<u8')
-            entries[:, 0] = logs
-            entries[:, 1] = offsets
+            columns: Sequence[Any] = (logs, offsets)
+            if self._index_arrays:
+                columns = [np.concatenate([np.asarray(x, dtype='<u8').reshape(-1)
+                                           for x in column]) for column in columns]
+            entries = np.empty((len(columns[0]), 2), dtype='<u8')
+            entries[:, 0] = columns[0]
+            entries[:, 1] = columns[1]
             record = INDEX_HEADER.pack(OP_MESSAGE_INDEX, 6 + entries.nbytes, channel_id,
                                        entries.nbytes) + entries.tobytes()
             index_offsets[channel_id] = at

@@ -12,7 +12,7 @@ import dataclasses
 import importlib.metadata
 import operator
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 from ujoint_ros.bag.definitions import message_definition, normalize_msgtype
 from ujoint_ros.bag.mcap_writer import ChunkedWriter, COMPRESSION
@@ -261,6 +261,45 @@ class BagWriter:
             raise BagError(self.path, f'write failed: {err.strerror or err}') from None
         self._message_count += count
         low, high = min(log_times), max(log_times)
+        if self._start_time is None or low < self._start_time:
+            self._start_time = low
+        if self._end_time is None or high > self._end_time:
+            self._end_time = high
+
+    def next_sequence(self, channel_id: int) -> int:
+        """Return the sequence number the next message of ``channel_id`` gets (from 1)."""
+        return self._channels[channel_id].count + 1
+
+    def write_records(self, blob: bytes, ends: Any, channel_ids: Any, log_times: Any) -> None:
+        """
+        Append message records the caller built: the file ``write_many`` would give for them.
+
+        ``blob`` holds MCAP message records back to back, each with its channel id, its
+        sequence (from :meth:`next_sequence` on, per channel, in order, modulo 2**32), its log
+        time and a publish time equal to it; ``ends`` (int64 array) where each record ends in
+        ``blob``; ``channel_ids`` and ``log_times`` (int64 arrays) each record's. For the
+        replay, which builds a block's records with numpy (``ujoint_ros.cdr_block``).
+        """
+        writer = self._require_open()
+        import numpy as np
+        count = len(ends)
+        if not count:
+            return
+        ids, counts = np.unique(channel_ids, return_counts=True)
+        unknown = set(ids.tolist()) - self._channels.keys()
+        if unknown:
+            raise ValueError(f'unknown channel id {min(unknown)!r}; use the ids add_topic() '
+                             'returns')
+        low, high = int(log_times.min()), int(log_times.max())
+        for value in (low, high):
+            _check_time(value, 'log_time')
+        for channel_id, taken in zip(ids.tolist(), counts.tolist()):
+            self._channels[channel_id].count += taken
+        try:
+            writer.add_records(blob, ends, channel_ids, log_times, ids.tolist())
+        except OSError as err:
+            raise BagError(self.path, f'write failed: {err.strerror or err}') from None
+        self._message_count += count
         if self._start_time is None or low < self._start_time:
             self._start_time = low
         if self._end_time is None or high > self._end_time:
