@@ -24,7 +24,7 @@ import collections
 from itertools import islice
 
 import numpy as np
-from ujoint_ros import cdr
+from ujoint_ros import cdr, topics
 from ujoint_ros.bag import BagError
 from ujoint_ros.block_pipeline import BlockPipeline, supports
 from ujoint_ros.cdr_block import decode_joint_states, RecordLayout
@@ -59,21 +59,25 @@ class BlockReplay:
 
     def _lay_out_records(self, replayer):
         """Lay out the MCAP records of an input with and without torque."""
-        r = replayer
-        state_layouts = r.encode_state.__self__._layouts
-        orientation = r.encode_orientation.__self__._layout
-        cross = r.encode_cross.__self__._layout
-        base = r.encode_base.__self__._layout
-        cross_states = r.encode_cross_states.__self__._layout
-        # The node's publishing order (the per-message path's order keys 1..6).
+        # The replayer's outputs (topics.OUTPUTS' order: the node's publishing order, the
+        # per-message path's order keys 1..6), each with its channel and bulk encoder.
+        by_name = {output.name: (channel, encode.__self__)
+                   for output, channel, encode in replayer.outputs}
+        state, state_encoder = by_name[topics.OUTPUT_JOINT_STATES]
+        orientation, orientation_encoder = by_name[topics.CROSS_ORIENTATION]
+        cross, cross_encoder = by_name[topics.CROSS_WRENCH]
+        self.channel_input, input_encoder = by_name[topics.INPUT_SHAFT_WRENCH]
+        self.channel_output, output_encoder = by_name[topics.OUTPUT_SHAFT_WRENCH]
+        cross_states, cross_states_encoder = by_name[topics.CROSS_JOINT_STATES]
         self.plain = RecordLayout([
-            (r.channel_state, state_layouts[False]), (r.channel_orientation, orientation),
-            (r.channel_cross, cross), (r.channel_cross_states, cross_states)])
+            (state, state_encoder._layouts[False]), (orientation, orientation_encoder._layout),
+            (cross, cross_encoder._layout), (cross_states, cross_states_encoder._layout)])
         self.torque = RecordLayout([
-            (r.channel_state, state_layouts[True]), (r.channel_orientation, orientation),
-            (r.channel_cross, cross), (r.channel_input, base), (r.channel_output, base),
-            (r.channel_cross_states, cross_states)])
-        self.joint_count = len(r.encode_cross_states.__self__.joint_names)
+            (state, state_encoder._layouts[True]), (orientation, orientation_encoder._layout),
+            (cross, cross_encoder._layout), (self.channel_input, input_encoder._layout),
+            (self.channel_output, output_encoder._layout),
+            (cross_states, cross_states_encoder._layout)])
+        self.joint_count = len(cross_states_encoder.joint_names)
 
     def run(self, messages, progress=None, stop=None):
         """``_Replayer.run`` for the block path: same returns, counts, progress and stops."""
@@ -186,8 +190,8 @@ class BlockReplay:
             # Channels every input has are numbered over all inputs, the shaft wrenches over
             # the inputs with a torque.
             sequences = [sequence_base[channel] + (
-                np.arange(len(rows)) if channel in (replayer.channel_input,
-                                                    replayer.channel_output) else rows)
+                np.arange(len(rows)) if channel in (self.channel_input, self.channel_output)
+                else rows)
                          for channel in layout.channels]
             blobs[layout] = layout.fill(len(rows), (sec[rows], nanosec[rows]), columns,
                                         sequences, log_times[rows])
