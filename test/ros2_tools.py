@@ -79,21 +79,22 @@ def ros2_env(prefix, domain_id, home):
     return env
 
 
-def real_tool_fixtures(domain_id):
+def real_tool_fixtures():
     """
     Return the fixtures ``(ros2, env)`` of a test module that runs the real tools.
 
     ``ros2``: the path of ``ros2`` (module scope; the module's tests skip without it).
-    ``env``: :func:`ros2_env` for the colcon install on ``domain_id``, ROS_HOME in tmp_path.
-    Bind both at the test module's top level: ``ros2, env = real_tool_fixtures(41)``.
+    ``env``: :func:`ros2_env` for the colcon install on the test's own domain (``ros_domain``,
+    which marks the test ``dds``), ROS_HOME in tmp_path.
+    Bind both at the test module's top level: ``ros2, env = real_tool_fixtures()``.
     """
     @pytest.fixture(scope='module')
     def ros2():
         return require_ros2()
 
     @pytest.fixture
-    def env(colcon_install, tmp_path):
-        return ros2_env(colcon_install, domain_id, tmp_path / 'ros_home')
+    def env(colcon_install, tmp_path, ros_domain):
+        return ros2_env(colcon_install, ros_domain, tmp_path / 'ros_home')
 
     return ros2, env
 

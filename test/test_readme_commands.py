@@ -35,7 +35,6 @@ from ros2_tools import find_ros2, HOW_TO_GET_THEM, Interactive
 
 pytestmark = [pytest.mark.dds, pytest.mark.colcon, pytest.mark.slow]
 
-DOMAIN_ID = 43
 README = REPO_ROOT / 'README.md'
 SKIP_MARK = re.compile(r'<!-- readme-test: skip (.+?) -->')
 PLACEHOLDER = re.compile(r'<[a-z][a-z ]*[a-z]>')
@@ -128,7 +127,7 @@ def pytest_ignore_collect(collection_path, config):
 class Session:
     """The terminal: the environment to start bash with, and the shell state between commands."""
 
-    def __init__(self, root):
+    def __init__(self, root, domain_id):
         self.root = root
         self.home = root / 'home'
         self.home.mkdir()
@@ -142,7 +141,7 @@ class Session:
         self.env = {
             'HOME': str(self.home), 'PATH': os.pathsep.join(dict.fromkeys(path)),
             'AMENT_PREFIX_PATH': sys.prefix, 'LANG': 'C.UTF-8', 'TERM': 'dumb',
-            'ROS_DOMAIN_ID': str(DOMAIN_ID), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
             'PYTHONUNBUFFERED': '1', 'MPLBACKEND': 'Agg',
             # colcon test: one quick test file, not the whole suite again (the module's doc).
             'PYTEST_PLUGINS': 'readme_test_colcon_plugin', 'PYTHONPATH': str(root / 'plugin'),
@@ -176,12 +175,12 @@ def make_repository(path):
 
 
 @pytest.fixture(scope='module')
-def session(tmp_path_factory):
+def session(tmp_path_factory, ros_domain_ids):
     if find_ros2() is None:
         pytest.skip(HOW_TO_GET_THEM)
     if shutil.which('git') is None:
         pytest.skip('git is not installed: the README clones the repository')
-    return Session(tmp_path_factory.mktemp('readme_session'))
+    return Session(tmp_path_factory.mktemp('readme_session'), ros_domain_ids.take())
 
 
 def _params(command):

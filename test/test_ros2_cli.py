@@ -15,10 +15,8 @@ from ros2_tools import Interactive, real_tool_fixtures, run
 
 pytestmark = [pytest.mark.dds, pytest.mark.colcon]
 
-DOMAIN_ID = 41
 
-
-ros2, env = real_tool_fixtures(DOMAIN_ID)
+ros2, env = real_tool_fixtures()
 
 
 def test_ros2_pkg_executables_lists_every_console_script(ros2, env):
