@@ -12,6 +12,7 @@ missing (a stand-in robot_state_publisher package, in a prefix of its own, says 
 started); ``robot_state_publisher:=false rviz:=false`` runs the rest.
 """
 
+import math
 import os
 import stat
 
@@ -21,10 +22,8 @@ from ros2_tools import Interactive, real_tool_fixtures, run
 
 pytestmark = [pytest.mark.dds, pytest.mark.colcon, pytest.mark.slow]
 
-DOMAIN_ID = 42
 
-
-ros2, env = real_tool_fixtures(DOMAIN_ID)
+ros2, env = real_tool_fixtures()
 
 
 def echo_once(ros2, env, topic, message_type='sensor_msgs/msg/JointState', timeout=60):
@@ -35,6 +34,13 @@ def echo_once(ros2, env, topic, message_type='sensor_msgs/msg/JointState', timeo
                      topic, message_type], env, timeout=timeout + 30)
     assert completed.returncode == 0, completed.stdout
     return completed.stdout
+
+
+def first_value(echoed, field):
+    """Return the first number of the list ``field`` in what ``ros2 topic echo`` printed."""
+    lines = echoed.splitlines()
+    start = lines.index(f'{field}:')
+    return float(lines[start + 1].lstrip('- '))
 
 
 def stop_and_check(launch):
@@ -53,6 +59,8 @@ ARGUMENTS = {
     'ujoint.launch.py': {'namespace', 'params_file', 'input_topic', 'use_sim_time'},
     'double_cardan.launch.py': {'shaft_angle', 'params_file', 'with_drive', 'drive_profile',
                                 'drive_speed', 'use_sim_time'},
+    'command.launch.py': {'namespace', 'params_file', 'input_topic', 'input_joint',
+                          'output_joint', 'command_interface', 'use_sim_time'},
     'driveline.launch.py': {'xacro_file', 'shaft_angle', 'yoke_phase', 'prefix', 'params_file',
                             'with_drive', 'robot_state_publisher', 'rviz'},
 }
@@ -96,6 +104,29 @@ def test_double_cardan_turns_the_rear_shaft(ros2, env, tmp_path):
         assert 'output_shaft' in echoed, echoed
         # The front joint's output is the rear joint's input, under the name it reads.
         assert 'intermediate_shaft' in echo_once(ros2, env, '/front_joint/output_joint_states')
+        stop_and_check(launch)
+
+
+def test_command_in_a_namespace_converts_an_output_command_for_the_motor(ros2, env, tmp_path):
+    # The README's line: both nodes in /rear_axle; an output command (published until the
+    # converted one is echoed: a reader matches late on a busy machine) comes out for the motor.
+    with Interactive([ros2, 'launch', 'ujoint_ros', 'command.launch.py', 'namespace:=rear_axle',
+                      'command_interface:=position'], env, tmp_path / 'launch.log') as launch:
+        launch.wait_for('/rear_axle/ujoint_command')
+        launch.wait_for('/rear_axle/ujoint ')
+        with Interactive([ros2, 'topic', 'pub', '-r', '5', '/rear_axle/output_command',
+                          'sensor_msgs/msg/JointState',
+                          '{name: [output_shaft], position: [0.5], velocity: [6.28]}'], env,
+                         tmp_path / 'pub.log') as publisher:
+            echoed = echo_once(ros2, env, '/rear_axle/input_command')
+            array = echo_once(ros2, env, '/rear_axle/input_command_array',
+                              'std_msgs/msg/Float64MultiArray')
+            publisher.ctrl_c()
+        assert '- input_shaft' in echoed, echoed
+        # At a = 30 deg and beta = 0 the motor leads: phi1 = atan(tan(0.5) / cos a) > 0.5.
+        expected = math.atan(math.tan(0.5) / math.cos(math.radians(30.0)))
+        assert first_value(echoed, 'position') == pytest.approx(expected, abs=1e-9), echoed
+        assert first_value(array, 'data') == pytest.approx(expected, abs=1e-9), array
         stop_and_check(launch)
 
 

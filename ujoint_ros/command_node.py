@@ -421,6 +421,7 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
         pass
     finally:
+        stop.finishing()   # a second Ctrl-C (launch forwards it) must not interrupt this
         stop.unwake()
         if node is not None:
             node.destroy_node()

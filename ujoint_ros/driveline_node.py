@@ -191,6 +191,7 @@ def main(args=None):
         print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
         code = 1
     finally:
+        stop.finishing()   # a second Ctrl-C (launch forwards it) must not interrupt this
         stop.unwake()
         if node is not None:
             node.input.stop()
