@@ -40,14 +40,15 @@ def test_readme_gives_the_two_commands():
     assert 'make test' in ci
 
 
-def test_readme_is_at_most_270_lines():
+def test_readme_is_at_most_320_lines():
     """
     The README stays a document a newcomer reads in minutes; details go to doc/ (issue 22).
 
-    250 until issue 28 (the example logs, what runs for real, the placeholder rule): 270.
+    250 until issue 28 (the example logs, what runs for real, the placeholder rule): 270;
+    320 with the command node, the driveline and the table (issues 29, 30, 32).
     """
     lines = README.count('\n') + (not README.endswith('\n'))
-    assert lines <= 270, \
+    assert lines <= 320, \
         f'README.md has {lines} lines; move details to doc/ or benchmarks/NOTES.md'
 
 

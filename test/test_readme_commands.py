@@ -42,7 +42,8 @@ PLACEHOLDER = re.compile(r'<[a-z][a-z ]*[a-z]>')
 #: the working tree's files as they are now, committed).
 PLACEHOLDERS = {'<this repository>': '{repository}'}
 #: Commands that run until they are stopped: the start of their text.
-LONG_RUNNING = ('ros2 run ujoint_ros ujoint_node', 'ros2 launch ')
+LONG_RUNNING = ('ros2 run ujoint_ros ujoint_node', 'ros2 run ujoint_ros ujoint_driveline_node',
+                'ros2 launch ')
 #: README commands that fail until a fix of another branch is merged: the start of their
 #: text -> why. strict=False: they pass once it lands; the integrator removes the entry then.
 NOT_YET_MERGED = {
