@@ -44,8 +44,8 @@ def interrupt_like_ctrl_c(command, env, ready, log_path, timeout=90.0, cwd=None)
 # Ctrl-C while the demo waits for the node's outputs (a traceback before issue 28's fix);
 # test_ros2_cli.py presses it under ros2 run while the demo reads the outputs out.
 @pytest.mark.parametrize('READY', ['starting: -m ujoint_ros.drive'])
-def test_ctrl_c_ends_the_demo_with_exit_0_a_summary_and_no_traceback(tmp_path, READY,
-                                                                    ros_domain):
+def test_ctrl_c_ends_the_demo_with_exit_0_a_summary_and_no_traceback(
+        tmp_path, READY, ros_domain):
     code, output = interrupt_like_ctrl_c(
         [sys.executable, '-m', 'ujoint_ros.demo', '--duration', '120'], ros_env(ros_domain),
         ready=READY, log_path=tmp_path / 'demo.log')
