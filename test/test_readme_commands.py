@@ -9,8 +9,8 @@ continuations) is a test of its own, run by bash with the shell state the comman
 left: variables, exported or not, and the working directory.
 
 - A command that ends by itself must exit 0.
-- A command that runs until stopped (``ujoint_node``, ``ros2 launch``) must print ``ready:``,
-  still run, and on Ctrl-C (SIGINT to its process group, as a terminal sends it) exit 0
+- A command that runs until stopped (``ujoint_node``, ``ros2 launch``) must print ``ready:``
+  (under ``ros2 launch``: each node of the package it started that prints one), still run, and on Ctrl-C (SIGINT to its process group, as a terminal sends it) exit 0
   without a traceback, leaving no process behind.
 
 What the README may mark (see its "With ROS 2 Jazzy installed"): a ``<placeholder>`` in angle
@@ -28,6 +28,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import time
 
 from conftest import _ignore_for_workspace_copy, REPO_ROOT
 import pytest
@@ -52,6 +53,31 @@ NOT_YET_MERGED = {
     'ros2 run ujoint_ros ujoint_replay $ex/fleet/': "issue 28 item 6 (helper 'replay'): "
                                                     '--output-dir is not created',
 }
+
+
+#: The package's nodes that print ``ready:`` once they run (``ujoint_drive`` prints none).
+READY_NODES = ('ujoint_node', 'ujoint_command', 'ujoint_driveline_node')
+LAUNCHED = re.compile(r'^\[INFO\] \[((?:' + '|'.join(READY_NODES) + r')-\d+)\]: process started',
+                      re.M)
+
+
+def not_yet_ready(output):
+    """Return the processes ``ros2 launch`` started (of READY_NODES) that printed no ready:."""
+    return [name for name in LAUNCHED.findall(output)
+            if not re.search(r'^\[' + re.escape(name) + r'\] .*ready:', output, re.M)]
+
+
+def wait_until_every_node_is_ready(running, timeout=120.0):
+    """
+    Wait until each node of the package that a launch started has printed ready:.
+
+    A Ctrl-C that reaches a node before it has its own handlers is Python's: a traceback.
+    """
+    deadline = time.monotonic() + timeout
+    while not_yet_ready(running.output()):
+        assert running.process.poll() is None and time.monotonic() < deadline, (
+            f'not ready: {not_yet_ready(running.output())}\n{running.output()}')
+        time.sleep(0.2)
 
 
 class Command:
@@ -112,6 +138,15 @@ def test_the_parser_joins_continuations_and_honours_skip_marks():
     assert [c.text for c in commands] == ['a b c', 'ros2 launch p f.py']
     assert [c.long_running for c in commands] == [False, True]
     assert skipped == [(2, 'because')]
+
+
+def test_every_launched_node_must_have_printed_ready():
+    output = ('[INFO] [ujoint_node-1]: process started with pid [1]\n'
+              '[INFO] [ujoint_command-2]: process started with pid [2]\n'
+              '[INFO] [ujoint_drive-3]: process started with pid [3]\n'
+              '[ujoint_node-1] [INFO] [1.0] [ujoint]: ready: /ujoint\n')
+    assert not_yet_ready(output) == ['ujoint_command-2']
+    assert not_yet_ready(output + '[ujoint_command-2] [INFO] [2.0] [c]: ready: /c\n') == []
 
 
 COLCON_TEST_PLUGIN = '''\
@@ -205,6 +240,7 @@ def test_readme_command(session, command, tmp_path):
         return
     with Interactive(['bash', str(script)], session.env, tmp_path / 'output.log') as running:
         running.wait_for('ready:', timeout=120)
+        wait_until_every_node_is_ready(running)
         assert running.process.poll() is None, running.output()
         code = running.ctrl_c()
         output = running.output()

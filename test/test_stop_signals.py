@@ -59,6 +59,27 @@ def test_a_second_signal_raises_keyboard_interrupt():
         stop.close()
 
 
+def test_close_when_exiting_after_a_stop_keeps_a_handler_that_only_notes_signals():
+    # An executable's main after a Ctrl-C: launch's forwarded copy must not raise (exit 0).
+    before = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopSignals()
+    try:
+        signal.raise_signal(signal.SIGINT)
+        stop.close(exiting=True)
+        signal.raise_signal(signal.SIGINT)   # would raise KeyboardInterrupt with the default
+        signal.raise_signal(signal.SIGTERM)   # would end the test process with the default
+        assert stop.requested
+    finally:
+        for signum, handler in before.items():
+            signal.signal(signum, handler)
+
+
+def test_close_when_exiting_without_a_stop_restores_the_handlers():
+    before = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    StopSignals().close(exiting=True)
+    assert {signum: signal.getsignal(signum) for signum in before} == before
+
+
 def test_close_restores_the_handlers_and_the_wakeup_fd():
     before = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
     stop = StopSignals()

@@ -426,7 +426,7 @@ def main(args=None):
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        stop.close()
+        stop.close(exiting=True)
     return code
 
 

@@ -197,7 +197,7 @@ def main(args=None):
             node.input.stop()
             node.destroy_node()
         rclpy.try_shutdown()
-        stop.close()
+        stop.close(exiting=True)
     return code
 
 

@@ -585,7 +585,7 @@ def main(args=None):
             return 1
         return _run(stop)
     finally:
-        stop.close()
+        stop.close(exiting=True)
 
 
 def _run(stop):

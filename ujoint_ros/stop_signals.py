@@ -77,14 +77,26 @@ class StopSignals:
         """From now on a signal only sets :attr:`requested`: the stop is past what can hang."""
         self._finishing = True
 
-    def close(self):
-        """Restore the previous handlers and wake-up fd; end the watcher thread. Idempotent."""
+    def close(self, exiting=False):
+        """
+        Restore the previous handlers and wake-up fd; end the watcher thread. Idempotent.
+
+        ``exiting=True`` is for an executable's ``main``, about to return its exit code: once a
+        stop has been requested, SIGINT and SIGTERM stay with a handler that only notes them.
+        Under ``ros2 launch`` the forwarded copy of a Ctrl-C can arrive after the node has
+        finished; with the default handlers back it turned exit 0 into a KeyboardInterrupt
+        traceback out of this very call (exit -2).
+        """
         if self._watcher is None:
             return
         self.unwake()
         signal.set_wakeup_fd(self._previous_wakeup_fd)
+        keep = exiting and self._requested.is_set()
+        if keep:
+            self._finishing = True
         for signum, previous in self._previous.items():
-            signal.signal(signum, previous)
+            if not keep:
+                signal.signal(signum, previous)
         os.close(self._write_fd)   # the watcher reads end-of-file and ends
         self._watcher.join()
         self._watcher = None
