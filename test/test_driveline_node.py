@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: Apache-2.0
 """
-``ujoint_driveline_node`` over real DDS, started from the colcon install (domains 60-64).
+``ujoint_driveline_node`` over real DDS, started from the colcon install.
 
 The node's outputs are checked against chained single-joint models (each joint a CardanJoint of
 the node's printed a_i, beta_i; each next joint fed the previous one's output and, through the
