@@ -10,8 +10,9 @@ left: variables, exported or not, and the working directory.
 
 - A command that ends by itself must exit 0.
 - A command that runs until stopped (``ujoint_node``, ``ros2 launch``) must print ``ready:``
-  (under ``ros2 launch``: each node of the package it started that prints one), still run, and on Ctrl-C (SIGINT to its process group, as a terminal sends it) exit 0
-  without a traceback, leaving no process behind.
+  (under ``ros2 launch``: each node of the package it started that prints one), still run,
+  and on Ctrl-C (SIGINT to its process group, as a terminal sends it) exit 0 without a
+  traceback, leaving no process behind.
 
 What the README may mark (see its "With ROS 2 Jazzy installed"): a ``<placeholder>`` in angle
 brackets, which only :data:`PLACEHOLDERS` fills in (an unknown one fails), and a block headed
