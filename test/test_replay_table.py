@@ -197,7 +197,7 @@ def write_mixed_log(path, count=3000):
     Write a log whose efforts and velocities come and go: every 7th effort NaN, every 5th speed.
 
     A NaN effort gives outputs without effort and without shaft wrenches; a NaN velocity an
-    estimated speed (the README's "What each input gets").
+    estimated speed (doc/inputs.md).
     """
     index = np.arange(count)
     stamps = 1_700_000_000 * 10**9 + index * 1_000_000
