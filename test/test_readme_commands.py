@@ -9,9 +9,10 @@ continuations) is a test of its own, run by bash with the shell state the comman
 left: variables, exported or not, and the working directory.
 
 - A command that ends by itself must exit 0.
-- A command that runs until stopped (``ujoint_node``, ``ros2 launch``) must print ``ready:``,
-  still run, and on Ctrl-C (SIGINT to its process group, as a terminal sends it) exit 0
-  without a traceback, leaving no process behind.
+- A command that runs until stopped (``ujoint_node``, ``ros2 launch``) must print ``ready:``
+  (under ``ros2 launch``: each node of the package it started that prints one), still run,
+  and on Ctrl-C (SIGINT to its process group, as a terminal sends it) exit 0 without a
+  traceback, leaving no process behind.
 
 What the README may mark (see its "With ROS 2 Jazzy installed"): a ``<placeholder>`` in angle
 brackets, which only :data:`PLACEHOLDERS` fills in (an unknown one fails), and a block headed
@@ -28,6 +29,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import time
 
 from conftest import _ignore_for_workspace_copy, REPO_ROOT
 import pytest
@@ -35,7 +37,6 @@ from ros2_tools import find_ros2, HOW_TO_GET_THEM, Interactive
 
 pytestmark = [pytest.mark.dds, pytest.mark.colcon, pytest.mark.slow]
 
-DOMAIN_ID = 43
 README = REPO_ROOT / 'README.md'
 SKIP_MARK = re.compile(r'<!-- readme-test: skip (.+?) -->')
 PLACEHOLDER = re.compile(r'<[a-z][a-z ]*[a-z]>')
@@ -43,7 +44,8 @@ PLACEHOLDER = re.compile(r'<[a-z][a-z ]*[a-z]>')
 #: the working tree's files as they are now, committed).
 PLACEHOLDERS = {'<this repository>': '{repository}'}
 #: Commands that run until they are stopped: the start of their text.
-LONG_RUNNING = ('ros2 run ujoint_ros ujoint_node', 'ros2 launch ')
+LONG_RUNNING = ('ros2 run ujoint_ros ujoint_node', 'ros2 run ujoint_ros ujoint_driveline_node',
+                'ros2 launch ')
 #: README commands that fail until a fix of another branch is merged: the start of their
 #: text -> why. strict=False: they pass once it lands; the integrator removes the entry then.
 NOT_YET_MERGED = {
@@ -52,6 +54,31 @@ NOT_YET_MERGED = {
     'ros2 run ujoint_ros ujoint_replay $ex/fleet/': "issue 28 item 6 (helper 'replay'): "
                                                     '--output-dir is not created',
 }
+
+
+#: The package's nodes that print ``ready:`` once they run (``ujoint_drive`` prints none).
+READY_NODES = ('ujoint_node', 'ujoint_command', 'ujoint_driveline_node')
+LAUNCHED = re.compile(r'^\[INFO\] \[((?:' + '|'.join(READY_NODES) + r')-\d+)\]: process started',
+                      re.M)
+
+
+def not_yet_ready(output):
+    """Return the processes ``ros2 launch`` started (of READY_NODES) that printed no ready:."""
+    return [name for name in LAUNCHED.findall(output)
+            if not re.search(r'^\[' + re.escape(name) + r'\] .*ready:', output, re.M)]
+
+
+def wait_until_every_node_is_ready(running, timeout=120.0):
+    """
+    Wait until each node of the package that a launch started has printed ready:.
+
+    A Ctrl-C that reaches a node before it has its own handlers is Python's: a traceback.
+    """
+    deadline = time.monotonic() + timeout
+    while not_yet_ready(running.output()):
+        assert running.process.poll() is None and time.monotonic() < deadline, (
+            f'not ready: {not_yet_ready(running.output())}\n{running.output()}')
+        time.sleep(0.2)
 
 
 class Command:
@@ -114,6 +141,15 @@ def test_the_parser_joins_continuations_and_honours_skip_marks():
     assert skipped == [(2, 'because')]
 
 
+def test_every_launched_node_must_have_printed_ready():
+    output = ('[INFO] [ujoint_node-1]: process started with pid [1]\n'
+              '[INFO] [ujoint_command-2]: process started with pid [2]\n'
+              '[INFO] [ujoint_drive-3]: process started with pid [3]\n'
+              '[ujoint_node-1] [INFO] [1.0] [ujoint]: ready: /ujoint\n')
+    assert not_yet_ready(output) == ['ujoint_command-2']
+    assert not_yet_ready(output + '[ujoint_command-2] [INFO] [2.0] [c]: ready: /c\n') == []
+
+
 COLCON_TEST_PLUGIN = '''\
 """Collect test/test_readme.py alone (test/test_readme_commands.py runs colcon test)."""
 
@@ -128,7 +164,7 @@ def pytest_ignore_collect(collection_path, config):
 class Session:
     """The terminal: the environment to start bash with, and the shell state between commands."""
 
-    def __init__(self, root):
+    def __init__(self, root, domain_id):
         self.root = root
         self.home = root / 'home'
         self.home.mkdir()
@@ -142,7 +178,7 @@ class Session:
         self.env = {
             'HOME': str(self.home), 'PATH': os.pathsep.join(dict.fromkeys(path)),
             'AMENT_PREFIX_PATH': sys.prefix, 'LANG': 'C.UTF-8', 'TERM': 'dumb',
-            'ROS_DOMAIN_ID': str(DOMAIN_ID), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'ROS_DOMAIN_ID': str(domain_id), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
             'PYTHONUNBUFFERED': '1', 'MPLBACKEND': 'Agg',
             # colcon test: one quick test file, not the whole suite again (the module's doc).
             'PYTEST_PLUGINS': 'readme_test_colcon_plugin', 'PYTHONPATH': str(root / 'plugin'),
@@ -176,12 +212,12 @@ def make_repository(path):
 
 
 @pytest.fixture(scope='module')
-def session(tmp_path_factory):
+def session(tmp_path_factory, ros_domain_ids):
     if find_ros2() is None:
         pytest.skip(HOW_TO_GET_THEM)
     if shutil.which('git') is None:
         pytest.skip('git is not installed: the README clones the repository')
-    return Session(tmp_path_factory.mktemp('readme_session'))
+    return Session(tmp_path_factory.mktemp('readme_session'), ros_domain_ids.take())
 
 
 def _params(command):
@@ -205,6 +241,7 @@ def test_readme_command(session, command, tmp_path):
         return
     with Interactive(['bash', str(script)], session.env, tmp_path / 'output.log') as running:
         running.wait_for('ready:', timeout=120)
+        wait_until_every_node_is_ready(running)
         assert running.process.poll() is None, running.output()
         code = running.ctrl_c()
         output = running.output()

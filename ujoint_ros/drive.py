@@ -394,7 +394,7 @@ def main(args: Optional[list[str]] = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        stop.close()
+        stop.close(exiting=True)
     return 0
 
 

@@ -194,12 +194,13 @@ def main(args: Optional[list[str]] = None) -> int:
         print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
         code = 1
     finally:
+        stop.finishing()   # a second Ctrl-C (launch forwards it) must not interrupt this
         stop.unwake()
         if node is not None:
             node.input.stop()
             node.destroy_node()
         rclpy.try_shutdown()
-        stop.close()
+        stop.close(exiting=True)
     return code
 
 
