@@ -46,15 +46,6 @@ PLACEHOLDERS = {'<this repository>': '{repository}'}
 #: Commands that run until they are stopped: the start of their text.
 LONG_RUNNING = ('ros2 run ujoint_ros ujoint_node', 'ros2 run ujoint_ros ujoint_driveline_node',
                 'ros2 launch ')
-#: README commands that fail until a fix of another branch is merged: the start of their
-#: text -> why. strict=False: they pass once it lands; the integrator removes the entry then.
-NOT_YET_MERGED = {
-    'ros2 run ujoint_ros ujoint_plot': "issue 28 item 1 (helper 'replay'): the plot of a "
-                                       "replay's output needs the input the replay left out",
-    'ros2 run ujoint_ros ujoint_replay $ex/fleet/': "issue 28 item 6 (helper 'replay'): "
-                                                    '--output-dir is not created',
-}
-
 
 #: The package's nodes that print ``ready:`` once they run (``ujoint_drive`` prints none).
 READY_NODES = ('ujoint_node', 'ujoint_command', 'ujoint_driveline_node')
@@ -221,9 +212,7 @@ def session(tmp_path_factory, ros_domain_ids):
 
 
 def _params(command):
-    marks = [pytest.mark.xfail(reason=reason, strict=False)
-             for start, reason in NOT_YET_MERGED.items() if command.text.startswith(start)]
-    return pytest.param(command, id=f'line{command.line}', marks=marks)
+    return pytest.param(command, id=f'line{command.line}')
 
 
 @pytest.mark.parametrize('command', [_params(command) for command in COMMANDS])
