@@ -15,6 +15,7 @@ from conftest import REPO_ROOT
 from launch_check import (check_double_cardan, check_launch_file, check_launch_text,
                           expand_name, remap_name, TOPICS)
 import pytest
+from ujoint_ros import topics
 from ujoint_ros.drive import PROFILES
 import yaml
 
@@ -315,4 +316,9 @@ def test_the_checker_knows_the_topics_the_node_and_the_drive_create():
         source = (REPO_ROOT / 'ujoint_ros' / f'{module}.py').read_text()
         created = source.count('create_publisher(') + source.count('InputThread(self,') + \
             source.count('create_subscription(')
+        # The node creates one publisher per row of topics.OUTPUTS in one loop: its call
+        # stands for as many topics as the table has rows.
+        in_loop = source.count('for output in topics.OUTPUTS:\n'
+                               '            publisher = self.create_publisher(')
+        created += in_loop * (len(topics.OUTPUTS) - 1)
         assert created == len(TOPICS[executable]), (executable, created)

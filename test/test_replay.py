@@ -10,6 +10,7 @@ with CRC validation and with Foxglove's ``mcap-ros2-support`` decoder, and compa
 fields, never by bytes.
 """
 
+import functools
 import math
 import os
 import re
@@ -436,7 +437,10 @@ def test_quiet_prints_nothing_and_help_exits_zero(tmp_path, capsys):
 def test_progress_bar_goes_to_stderr_when_asked(tmp_path, capsys, monkeypatch):
     bag = single_joint_bag(tmp_path / 'run.mcap', 3000, np.random.default_rng(24))
     monkeypatch.setattr(replay_engine, 'PROGRESS_STEP', 500)
-    monkeypatch.setenv('TQDM_MININTERVAL', '0')   # draw every update, however fast
+    # Draw every update, however fast. Not TQDM_MININTERVAL: tqdm reads it when it is first
+    # imported, and an earlier test of the session may have imported it already.
+    import tqdm
+    monkeypatch.setattr(tqdm, 'tqdm', functools.partial(tqdm.tqdm, mininterval=0))
     summary = replay_engine.replay(replay_engine.ReplaySettings(input_path=bag, progress=True))
     captured = capsys.readouterr()
     assert captured.out == ''
