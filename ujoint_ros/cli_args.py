@@ -1,8 +1,14 @@
 # SPDX-License-Identifier: Apache-2.0
-"""Command-line options shared by the commands that read logs (replay, plot, identify)."""
+"""
+Command-line helpers shared by the executables.
+
+``--help`` wherever it stands beside ``--ros-args`` (every node), and the options of the
+commands that read logs (replay, plot, identify).
+"""
 
 import argparse
 import re
+from typing import Sequence
 
 from ujoint_ros.bag.storage import DEFAULT_MAX_CHUNK_SIZE
 
@@ -27,3 +33,10 @@ def add_max_chunk_size_option(parser: argparse.ArgumentParser, what: str = 'log'
                         help=f'largest uncompressed chunk of the {what} to read, bytes or with '
                              f'K, M, G (default: {DEFAULT_MAX_CHUNK_SIZE >> 20}M); larger ones '
                              'are refused')
+
+
+def wants_help(argv: Sequence[str]) -> bool:
+    """Return whether ``argv`` (``sys.argv`` style) asks for ``--help`` or ``-h``, anywhere."""
+    # rcl knows no --help among --ros-args (it refused it: "cannot start: ['--help']"), and
+    # none of its own options is spelt -h or --help, so either is the user's, wherever it is.
+    return any(word in ('--help', '-h') for word in argv[1:])

@@ -41,6 +41,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from ujoint_ros.cli_args import wants_help
 from ujoint_ros.command import CommandConverter, input_trajectory, interpolation, trajectory
 from ujoint_ros.command_parameters import (check_command_parameters, COMMAND_NODE_NAME,
                                            COMMAND_SPECS)
@@ -402,9 +403,7 @@ def main(args: Optional[list[str]] = None) -> int:
     ``--help`` (before any ``--ros-args``) prints the topics and parameters and starts no
     DDS participant. SIGINT and SIGTERM stop it, exit 0 (see :mod:`ujoint_ros.stop_signals`).
     """
-    argv = sys.argv if args is None else args
-    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
-    if '--help' in own or '-h' in own:
+    if wants_help(sys.argv if args is None else args):
         print(help_text())
         return 0
     stop = StopSignals()

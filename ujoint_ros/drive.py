@@ -51,6 +51,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
+from ujoint_ros.cli_args import wants_help
 from ujoint_ros.input_thread import SPIN_BACKSTOP
 from ujoint_ros.stop_signals import StopSignals
 
@@ -362,10 +363,8 @@ def help_text() -> str:
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run ``ujoint_drive`` until ``duration`` ends (exit 0) or it is shut down (exit 0)."""
-    # --help (before any --ros-args): the parameters, and no node, no publishing.
-    argv = sys.argv if args is None else args
-    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
-    if '--help' in own or '-h' in own:
+    # --help or -h, wherever it stands: the parameters, and no node, no publishing.
+    if wants_help(sys.argv if args is None else args):
         print(help_text())
         return 0
     # SIGINT and SIGTERM only ask to stop; the context is shut down last, after the node (rclpy's

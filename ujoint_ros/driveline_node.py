@@ -25,6 +25,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr, rclpy_private
+from ujoint_ros.cli_args import wants_help
 from ujoint_ros.driveline_outputs import DrivelineOutputs
 from ujoint_ros.driveline_parameters import (driveline_of, DRIVELINE_PARAMETERS,
                                              INPUT_JOINT_STATES, NODE_NAME, SPEC_BY_NAME, SPECS)
@@ -167,9 +168,7 @@ def help_text() -> str:
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run ``ujoint_driveline_node``; exit 1 with a message for a bad parameter or file."""
-    argv = sys.argv if args is None else args
-    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
-    if '--help' in own or '-h' in own:
+    if wants_help(sys.argv if args is None else args):
         print(help_text())
         return 0
     stop = StopSignals()

@@ -46,6 +46,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr, rclpy_private, topics
+from ujoint_ros.cli_args import wants_help
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.live_identify import closest_yoke_phase, diagnostics_pairs, LiveIdentifier
 from ujoint_ros.os_tuning import check_cpu, tune_process
@@ -583,13 +584,6 @@ def help_text():
         lines.append(f'  {spec.name} ({type_name(spec.default)}, {spec.default!r}): '
                      f'{spec.description}' + (f' [{extra}]' if extra else ''))
     return '\n'.join(lines)
-
-
-def wants_help(argv):
-    """Return whether ``argv`` (``sys.argv`` style) asks for ``--help`` or ``-h``, anywhere."""
-    # rcl knows no --help among --ros-args (it refused it: "cannot start: ['--help']"), and
-    # none of its own options is spelt -h or --help, so either is the user's, wherever it is.
-    return any(word in ('--help', '-h') for word in argv[1:])
 
 
 def main(args=None):
