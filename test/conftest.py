@@ -207,24 +207,26 @@ def colcon_install_env(colcon_install):
     return installed_env(colcon_install)
 
 
-@pytest.fixture
-def start_node(colcon_install, colcon_install_env, tmp_path):
+def _node_starter(colcon_install, colcon_install_env, tmp_path, executable, params_file):
     """
-    Start the installed node with extra ``--ros-args``; stop it with SIGINT at the end.
+    Yield ``start(domain_id, *ros_args, ready='ready:', env=None, prefix=())`` for fixtures.
 
-    ``start_node(domain_id, *ros_args, ready='ready:', env=None, prefix=())`` returns the
-    ``dds.NodeProcess``; each node must exit 0 without a traceback on SIGINT.
+    ``start`` runs the installed ``executable`` with ``--ros-args`` (after the installed
+    ``config/<params_file>`` when one is named) and returns the ``dds.NodeProcess``. At the end
+    every node still running is stopped with SIGINT and must exit 0 without a traceback.
     """
     from dds import NodeProcess, ros_env   # rclpy only for the tests that start a node
     started = []
 
     def start(domain_id, *ros_args, ready='ready:', env=None, prefix=()):
-        executable = colcon_install / 'lib' / PACKAGE_NAME / 'ujoint_node'
-        config = colcon_install / 'share' / PACKAGE_NAME / 'config' / 'ujoint.yaml'
-        command = [*prefix, str(executable), '--ros-args', '--params-file', str(config),
-                   *ros_args]
-        node = NodeProcess(command, {**ros_env(domain_id, colcon_install_env), **(env or {})},
-                           ready=ready, log_path=tmp_path / f'node{len(started)}.log')
+        command = [*prefix, str(colcon_install / 'lib' / PACKAGE_NAME / executable),
+                   '--ros-args']
+        if params_file is not None:
+            config = colcon_install / 'share' / PACKAGE_NAME / 'config' / params_file
+            command += ['--params-file', str(config)]
+        node = NodeProcess([*command, *ros_args],
+                           {**ros_env(domain_id, colcon_install_env), **(env or {})},
+                           ready=ready, log_path=tmp_path / f'{executable}{len(started)}.log')
         started.append(node)
         return node
 
@@ -236,6 +238,25 @@ def start_node(colcon_install, colcon_install_env, tmp_path):
                 output = node.output()
                 assert code == 0, f'exit code {code} after SIGINT:\n{output}'
                 assert 'Traceback' not in output, output
+
+
+@pytest.fixture
+def start_node(colcon_install, colcon_install_env, tmp_path):
+    """
+    Start the installed ``ujoint_node`` with its installed defaults and extra ``--ros-args``.
+
+    ``start_node(domain_id, *ros_args, ready='ready:', env=None, prefix=())`` returns the
+    ``dds.NodeProcess``; each node must exit 0 without a traceback on SIGINT.
+    """
+    yield from _node_starter(colcon_install, colcon_install_env, tmp_path, 'ujoint_node',
+                             'ujoint.yaml')
+
+
+@pytest.fixture
+def start_driveline(colcon_install, colcon_install_env, tmp_path):
+    """Start the installed ``ujoint_driveline_node`` with ``--ros-args``, as ``start_node``."""
+    yield from _node_starter(colcon_install, colcon_install_env, tmp_path,
+                             'ujoint_driveline_node', None)
 
 
 def _setup_py_value(node, names):

@@ -9,7 +9,7 @@ shaft's inertia, its torque), written out here, to 1e-12.
 
 import subprocess
 
-from dds import assert_start_refused, NodeProcess, Probe, ros_env, run_to_exit
+from dds import assert_start_refused, Probe, ros_env, run_to_exit
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, QuaternionStamped
 import numpy as np
@@ -20,28 +20,6 @@ from ujoint_ros.model import CardanJoint
 
 SHAFT_INERTIA = [0.01, 0.02, 0.03, 0.04]
 CROSS_INERTIA = [2.0e-4, 3.8e-4, 2.0e-4]
-
-
-@pytest.fixture
-def start_driveline(colcon_install, colcon_install_env, tmp_path):
-    """Start the installed node with ``--ros-args``; stop it with SIGINT, expect exit 0."""
-    started = []
-
-    def start(domain_id, *ros_args):
-        executable = colcon_install / 'lib' / 'ujoint_ros' / 'ujoint_driveline_node'
-        node = NodeProcess([str(executable), '--ros-args', *ros_args],
-                           ros_env(domain_id, colcon_install_env),
-                           log_path=tmp_path / f'driveline{len(started)}.log')
-        started.append(node)
-        return node
-
-    yield start
-    for node in started:
-        with node:
-            if node.process.poll() is None:
-                code = node.interrupt()
-                assert code == 0, f'exit code {code} after SIGINT:\n{node.output()}'
-                assert 'Traceback' not in node.output(), node.output()
 
 
 def joint_state(t_ns, names, position, velocity, effort):
