@@ -19,7 +19,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, QuaternionStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -30,7 +29,7 @@ from ujoint_ros.driveline_outputs import DrivelineOutputs
 from ujoint_ros.driveline_parameters import (driveline_of, DRIVELINE_PARAMETERS,
                                              INPUT_JOINT_STATES, NODE_NAME, SPEC_BY_NAME, SPECS)
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
-from ujoint_ros.node import parameter_descriptor, qos_profile
+from ujoint_ros.node import declare_parameters, qos_profile
 from ujoint_ros.parameters import _check_one
 from ujoint_ros.pipeline import DROP_MALFORMED
 from ujoint_ros.stop_signals import StopSignals
@@ -50,12 +49,7 @@ class DrivelineNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        for spec in SPECS:
-            try:
-                self.declare_parameter(spec.name, spec.default, parameter_descriptor(spec))
-            except ParameterException as error:
-                raise StartupError(f'parameter {spec.name}: {error}') from None
-        self._values = {spec.name: self.get_parameter(spec.name).value for spec in SPECS}
+        self._values = declare_parameters(self, SPECS, StartupError)
         try:
             self.outputs = DrivelineOutputs(self._values)
         except ValueError as error:

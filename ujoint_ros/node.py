@@ -124,17 +124,27 @@ def parameter_descriptor(spec):
     return descriptor
 
 
+def declare_parameters(node, specs, startup_error):
+    """
+    Declare every ``ParameterSpec`` of ``specs`` on ``node`` with its descriptor.
+
+    :returns: ``{name: value}``, the values the node starts with (defaults, params files, -p).
+    :raises startup_error: naming the parameter rclpy refused (a value of the wrong type).
+    """
+    for spec in specs:
+        try:
+            node.declare_parameter(spec.name, spec.default, parameter_descriptor(spec))
+        except ParameterException as error:
+            raise startup_error(f'parameter {spec.name}: {error}') from None
+    return {spec.name: node.get_parameter(spec.name).value for spec in specs}
+
+
 class UJointNode(Node):
     """The live Cardan joint node; see the module docstring for its topics."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        for spec in SPECS:
-            try:
-                self.declare_parameter(spec.name, spec.default, parameter_descriptor(spec))
-            except ParameterException as error:
-                raise StartupError(f'parameter {spec.name}: {error}') from None
-        self._values = {spec.name: self.get_parameter(spec.name).value for spec in SPECS}
+        self._values = declare_parameters(self, SPECS, StartupError)
         try:
             joint, settings = check_parameters(self._values)
         except ValueError as error:
