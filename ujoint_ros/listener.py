@@ -16,13 +16,14 @@ busy machine makes the moment longer.
 """
 
 import time
+from typing import Any, Callable, List, Optional, Sequence, Tuple, Type
 
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 
-def reliable_qos(depth):
+def reliable_qos(depth: int) -> QoSProfile:
     """Return a reliable, volatile, keep-last QoS profile of history ``depth`` (messages)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE)
@@ -41,7 +42,9 @@ class Listener:
     ``sys.argv``'s ``--ros-args``). Usable as a context manager, which closes it.
     """
 
-    def __init__(self, domain_id, name, executor_class=SingleThreadedExecutor, args=None):
+    def __init__(self, domain_id: int, name: str,
+                 executor_class: Type[Any] = SingleThreadedExecutor,
+                 args: Optional[List[str]] = None) -> None:
         self.context = rclpy.Context()
         rclpy.init(args=args, context=self.context, domain_id=domain_id)
         try:
@@ -52,34 +55,38 @@ class Listener:
             rclpy.try_shutdown(context=self.context)
             raise
 
-    def subscribe(self, msg_type, topic, callback, qos=RELIABLE_DEEP, raw=False):
+    def subscribe(self, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                  qos: QoSProfile = RELIABLE_DEEP, raw: bool = False) -> Any:
         """Return a subscription on ``topic`` calling ``callback`` (with bytes when ``raw``)."""
         return self.node.create_subscription(msg_type, topic, callback, qos, raw=raw)
 
-    def collect(self, msg_type, topic, qos=RELIABLE_DEEP, raw=False):
+    def collect(self, msg_type: Any, topic: str, qos: QoSProfile = RELIABLE_DEEP,
+                raw: bool = False) -> List[Any]:
         """Subscribe to ``topic`` and return the list its messages (or bytes) are appended to."""
-        received = []
+        received: List[Any] = []
         self.subscribe(msg_type, topic, received.append, qos, raw)
         return received
 
-    def publisher(self, msg_type, topic, qos=RELIABLE_DEEP):
+    def publisher(self, msg_type: Any, topic: str, qos: QoSProfile = RELIABLE_DEEP) -> Any:
         """Return a publisher on ``topic``."""
         return self.node.create_publisher(msg_type, topic, qos)
 
-    def spin_for(self, seconds):
+    def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds`` (s)."""
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=min(0.01, max(0.0, deadline - time.monotonic())))
 
-    def spin_until(self, predicate, timeout=10.0):
+    def spin_until(self, predicate: Callable[[], Any], timeout: float = 10.0) -> Any:
         """Process callbacks until ``predicate()`` holds or ``timeout`` (s) passes; return it."""
         deadline = time.monotonic() + timeout
         while not predicate() and time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.01)
         return predicate()
 
-    def wait_for_match(self, publishers=(), subscriptions=(), timeout=20.0, settle=0.5):
+    def wait_for_match(self, publishers: Sequence[Tuple[Any, int]] = (),
+                       subscriptions: Sequence[Tuple[Any, int]] = (), timeout: float = 20.0,
+                       settle: float = 0.5) -> bool:
         """
         Wait until each publisher has a subscriber and each subscription a publisher.
 
@@ -88,7 +95,7 @@ class Listener:
         ``settle`` s more, so that the far sides accept the matches too. Returns whether they
         matched within ``timeout`` s (the caller says what it waited for).
         """
-        def matched():
+        def matched() -> bool:
             return (all(p.get_subscription_count() >= n for p, n in publishers)
                     and all(s.get_publisher_count() >= n for s, n in subscriptions))
 
@@ -97,14 +104,14 @@ class Listener:
         self.spin_for(settle)
         return True
 
-    def close(self, timeout_sec=None):
+    def close(self, timeout_sec: Optional[float] = None) -> None:
         """Stop the executor (waiting up to ``timeout_sec``), destroy the node, end the context."""
         self.executor.shutdown(timeout_sec=timeout_sec)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
-    def __enter__(self):
+    def __enter__(self) -> 'Listener':
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()

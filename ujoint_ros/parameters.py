@@ -7,11 +7,12 @@ same ``ros__parameters`` YAML through :func:`load_params_file` and checks it wit
 :func:`check_parameters`, so that both run with identical settings. No rclpy import here.
 """
 
+from argparse import ArgumentParser
 import array
 import math
 import os
 from pathlib import Path
-from typing import NamedTuple, Optional
+from typing import Any, Dict, Iterable, List, Mapping, NamedTuple, Optional, Tuple, Union
 
 from ujoint_ros.estimator import EstimatorSettings
 from ujoint_ros.model import CardanJoint, LOCK_ANGLE
@@ -20,6 +21,8 @@ import yaml
 
 #: Node name of the live node (``ros2 run ujoint_ros ujoint_node`` starts ``/ujoint``).
 NODE_NAME = 'ujoint'
+#: One parameters file, or a sequence of them (applied in order).
+ParamsPath = Union[str, 'os.PathLike[str]', Iterable[Union[str, 'os.PathLike[str]']]]
 
 
 class ParameterSpec(NamedTuple):
@@ -180,12 +183,12 @@ SPEC_BY_NAME = {spec.name: spec for spec in SPECS}
 JOINT_PARAMETERS = ('shaft_angle', 'yoke_phase', 'cross_inertia')
 
 
-def defaults():
+def defaults() -> Dict[str, Any]:
     """Return {name: default value} of every declared parameter."""
     return {spec.name: spec.default for spec in SPECS}
 
 
-def check_parameters(values):
+def check_parameters(values: Mapping[str, Any]) -> Tuple[CardanJoint, EstimatorSettings]:
     """
     Check a complete set of parameter values together; raise ValueError naming the bad one.
 
@@ -219,7 +222,7 @@ def check_parameters(values):
     return joint, estimator
 
 
-def estimator_settings(values):
+def estimator_settings(values: Mapping[str, Any]) -> EstimatorSettings:
     """Build and validate the estimator's settings from the node's parameter values."""
     settings = EstimatorSettings(**{
         field: values[name] for name, field in ESTIMATOR_PARAMETERS.items() if name in values})
@@ -233,7 +236,7 @@ def estimator_settings(values):
     return settings
 
 
-def _check_one(spec, value):
+def _check_one(spec: ParameterSpec, value: Any) -> None:
     expected = type(spec.default)
     if expected is float:
         ok = isinstance(value, (float, int)) and not isinstance(value, bool)
@@ -257,26 +260,26 @@ def _check_one(spec, value):
         raise ValueError(f'{spec.name} must be one of {list(spec.choices)}; got {value!r}')
 
 
-def bounds_text(spec):
+def bounds_text(spec: ParameterSpec) -> str:
     """Return a spec's bounds as an interval, ``[from, to]`` or ``[from, to)``."""
-    low, high = spec.bounds
+    low, high = spec.bounds  # type: ignore[misc]  # asked only of a spec that has bounds
     return f'[{low}, {high}{")" if spec.open_above else "]"}'
 
 
-def _type_name(default):
+def _type_name(default: object) -> str:
     if isinstance(default, list):
         return 'double array'
     return {float: 'double', int: 'integer', bool: 'bool', str: 'string'}[type(default)]
 
 
-def markdown_table():
+def markdown_table() -> List[str]:
     """
     Return the README's parameter table, one line a row: name, default, read-only, meaning.
 
     SPECS is the one source; ``tools/readme_parameter_table.py --write`` puts this table into
     README.md and ``test/test_readme.py`` checks that it is there as given.
     """
-    def default_text(value):
+    def default_text(value: object) -> str:
         # As config/ujoint.yaml writes it.
         if isinstance(value, bool):
             return str(value).lower()
@@ -287,7 +290,7 @@ def markdown_table():
         f'| {spec.description} |' for spec in SPECS]
 
 
-def config_path():
+def config_path() -> Path:
     """Return the installed ``share/ujoint_ros/config/ujoint.yaml``, else the source tree's."""
     try:
         from ament_index_python.packages import get_package_share_directory
@@ -299,7 +302,8 @@ def config_path():
     return Path(__file__).resolve().parent.parent / 'config' / 'ujoint.yaml'
 
 
-def load_params_file(path, node_name=NODE_NAME, namespace=''):
+def load_params_file(path: ParamsPath, node_name: str = NODE_NAME,
+                     namespace: str = '') -> Dict[str, Any]:
     """
     Read a ``ros__parameters`` YAML file, or several, the way ROS does for one node.
 
@@ -316,7 +320,7 @@ def load_params_file(path, node_name=NODE_NAME, namespace=''):
     return values
 
 
-def add_params_file_option(parser, meaning):
+def add_params_file_option(parser: ArgumentParser, meaning: str) -> None:
     """
     Add the repeatable ``--params-file FILE`` to an argparse ``parser``; ``meaning`` says what for.
 
@@ -327,19 +331,19 @@ def add_params_file_option(parser, meaning):
                              'winning, as ROS does')
 
 
-def params_paths(path):
+def params_paths(path: ParamsPath) -> Tuple[Path, ...]:
     """Return ``path`` (one path, or a sequence of them) as a tuple of Paths."""
     if isinstance(path, (str, bytes, os.PathLike)):
         return (Path(os.fsdecode(path)),)
     return tuple(Path(os.fsdecode(one)) for one in path)
 
 
-def params_files_label(path):
+def params_files_label(path: ParamsPath) -> str:
     """Return one path, or several joined by ' + ' (their merge order), for messages."""
     return ' + '.join(str(one) for one in params_paths(path))
 
 
-def _params_file_values(path, node_name, namespace):
+def _params_file_values(path: Path, node_name: str, namespace: str) -> Dict[str, Any]:
     """Return the values one parameters file sets for the node, without the defaults."""
     try:
         with open(path, encoding='utf-8') as stream:
@@ -350,7 +354,7 @@ def _params_file_values(path, node_name, namespace):
         raise ValueError(f'{path}: a parameters file maps node names to ros__parameters')
     full_name = namespace.rstrip('/') + '/' + node_name
     wanted = {'/**', node_name, full_name, full_name.lstrip('/')}
-    values = {}
+    values: Dict[str, Any] = {}
     for key, section in document.items():
         if key not in wanted:
             continue
@@ -360,9 +364,10 @@ def _params_file_values(path, node_name, namespace):
     return values
 
 
-def flatten_parameters(mapping, prefix=''):
+def flatten_parameters(mapping: Optional[Mapping[Any, Any]],
+                       prefix: str = '') -> Dict[str, Any]:
     """Return ``{dotted.name: value}`` of a nested ``ros__parameters`` mapping, as ROS does."""
-    flat = {}
+    flat: Dict[str, Any] = {}
     for key, value in (mapping or {}).items():
         name = prefix + str(key)
         if isinstance(value, dict):

@@ -23,6 +23,7 @@ ask for the public path; the benchmarks set that variable to measure one against
 
 from importlib import metadata
 import os
+from typing import Any, Callable, cast, Mapping, Optional
 
 #: rclpy versions (``ros-jazzy-rclpy`` distribution, else ``rclpy``) these APIs were checked on.
 CHECKED_ON = ('7.1.6',)
@@ -31,7 +32,7 @@ PUBLIC_ENV = 'UJOINT_RCLPY_PUBLIC'
 _USES = ('publish', 'wait')
 
 
-def rclpy_version():
+def rclpy_version() -> Optional[str]:
     """Return the installed rclpy's version, or None if no distribution metadata names it."""
     for distribution in ('ros-jazzy-rclpy', 'rclpy'):
         try:
@@ -41,7 +42,7 @@ def rclpy_version():
     return None
 
 
-def public_requested(use, environ=None):
+def public_requested(use: str, environ: Optional[Mapping[str, str]] = None) -> bool:
     """Return whether ``UJOINT_RCLPY_PUBLIC`` asks for the public path for ``use``."""
     if use not in _USES:
         raise ValueError(f'unknown use {use!r}; one of {_USES}')
@@ -54,7 +55,8 @@ def public_requested(use, environ=None):
     return use in chosen or 'all' in chosen
 
 
-def bytes_publisher(publisher, environ=None):
+def bytes_publisher(publisher: Any,
+                    environ: Optional[Mapping[str, str]] = None) -> Callable[[bytes], Any]:
     """
     Return a function that publishes serialized CDR bytes (``bytes``) on ``publisher``.
 
@@ -65,11 +67,11 @@ def bytes_publisher(publisher, environ=None):
     if not public_requested('publish', environ):
         publish_raw = getattr(getattr(publisher, 'handle', None), 'publish_raw', None)
         if publish_raw is not None:
-            return publish_raw
-    return publisher.publish
+            return cast(Callable[[bytes], Any], publish_raw)
+    return cast(Callable[[bytes], Any], publisher.publish)
 
 
-def _private_wait_set():
+def _private_wait_set() -> Any:
     try:
         from rclpy.impl.implementation_singleton import rclpy_implementation
     except ImportError:
@@ -77,7 +79,7 @@ def _private_wait_set():
     return getattr(rclpy_implementation, 'WaitSet', None)
 
 
-def wait_set_class(environ=None):
+def wait_set_class(environ: Optional[Mapping[str, str]] = None) -> Any:
     """
     Return rclpy's private ``WaitSet`` class, or None: then serve the subscription publicly.
 

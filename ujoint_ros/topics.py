@@ -15,7 +15,7 @@ The plot and the replay find the input topic and the node's namespaces in a bag 
 """
 
 import re
-from typing import NamedTuple, Optional
+from typing import Any, Dict, List, Mapping, NamedTuple, Optional, Tuple
 
 from ujoint_ros import cdr
 from ujoint_ros.urdf_joints import joint_names
@@ -87,7 +87,7 @@ STATE_FIELDS = frozenset(('output_angle', 'output_speed', 'output_torque'))
 _NAMESPACE_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
 
-def output_joint_names(output, values):
+def output_joint_names(output: Output, values: Mapping[str, Any]) -> Tuple[str, ...]:
     """Return the joint names of a JointState ``output`` for the node's parameter ``values``."""
     if output.joints == 'output_joint':
         return (values['output_joint'],)
@@ -96,7 +96,7 @@ def output_joint_names(output, values):
     return ()
 
 
-def make_encoder(output, values):
+def make_encoder(output: Output, values: Mapping[str, Any]) -> Any:
     """Return the cdr encoder of ``output`` for the node's parameter ``values`` (by name)."""
     frame_id = values[output.frame] if output.frame else ''
     if output.encoder is cdr.SingleJointStateEncoder:
@@ -106,7 +106,7 @@ def make_encoder(output, values):
     return output.encoder(frame_id)
 
 
-def normalize_namespace(namespace):
+def normalize_namespace(namespace: str) -> str:
     """
     Return ``namespace`` as a ROS 2 absolute namespace ('' for the root), or raise ValueError.
 
@@ -125,13 +125,13 @@ def normalize_namespace(namespace):
     return '/' + '/'.join(tokens)
 
 
-def output_topics(namespace=''):
+def output_topics(namespace: str = '') -> Dict[str, str]:
     """Return {relative name: topic} of :data:`OUTPUTS` under ``namespace`` ('' = root)."""
     prefix = namespace.rstrip('/')
     return {name: f'{prefix}/{name}' for name in OUTPUT_NAMES}
 
 
-def output_namespaces(topics):
+def output_namespaces(topics: Mapping[str, str]) -> List[str]:
     """
     Return the namespaces ('' = root) under which ``topics`` ({name: msgtype}) hold the outputs.
 
@@ -144,7 +144,8 @@ def output_namespaces(topics):
                   and topic[:-len(suffix)] + '/' + CROSS_ORIENTATION in topics)
 
 
-def find_input_topic(topics, namespace='', requested=None):
+def find_input_topic(topics: Mapping[str, str], namespace: str = '',
+                     requested: Optional[str] = None) -> Optional[str]:
     """
     Return the node's input topic among ``topics`` ({name: msgtype}), or None if none stands out.
 
@@ -171,7 +172,7 @@ def find_input_topic(topics, namespace='', requested=None):
     return None
 
 
-def input_candidates(topics):
+def input_candidates(topics: Mapping[str, str]) -> List[str]:
     """
     Return the JointState topics of ``topics`` ({name: msgtype}) that may be an input, sorted.
 
