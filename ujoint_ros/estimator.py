@@ -61,7 +61,7 @@ unwrapped inputs give the same estimates (up to rounding) and hours of turning l
 """
 
 import math
-from typing import NamedTuple, Optional
+from typing import NamedTuple, Optional, Tuple
 
 _TWO_PI = 2.0 * math.pi
 
@@ -90,7 +90,7 @@ class EstimatorSettings(NamedTuple):
     #: report epsilon1 = 0 always (the paper's constant input speed); omega1 is unchanged
     assume_constant_speed: bool = False
 
-    def validate(self):
+    def validate(self) -> None:
         """Raise ValueError naming the first field that cannot be used."""
         for name in ('bandwidth_hz', 'max_gap'):
             value = getattr(self, name)
@@ -122,7 +122,7 @@ class InputEstimator:
     start again, else None.
     """
 
-    def __init__(self, settings=EstimatorSettings()):
+    def __init__(self, settings: EstimatorSettings = EstimatorSettings()) -> None:
         """Check ``settings`` (ValueError naming the bad field) and start empty."""
         settings.validate()
         self.settings = settings
@@ -131,10 +131,10 @@ class InputEstimator:
         self._zero_epsilon = settings.assume_constant_speed
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         """Forget every sample: the next one starts the warm-up again."""
-        self.last_reset_reason = None
-        self._last_t = None
+        self.last_reset_reason: Optional[str] = None
+        self._last_t: Optional[float] = None
         # Position filter: sample count, last position (as given), last interval (s), the
         # filtered position minus the last position (rad), speed (rad/s), acceleration (rad/s^2).
         self._count = 0
@@ -151,7 +151,8 @@ class InputEstimator:
         self._velocity_acceleration = 0.0
         self._velocity_fading = False
 
-    def update(self, t, position, velocity=None) -> Optional[Estimate]:
+    def update(self, t: float, position: float,
+               velocity: Optional[float] = None) -> Optional[Estimate]:
         """
         Take one sample and return the estimate at its stamp, or None during warm-up.
 
@@ -169,7 +170,8 @@ class InputEstimator:
         estimate = self.step(t, position, velocity)
         return None if estimate is None else Estimate(*estimate)
 
-    def step(self, t, position, velocity=None):
+    def step(self, t: float, position: float,
+             velocity: Optional[float] = None) -> Optional[Tuple[float, float]]:
         """
         Take one sample as :meth:`update` does, for a caller that has checked it is finite.
 
@@ -198,14 +200,14 @@ class InputEstimator:
             return None
         return self._speed, 0.0 if self._zero_epsilon else self._acceleration
 
-    def _update_position(self, t, position):
+    def _update_position(self, t: float, position: float) -> bool:
         """Run the g-h-k filter on one position; return whether it has a speed yet."""
         count = self._count
         self._count = count + 1
         if count == 0:
             self._last_position = position
             return False
-        dt = t - self._last_t
+        dt = t - self._last_t  # type: ignore[operator]  # set by step after the first sample
         # The step since the last sample, taken into [-pi, pi]: a longer one is a wrap.
         difference = position - self._last_position
         if not math.isfinite(difference):
@@ -252,7 +254,7 @@ class InputEstimator:
         self._last_dt = dt
         return True
 
-    def _update_velocity(self, t, velocity):
+    def _update_velocity(self, t: float, velocity: float) -> float:
         """Run the g-h filter on one velocity; return the acceleration estimate (rad/s^2)."""
         count = self._velocity_count
         dt = t - self._velocity_t
