@@ -27,9 +27,16 @@ included), so they can be read off a hex dump directly.
 """
 
 import struct
-from typing import NamedTuple
+from typing import Any, Dict, List, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+#: What a decoder takes: a CDR buffer as bytes, bytearray or memoryview.
+Buffer = Union[bytes, bytearray, memoryview]
+#: What :func:`_joint_state_names` keeps: bytes 12.. up to the end of the names, frame_id,
+#: name, offset after them.
+NamesEntry = Tuple[bytes, str, Tuple[str, ...], int]
 
 #: Encapsulation header this module writes: CDR little-endian, options zero.
 CDR_LE_HEADER = b'\x00\x01\x00\x00'
@@ -124,14 +131,14 @@ class WrenchStampedFields(NamedTuple):
 # Decoding
 # --------------------------------------------------------------------------------------------
 
-def _as_bytes(buf):
+def _as_bytes(buf: object) -> bytes:
     """Return ``buf`` as bytes; only bytes-like objects are accepted (bytes(5) is 5 zeros)."""
     if isinstance(buf, (bytearray, memoryview)):
         return bytes(buf)
     raise TypeError(f'expected a bytes-like CDR buffer, got {type(buf).__name__}')
 
 
-def _stamped_start(buf, type_name):
+def _stamped_start(buf: bytes, type_name: str) -> Tuple[int, int, int]:
     """
     Check the encapsulation header and read the stamp and the frame_id length.
 
@@ -149,7 +156,8 @@ def _stamped_start(buf, type_name):
     return sec, nanosec, length
 
 
-def _string_at(buf, offset, length, type_name, field):
+def _string_at(buf: bytes, offset: int, length: int, type_name: str,
+               field: str) -> Tuple[str, int]:
     """
     Decode the string whose uint32 length (``length``, NUL included) sits at ``offset``.
 
@@ -180,7 +188,7 @@ def _string_at(buf, offset, length, type_name, field):
         ) from None
 
 
-def _uint32_at(buf, offset, type_name, field):
+def _uint32_at(buf: bytes, offset: int, type_name: str, field: str) -> Tuple[int, int]:
     """Read a uint32 (a count or a length) due at ``offset``; returns (value, its offset)."""
     offset = (offset + 3) & -4
     if offset + 4 > len(buf):
@@ -189,7 +197,8 @@ def _uint32_at(buf, offset, type_name, field):
     return _unpack_uint32(buf, offset)[0], offset
 
 
-def _float64_sequence_at(buf, offset, type_name, field):
+def _float64_sequence_at(buf: bytes, offset: int, type_name: str,
+                         field: str) -> Tuple[Tuple[float, ...], int]:
     """Decode a float64 sequence whose count is due at ``offset``; returns (values, next)."""
     offset = (offset + 3) & -4
     if offset + 4 > len(buf):
@@ -212,7 +221,7 @@ def _float64_sequence_at(buf, offset, type_name, field):
     return unpack(buf, start), stop
 
 
-def _joint_state_names(buf, frame_id_length):
+def _joint_state_names(buf: bytes, frame_id_length: int) -> NamesEntry:
     """
     Decode frame_id and name of a JointState; return and remember them with their bytes.
 
@@ -229,7 +238,7 @@ def _joint_state_names(buf, frame_id_length):
             f'JointState: name count {count} at byte {offset} needs at least {5 * count} bytes'
             f' after it; the buffer has {len(buf)}')
     offset += 4
-    name = []
+    name: List[str] = []
     for index in range(count):
         length, offset = _uint32_at(buf, offset, 'JointState', f'name[{index}] length')
         text, offset = _string_at(buf, offset, length, 'JointState', f'name[{index}]')
@@ -240,10 +249,10 @@ def _joint_state_names(buf, frame_id_length):
 
 #: ``(bytes 12.. of the last decoded JointState up to the end of its names, frame_id, name,
 #: offset after them)``, or None. A publisher sends the same frame_id and names every time.
-_last_joint_state_names = None
+_last_joint_state_names: Optional[NamesEntry] = None
 
 
-def decode_joint_state(buf):
+def decode_joint_state(buf: Buffer) -> JointStateFields:
     """
     Decode a CDR ``sensor_msgs/msg/JointState`` into a :class:`JointStateFields`.
 
@@ -257,7 +266,7 @@ def decode_joint_state(buf):
                                          values[4:v], values[v + 1:e], values[e + 1:]))
 
 
-def read_joint_state(buf):
+def read_joint_state(buf: Buffer) -> Tuple['JointStateLayout', int, int, Tuple[Any, ...]]:
     """
     Decode a CDR ``sensor_msgs/msg/JointState`` as ``(layout, sec, nanosec, values)``.
 
@@ -290,7 +299,7 @@ def read_joint_state(buf):
     return layout, values[1], values[2], values
 
 
-def _read_layout(buf):
+def _read_layout(buf: bytes) -> 'JointStateLayout':
     """Check a whole JointState and return its layout, kept for the next call."""
     global _last_joint_state_layout
     _, _, frame_id_length = _stamped_start(buf, 'JointState')
@@ -298,7 +307,7 @@ def _read_layout(buf):
     if names_entry is None or not buf.startswith(names_entry[0], 12):
         names_entry = _joint_state_names(buf, frame_id_length)
     offset = names_entry[3]
-    counts = []
+    counts: List[int] = []
     for field in ('position', 'velocity', 'effort'):
         values, offset = _float64_sequence_at(buf, offset, 'JointState', field)
         counts.append(len(values))
@@ -327,12 +336,13 @@ class JointStateLayout(NamedTuple):
     frame_id: str
     name: tuple
     counts: tuple
-    unpack: object
+    unpack: Any
     velocity_count_at: int
     effort_count_at: int
 
     @classmethod
-    def of(cls, size, names_entry, counts):
+    def of(cls, size: int, names_entry: NamesEntry,
+           counts: Tuple[int, ...]) -> 'JointStateLayout':
         """Lay out a message from its names (as :func:`_joint_state_names` keeps them)."""
         names, frame_id, name, at = names_entry
         layout = ['<IiI', f'{len(names)}x']
@@ -347,7 +357,7 @@ class JointStateLayout(NamedTuple):
                    struct.Struct(''.join(layout)).unpack_from, velocity_count_at,
                    velocity_count_at + 1 + velocity_count)
 
-    def value_indices(self, joint):
+    def value_indices(self, joint: int) -> Tuple[int, Optional[int], Optional[int]]:
         """
         Return where joint ``joint``'s position, velocity and effort are in ``values``.
 
@@ -361,10 +371,11 @@ class JointStateLayout(NamedTuple):
 
 
 #: The :class:`JointStateLayout` of the last JointState decoded in full, or None.
-_last_joint_state_layout = None
+_last_joint_state_layout: Optional[JointStateLayout] = None
 
 
-def _fixed_float64_start(buf, offset, count, type_name, field):
+def _fixed_float64_start(buf: bytes, offset: int, count: int, type_name: str,
+                         field: str) -> int:
     """Return the 8-aligned offset of ``count`` float64 from ``offset``, checking the end."""
     start = ((offset - _HEADER_SIZE + 7) & -8) + _HEADER_SIZE
     if start + 8 * count > len(buf):
@@ -374,7 +385,7 @@ def _fixed_float64_start(buf, offset, count, type_name, field):
     return start
 
 
-def decode_quaternion_stamped(buf):
+def decode_quaternion_stamped(buf: Buffer) -> QuaternionStampedFields:
     """
     Decode a CDR ``geometry_msgs/msg/QuaternionStamped`` into a :class:`QuaternionStampedFields`.
 
@@ -386,7 +397,7 @@ def decode_quaternion_stamped(buf):
     return QuaternionStampedFields(sec, nanosec, frame_id, x, y, z, w)
 
 
-def decode_wrench_stamped(buf):
+def decode_wrench_stamped(buf: Buffer) -> WrenchStampedFields:
     """
     Decode a CDR ``geometry_msgs/msg/WrenchStamped`` into a :class:`WrenchStampedFields`.
 
@@ -397,7 +408,8 @@ def decode_wrench_stamped(buf):
     return WrenchStampedFields(sec, nanosec, frame_id, (fx, fy, fz), (tx, ty, tz))
 
 
-def _stamped_doubles(buf, type_name, field, count):
+def _stamped_doubles(buf: Buffer, type_name: str, field: str,
+                     count: int) -> Tuple[int, int, str, bytes, int]:
     """Read the header of a stamped message whose body is ``count`` float64; find the body."""
     if buf.__class__ is not bytes:
         buf = _as_bytes(buf)
@@ -411,7 +423,7 @@ def _stamped_doubles(buf, type_name, field, count):
 # Encoding
 # --------------------------------------------------------------------------------------------
 
-def _encode_text(text, field):
+def _encode_text(text: object, field: str) -> bytes:
     """Return the UTF-8 bytes of a string field, refusing a NUL (it would end the string)."""
     if not isinstance(text, str):
         raise TypeError(f'{field} must be a str, got {type(text).__name__}')
@@ -429,11 +441,11 @@ class _Layout:
     only) that share the same offsets.
     """
 
-    def __init__(self):
-        self.parts = [CDR_LE_HEADER]
+    def __init__(self) -> None:
+        self.parts: List[Union[bytes, Tuple[str, str, int]]] = [CDR_LE_HEADER]
         self.size = _HEADER_SIZE
 
-    def constant(self, data):
+    def constant(self, data: bytes) -> None:
         """Append constant bytes, merged with a constant run before them."""
         if not data:
             return
@@ -443,21 +455,21 @@ class _Layout:
             self.parts.append(bytes(data))
         self.size += len(data)
 
-    def align(self, alignment):
+    def align(self, alignment: int) -> None:
         """Pad with zeros to a body offset that is a multiple of ``alignment``."""
         self.constant(bytes(-(self.size - _HEADER_SIZE) % alignment))
 
-    def uint32(self, value):
+    def uint32(self, value: int) -> None:
         """Append a constant 4-byte unsigned count or length."""
         self.align(4)
         self.constant(_pack_uint32(value))
 
-    def string(self, encoded):
+    def string(self, encoded: bytes) -> None:
         """Append a constant string given as its UTF-8 bytes (without NUL)."""
         self.uint32(len(encoded) + 1)
         self.constant(encoded + b'\x00')
 
-    def float64_sequence(self, values):
+    def float64_sequence(self, values: Sequence[float]) -> None:
         """Append a constant float64 sequence (count, padding only if non-empty, values)."""
         values = [float(value) for value in values]
         self.uint32(len(values))
@@ -465,18 +477,18 @@ class _Layout:
             self.align(8)
             self.constant(struct.pack(f'<{len(values)}d', *values))
 
-    def field(self, name, code):
+    def field(self, name: str, code: str) -> None:
         """Append a numeric field filled per message: 'i' int32, 'I' uint32, 'd' float64."""
         size = struct.calcsize('<' + code)
         self.align(size)
         self.parts.append((name, code, self.size))
         self.size += size
 
-    def constants(self):
+    def constants(self) -> List[bytes]:
         """Return the constant runs in order."""
         return [part for part in self.parts if isinstance(part, bytes)]
 
-    def finish(self):
+    def finish(self) -> '_Layout':
         """
         Build what ``encode`` and ``encode_many`` use; returns the layout.
 
@@ -491,7 +503,7 @@ class _Layout:
             *[part if isinstance(part, bytes) else 0 for part in self.parts])
         return self
 
-    def _dtype(self):
+    def _dtype(self) -> np.dtype[Any]:
         """Return a numpy structured dtype holding the numeric fields at their offsets."""
         fields = [part for part in self.parts if not isinstance(part, bytes)]
         return np.dtype({
@@ -501,12 +513,12 @@ class _Layout:
             'itemsize': self.size,
         })
 
-    def tobytes(self):
+    def tobytes(self) -> bytes:
         """Return the message when every part is constant."""
         return b''.join(self.constants())
 
 
-def _stamped_layout(frame_id):
+def _stamped_layout(frame_id: str) -> _Layout:
     """Start a layout with a std_msgs/Header: stamp fields 'sec', 'nanosec', then frame_id."""
     layout = _Layout()
     layout.field('sec', 'i')
@@ -515,28 +527,29 @@ def _stamped_layout(frame_id):
     return layout
 
 
-def _encode_failed(exc, type_name):
+def _encode_failed(exc: struct.error, type_name: str) -> ValueError:
     """Turn a ``struct.error`` (out-of-range stamp, non-number) into a ValueError."""
     return ValueError(
         f'cannot encode {type_name}: {exc} (sec must be int32, nanosec uint32, values floats)')
 
 
-def _check_stamp_columns(sec, nanosec, count):
+def _check_stamp_columns(sec: ArrayLike, nanosec: ArrayLike,
+                         count: int) -> Tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
     """Check the stamp columns of an ``encode_many`` call: length and int32/uint32 range."""
-    sec = np.asarray(sec)
-    nanosec = np.asarray(nanosec)
-    for column, name, low, high in ((sec, 'sec', _INT32_MIN, _INT32_MAX),
-                                    (nanosec, 'nanosec', 0, _UINT32_MAX)):
+    sec_column = np.asarray(sec)
+    nanosec_column = np.asarray(nanosec)
+    for column, name, low, high in ((sec_column, 'sec', _INT32_MIN, _INT32_MAX),
+                                    (nanosec_column, 'nanosec', 0, _UINT32_MAX)):
         if column.shape != (count,):
             raise ValueError(f'{name} has shape {column.shape}, expected ({count},)')
         if column.dtype.kind not in 'iu':
             raise ValueError(f'{name} must be an integer array, got dtype {column.dtype}')
         if count and (int(column.min()) < low or int(column.max()) > high):
             raise ValueError(f'{name} has values outside [{low}, {high}]')
-    return sec, nanosec
+    return sec_column, nanosec_column
 
 
-def _float_column(values, name, count):
+def _float_column(values: ArrayLike, name: str, count: int) -> np.ndarray[Any, Any]:
     """Return a float64 column of ``count`` values."""
     column = np.asarray(values, dtype=np.float64)
     if column.shape != (count,):
@@ -544,7 +557,7 @@ def _float_column(values, name, count):
     return column
 
 
-def _bulk_encode(layout, columns):
+def _bulk_encode(layout: _Layout, columns: Dict[str, Any]) -> List[bytes]:
     """
     Encode one message per row: fill a structured array from ``columns`` and slice its bytes.
 
@@ -570,7 +583,7 @@ class SingleJointStateEncoder:
     strings and counts are laid out once; each message costs one ``struct.pack``.
     """
 
-    def __init__(self, frame_id, joint_name):
+    def __init__(self, frame_id: str, joint_name: str) -> None:
         """Lay out messages with this ``frame_id`` and the single joint ``joint_name``."""
         self.frame_id = frame_id
         self.joint_name = joint_name
@@ -584,7 +597,7 @@ class SingleJointStateEncoder:
             without.constants())
         self._before_effort = with_effort.constants()[3]
 
-    def _layout(self, has_effort):
+    def _layout(self, has_effort: bool) -> _Layout:
         layout = _stamped_layout(self.frame_id)
         layout.uint32(1)
         layout.string(_encode_text(self.joint_name, 'joint_name'))
@@ -597,7 +610,8 @@ class SingleJointStateEncoder:
             layout.field('effort', 'd')
         return layout
 
-    def encode(self, sec, nanosec, position, velocity, effort=None):
+    def encode(self, sec: int, nanosec: int, position: float, velocity: float,
+               effort: Optional[float] = None) -> bytes:
         """
         Return the CDR bytes of one message.
 
@@ -616,7 +630,8 @@ class SingleJointStateEncoder:
         except struct.error as exc:
             raise _encode_failed(exc, 'JointState') from None
 
-    def encode_many(self, sec, nanosec, position, velocity, effort=None):
+    def encode_many(self, sec: ArrayLike, nanosec: ArrayLike, position: Any, velocity: ArrayLike,
+                    effort: Optional[ArrayLike] = None) -> List[bytes]:
         """
         Return one message per row of the columns (numpy arrays of equal length N).
 
@@ -636,7 +651,7 @@ class SingleJointStateEncoder:
 class QuaternionStampedEncoder:
     """Encode ``geometry_msgs/msg/QuaternionStamped`` messages for a fixed frame id."""
 
-    def __init__(self, frame_id):
+    def __init__(self, frame_id: str) -> None:
         """Lay out messages with this ``frame_id``."""
         self.frame_id = frame_id
         layout = _stamped_layout(frame_id)
@@ -646,14 +661,15 @@ class QuaternionStampedEncoder:
         self._pack = self._layout.packer.pack
         self._header, self._frame = self._layout.constants()
 
-    def encode(self, sec, nanosec, x, y, z, w):
+    def encode(self, sec: int, nanosec: int, x: float, y: float, z: float, w: float) -> bytes:
         """Return the CDR bytes of one message: stamp (s int32, ns uint32), quaternion."""
         try:
             return self._pack(self._header, sec, nanosec, self._frame, x, y, z, w)
         except struct.error as exc:
             raise _encode_failed(exc, 'QuaternionStamped') from None
 
-    def encode_many(self, sec, nanosec, x, y, z, w):
+    def encode_many(self, sec: ArrayLike, nanosec: ArrayLike, x: Any, y: ArrayLike,
+                    z: ArrayLike, w: ArrayLike) -> List[bytes]:
         """Return one message per row of the columns (numpy arrays of equal length N)."""
         count = len(x)
         sec, nanosec = _check_stamp_columns(sec, nanosec, count)
@@ -668,7 +684,7 @@ class WrenchStampedEncoder:
 
     _FIELDS = ('fx', 'fy', 'fz', 'tx', 'ty', 'tz')
 
-    def __init__(self, frame_id):
+    def __init__(self, frame_id: str) -> None:
         """Lay out messages with this ``frame_id``."""
         self.frame_id = frame_id
         layout = _stamped_layout(frame_id)
@@ -678,7 +694,8 @@ class WrenchStampedEncoder:
         self._pack = self._layout.packer.pack
         self._header, self._frame = self._layout.constants()
 
-    def encode(self, sec, nanosec, fx, fy, fz, tx, ty, tz):
+    def encode(self, sec: int, nanosec: int, fx: float, fy: float, fz: float, tx: float,
+               ty: float, tz: float) -> bytes:
         """
         Return the CDR bytes of one message.
 
@@ -689,14 +706,15 @@ class WrenchStampedEncoder:
         except struct.error as exc:
             raise _encode_failed(exc, 'WrenchStamped') from None
 
-    def encode_torque(self, sec, nanosec, tx, ty, tz):
+    def encode_torque(self, sec: int, nanosec: int, tx: float, ty: float, tz: float) -> bytes:
         """Return the CDR bytes of one message of torque (N*m) alone, its force zero."""
         try:
             return self._pack(self._header, sec, nanosec, self._frame, 0.0, 0.0, 0.0, tx, ty, tz)
         except struct.error as exc:
             raise _encode_failed(exc, 'WrenchStamped') from None
 
-    def encode_many(self, sec, nanosec, fx, fy, fz, tx, ty, tz):
+    def encode_many(self, sec: ArrayLike, nanosec: ArrayLike, fx: Any, fy: ArrayLike,
+                    fz: ArrayLike, tx: ArrayLike, ty: ArrayLike, tz: ArrayLike) -> List[bytes]:
         """Return one message per row of the columns (numpy arrays of equal length N)."""
         count = len(fx)
         sec, nanosec = _check_stamp_columns(sec, nanosec, count)
@@ -706,7 +724,9 @@ class WrenchStampedEncoder:
         return _bulk_encode(self._layout, columns)
 
 
-def encode_joint_state(sec, nanosec, frame_id, names, position, velocity, effort):
+def encode_joint_state(sec: int, nanosec: int, frame_id: str, names: Sequence[str],
+                       position: Sequence[float], velocity: Sequence[float],
+                       effort: Sequence[float]) -> bytes:
     """
     Return the CDR bytes of a ``sensor_msgs/msg/JointState`` with any number of joints.
 
@@ -737,7 +757,7 @@ class MultiJointStateEncoder:
     (:class:`SingleJointStateEncoder` is one joint, with an effort when there is one).
     """
 
-    def __init__(self, frame_id, joint_names):
+    def __init__(self, frame_id: str, joint_names: Sequence[str]) -> None:
         """Lay out messages with this ``frame_id`` and the joints ``joint_names`` (in order)."""
         self.frame_id = frame_id
         self.joint_names = tuple(joint_names)
@@ -755,10 +775,12 @@ class MultiJointStateEncoder:
         self._pack = self._layout.packer.pack
         # The packer's arguments: constants where they are, the fields (sec, nanosec, the
         # positions, the velocities) at these places.
-        self._arguments = [part if isinstance(part, bytes) else None for part in layout.parts]
+        self._arguments: List[Any] = [part if isinstance(part, bytes) else None
+                                      for part in layout.parts]
         self._slots = [k for k, part in enumerate(layout.parts) if not isinstance(part, bytes)]
 
-    def encode(self, sec, nanosec, positions, velocities):
+    def encode(self, sec: int, nanosec: int, positions: Sequence[float],
+               velocities: Sequence[float]) -> bytes:
         """
         Return the CDR bytes of one message.
 
@@ -773,7 +795,8 @@ class MultiJointStateEncoder:
         except struct.error as exc:
             raise _encode_failed(exc, 'JointState') from None
 
-    def encode_many(self, sec, nanosec, positions, velocities):
+    def encode_many(self, sec: Any, nanosec: ArrayLike, positions: ArrayLike,
+                    velocities: ArrayLike) -> List[bytes]:
         """Return one message per row: ``positions``, ``velocities`` of shape (N, joints)."""
         count = len(sec)
         sec, nanosec = _check_stamp_columns(sec, nanosec, count)
