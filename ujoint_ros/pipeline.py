@@ -13,10 +13,11 @@ worked out once per layout, not once per message.
 
 import collections
 import math
-from typing import NamedTuple
+from typing import (Any, Callable, Counter, Dict, Mapping, NamedTuple, Optional, Sequence,
+                    Tuple, Union)
 
-from ujoint_ros.estimator import InputEstimator
-from ujoint_ros.model import LOCK_ANGLE
+from ujoint_ros.estimator import EstimatorSettings, InputEstimator
+from ujoint_ros.model import CardanJoint, LOCK_ANGLE
 
 # Reasons an input is dropped (no outputs).
 DROP_MALFORMED = 'malformed'
@@ -53,7 +54,13 @@ REPAIR_REASONS = (REPAIR_NON_FINITE_VELOCITY, REPAIR_NON_FINITE_EFFORT, REPAIR_Z
 #: benchmarks/NOTES.md).
 _new_tuple = tuple.__new__
 
-_RESET_REPAIRS = {'backwards': REPAIR_STAMP_BACKWARDS, 'gap': REPAIR_GAP}
+#: What the input rules give an accepted input: (sec, nanosec, phi1, omega1, epsilon1,
+#: torque1) and, with a moving bend, the bend (alpha, alpha-dot, alpha-double-dot).
+Accepted = Tuple[Any, ...]
+#: A message's header stamp's stand-in: int ns, or a callable returning it.
+ReceiveTime = Union[int, Callable[[], int]]
+
+_RESET_REPAIRS: Dict[Optional[str], str] = {'backwards': REPAIR_STAMP_BACKWARDS, 'gap': REPAIR_GAP}
 
 
 class PipelineOutput(NamedTuple):
@@ -67,12 +74,12 @@ class PipelineOutput(NamedTuple):
     phi1: float
     omega1: float
     epsilon1: float
-    torque1: object
+    torque1: Optional[float]
     #: the model's JointSolution (floats and tuples), or its OutputState (``state_only``)
-    solution: object
+    solution: Any
     #: with a moving bend, the (alpha, alpha-dot, alpha-double-dot) the model was fed (rad,
     #: rad/s, rad/s^2); None for a fixed bend
-    bend: object = None
+    bend: Optional[Tuple[float, float, float]] = None
 
 
 class JointPipeline:
@@ -90,48 +97,53 @@ class JointPipeline:
     With ``input_joint`` '' a message then holds exactly that joint and one other.
     """
 
-    def __init__(self, joint, estimator_settings, input_joint='', shaft_angle_joint=''):
+    def __init__(self, joint: CardanJoint, estimator_settings: EstimatorSettings,
+                 input_joint: str = '', shaft_angle_joint: str = '') -> None:
         self.joint = joint
         self.input_joint = input_joint
         self.shaft_angle_joint = shaft_angle_joint
         #: the bend (alpha, alpha-dot, alpha-double-dot) of the last accepted input, or None
-        self.last_bend = None
+        self.last_bend: Optional[Tuple[float, float, float]] = None
         # Chosen once: the fixed bend's path checks nothing of the moving one's.
         self._solve = self._solve_moving if shaft_angle_joint else self._solve_fixed
-        self.drops = collections.Counter()
-        self.repairs = collections.Counter()
+        self.drops: Counter[str] = collections.Counter()
+        self.repairs: Counter[str] = collections.Counter()
         self.accepted = 0
         # What the last message layout seen by accept_read or process_read means: the
         # layout, and where its input joint's values are (or why it is dropped).
-        self._read_layout = self._read_at = None
+        self._read_layout: Any = None
+        self._read_at: Any = None
+        self._read_bend_at: Any = None
         self.set_estimator_settings(estimator_settings)
 
-    def set_joint(self, joint):
+    def set_joint(self, joint: CardanJoint) -> None:
         """Use a new joint geometry from the next input on (the estimator keeps its state)."""
         self.joint = joint
 
     @property
-    def shaft_angle(self):
+    def shaft_angle(self) -> float:
         """Return the bend angle (rad) now: the last accepted input's, else the joint's."""
         return self.joint.shaft_angle if self.last_bend is None else self.last_bend[0]
 
-    def set_estimator_settings(self, settings):
+    def set_estimator_settings(self, settings: EstimatorSettings) -> None:
         """Restart the estimator with new settings."""
         self.estimator = InputEstimator(settings)
         # The bend's own estimator: the same filter; assume_constant_speed is the input's.
         self._bend_estimator = InputEstimator(settings._replace(assume_constant_speed=False))
         self._max_gap_ns = settings.max_gap * 1e9
-        self._last_stamp_ns = None
+        self._last_stamp_ns: Optional[int] = None
         # The estimator works in float seconds since the first stamp: epoch seconds as floats
         # would lose a quarter of a microsecond, 2e-4 of a 1 kHz sample interval.
-        self._origin_ns = None
+        self._origin_ns: Optional[int] = None
 
-    def drop(self, reason):
+    def drop(self, reason: str) -> None:
         """Count a drop the caller decided on (for example a message that did not decode)."""
         self.drops[reason] += 1
 
-    def process(self, sec, nanosec, name, position, velocity, effort, receive_time_ns,
-                state_only=False):
+    def process(self, sec: int, nanosec: int, name: Sequence[str], position: Sequence[float],
+                velocity: Sequence[float], effort: Sequence[float],
+                receive_time_ns: ReceiveTime,
+                state_only: bool = False) -> Optional[PipelineOutput]:
         """
         Apply the input rules to one message and solve; return a :class:`PipelineOutput` or None.
 
@@ -143,7 +155,9 @@ class JointPipeline:
             self._accept(sec, nanosec, name, position, velocity, effort, receive_time_ns),
             state_only)
 
-    def process_read(self, layout, sec, nanosec, values, receive_time_ns, state_only=False):
+    def process_read(self, layout: Any, sec: int, nanosec: int, values: Sequence[Any],
+                     receive_time_ns: ReceiveTime,
+                     state_only: bool = False) -> Optional[PipelineOutput]:
         """
         :meth:`process` for a message as :func:`ujoint_ros.cdr.read_joint_state` returns it.
 
@@ -154,7 +168,8 @@ class JointPipeline:
         return self._solve(self._accept_read(layout, sec, nanosec, values, receive_time_ns),
                            state_only)
 
-    def _solve_fixed(self, accepted, state_only):
+    def _solve_fixed(self, accepted: Optional[Accepted],
+                     state_only: bool) -> Optional[PipelineOutput]:
         if accepted is None:
             return None
         _, _, phi1, omega1, epsilon1, torque1 = accepted
@@ -162,7 +177,8 @@ class JointPipeline:
         return _new_tuple(PipelineOutput, (*accepted, solve(phi1, omega1, epsilon1, torque1,
                                                             check=False), None))
 
-    def _solve_moving(self, accepted, state_only):
+    def _solve_moving(self, accepted: Optional[Accepted],
+                      state_only: bool) -> Optional[PipelineOutput]:
         if accepted is None:
             return None
         sec, nanosec, phi1, omega1, epsilon1, torque1, bend = accepted
@@ -172,7 +188,9 @@ class JointPipeline:
             solve(phi1, omega1, epsilon1, torque1, False, shaft_angle=bend[0],
                   shaft_angle_rate=bend[1], shaft_angle_acceleration=bend[2]), bend))
 
-    def accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
+    def accept(self, sec: int, nanosec: int, name: Sequence[str], position: Sequence[float],
+               velocity: Sequence[float], effort: Sequence[float],
+               receive_time_ns: ReceiveTime) -> Optional[PipelineOutput]:
         """
         Apply the input rules to one message, without the model; return a PipelineOutput or None.
 
@@ -186,12 +204,14 @@ class JointPipeline:
         accepted = self._accept(sec, nanosec, name, position, velocity, effort, receive_time_ns)
         return None if accepted is None else _output_without_solution(accepted)
 
-    def accept_read(self, layout, sec, nanosec, values, receive_time_ns):
+    def accept_read(self, layout: Any, sec: int, nanosec: int, values: Sequence[Any],
+                    receive_time_ns: ReceiveTime) -> Optional[PipelineOutput]:
         """:meth:`accept` for a message as :meth:`process_read` takes it."""
         accepted = self._accept_read(layout, sec, nanosec, values, receive_time_ns)
         return None if accepted is None else _output_without_solution(accepted)
 
-    def joint_index(self, name, position_count, velocity_count, effort_count):
+    def joint_index(self, name: Sequence[str], position_count: int, velocity_count: int,
+                    effort_count: int) -> Union[int, str]:
         """
         Return which joint of a message is the input, or why such a message is dropped.
 
@@ -213,7 +233,8 @@ class JointPipeline:
             except ValueError:
                 return DROP_JOINT_MISSING
         if self.shaft_angle_joint:
-            bend = self.bend_index(name)
+            # Any: narrowed by the class test below, which mypy does not follow
+            bend: Any = self.bend_index(name)
             if bend.__class__ is str:
                 return bend
             return 1 - bend if count == 2 else DROP_NOT_SINGLE_JOINT
@@ -221,22 +242,25 @@ class JointPipeline:
             return 0
         return DROP_NOT_SINGLE_JOINT
 
-    def bend_index(self, name):
+    def bend_index(self, name: Sequence[str]) -> Union[int, str]:
         """Return the index of ``shaft_angle_joint`` in a message's names, or why it is missing."""
         try:
             return name.index(self.shaft_angle_joint)
         except ValueError:
             return DROP_SHAFT_ANGLE_MISSING
 
-    def _accept(self, sec, nanosec, name, position, velocity, effort, receive_time_ns):
+    def _accept(self, sec: int, nanosec: int, name: Sequence[str], position: Sequence[float],
+                velocity: Sequence[float], effort: Sequence[float],
+                receive_time_ns: ReceiveTime) -> Optional[Accepted]:
         """Return :meth:`accept`'s fields but the solution, as a plain tuple (none to build)."""
-        index = self.joint_index(name, len(position), len(velocity), len(effort))
+        # Any: an int or a drop reason, told apart by their class (mypy does not narrow it)
+        index: Any = self.joint_index(name, len(position), len(velocity), len(effort))
         if index.__class__ is str:
             self.drops[index] += 1
             return None
         bend = None
         if self.shaft_angle_joint:
-            at = self.bend_index(name)
+            at: Any = self.bend_index(name)
             if at.__class__ is str:
                 self.drops[at] += 1
                 return None
@@ -245,14 +269,16 @@ class JointPipeline:
                                    velocity[index] if velocity else None,
                                    effort[index] if effort else None, receive_time_ns, bend)
 
-    def _accept_read(self, layout, sec, nanosec, values, receive_time_ns):
+    def _accept_read(self, layout: Any, sec: int, nanosec: int, values: Sequence[Any],
+                     receive_time_ns: ReceiveTime) -> Optional[Accepted]:
         """Return :meth:`accept_read`'s fields but the solution, as :meth:`_accept` does."""
         if layout is not self._read_layout:
-            index = self.joint_index(layout.name, *layout.counts)
+            # Any: an int or a drop reason, told apart by their class (mypy does not narrow it)
+            index: Any = self.joint_index(layout.name, *layout.counts)
             self._read_layout = layout
             self._read_at = index if index.__class__ is str else layout.value_indices(index)
             if self.shaft_angle_joint and index.__class__ is not str:
-                bend = self.bend_index(layout.name)
+                bend: Any = self.bend_index(layout.name)
                 self._read_bend_at = bend if bend.__class__ is str else layout.value_indices(
                     bend)[:2]
         at = self._read_at
@@ -272,8 +298,10 @@ class JointPipeline:
                                    None if effort_at is None else values[effort_at],
                                    receive_time_ns, bend)
 
-    def _accept_values(self, sec, nanosec, phi1, measured_speed, torque1, receive_time_ns,
-                       bend=None):
+    def _accept_values(self, sec: int, nanosec: int, phi1: float,
+                       measured_speed: Optional[float], torque1: Optional[float],
+                       receive_time_ns: ReceiveTime,
+                       bend: Optional[Tuple[Any, ...]] = None) -> Optional[Accepted]:
         """
         Apply the rules on the input joint's values, after :meth:`joint_index`.
 
@@ -359,14 +387,15 @@ class JointPipeline:
         return sec, nanosec, phi1, omega1, epsilon1, torque1
 
 
-def _output_without_solution(accepted):
+def _output_without_solution(accepted: Accepted) -> PipelineOutput:
     """Return the PipelineOutput of an accepted input's fields, its solution None."""
     if len(accepted) == 7:
         return PipelineOutput(*accepted[:6], None, accepted[6])
-    return PipelineOutput(*accepted, None)
+    return PipelineOutput(*accepted, None)  # type: ignore[call-arg]  # the six fields
 
 
-def no_answer_reason(drops, topic, input_joint, names):
+def no_answer_reason(drops: Mapping[str, int], topic: str, input_joint: str,
+                     names: Sequence[str]) -> str:
     """
     Return, as one line, why no input on ``topic`` was answered, and what would answer them.
 
