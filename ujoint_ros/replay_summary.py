@@ -14,6 +14,7 @@ import csv
 import json
 import math
 from pathlib import Path
+from typing import Any, Counter, Dict, Iterable, List, Mapping, Optional, Sequence, Union
 
 import numpy as np
 from ujoint_ros.pipeline import DROP_REASONS, REPAIR_REASONS
@@ -41,7 +42,8 @@ class ReplaySummary:
     interruption), else None; the counts then cover what was done up to it.
     """
 
-    def __init__(self, input_path, output_path, input_topic, topics, joint):
+    def __init__(self, input_path: Union[str, Path], output_path: Union[str, Path],
+                 input_topic: Optional[str], topics: Sequence[str], joint: Any) -> None:
         """Start empty, for the output ``topics`` (full names, in order) and a ``CardanJoint``."""
         self.input_path = input_path
         self.output_path = output_path
@@ -54,9 +56,9 @@ class ReplaySummary:
         #: inputs answered with outputs, copied messages, messages written per output topic
         self.accepted = 0
         self.copied = 0
-        self.written = collections.Counter()
-        self.drops = collections.Counter()
-        self.repairs = collections.Counter()
+        self.written: Counter[str] = collections.Counter()
+        self.drops: Counter[str] = collections.Counter()
+        self.repairs: Counter[str] = collections.Counter()
         #: extremes of omega2 / omega1 over outputs with omega1 != 0
         self.ratio_min = math.inf
         self.ratio_max = -math.inf
@@ -64,25 +66,25 @@ class ReplaySummary:
         #: cross, the moments on the input and output shafts
         self.peaks = dict.fromkeys(PEAKS, 0.0)
         self.elapsed = 0.0
-        self.error = None
+        self.error: Optional[str] = None
         #: a ReplayIdentification when identify_output_joint is set
-        self.identification = None
+        self.identification: Any = None
         #: rows written to the table with --format parquet (one per answered input), else None
-        self.table_rows = None
+        self.table_rows: Optional[int] = None
 
     @property
-    def outputs_written(self):
+    def outputs_written(self) -> int:
         """Return the output messages written (copied inputs not counted), or table rows."""
         if self.table_rows is not None:
             return self.table_rows
         return sum(self.written[topic] for topic in self.topics)
 
     @property
-    def rate(self):
+    def rate(self) -> float:
         """Return the messages read per second of elapsed time (msg/s)."""
         return self.read / self.elapsed if self.elapsed > 0.0 else math.inf
 
-    def add_solutions(self, omega1, torque1, has_torque, solution):
+    def add_solutions(self, omega1: Any, torque1: Any, has_torque: Any, solution: Any) -> None:
         """Fold one block's model inputs and outputs into the extremes."""
         speed = solution.output_speed
         moving = omega1 != 0.0
@@ -99,11 +101,11 @@ class ReplaySummary:
             self._peak('output_shaft_moment',
                        np.linalg.norm(solution.output_shaft_moment[has_torque], axis=-1))
 
-    def _peak(self, name, magnitudes):
+    def _peak(self, name: str, magnitudes: Any) -> None:
         if magnitudes.size:
             self.peaks[name] = max(self.peaks[name], float(np.max(magnitudes)))
 
-    def as_dict(self):
+    def as_dict(self) -> Dict[str, Any]:
         """
         Return the summary as plain values (str, int, float, None, dicts of them): picklable.
 
@@ -138,7 +140,7 @@ class ReplaySummary:
                                else self.identification.last_report()),
         }
 
-    def report(self):
+    def report(self) -> str:
         """Return the summary as text, one fact per line."""
         cos_a = math.cos(self.joint.shaft_angle)
         lines = [
@@ -174,7 +176,7 @@ class ReplaySummary:
         return '\n'.join(lines)
 
 
-def _counts(counter, reasons):
+def _counts(counter: Mapping[str, int], reasons: Sequence[str]) -> str:
     total = sum(counter.values())
     if not total:
         return '0'
@@ -186,23 +188,23 @@ def _counts(counter, reasons):
 
 # -- many logs: the table and the --summary file ----------------------------------------------
 
-def _reasons(counts):
+def _reasons(counts: Mapping[str, int]) -> str:
     total = sum(counts.values())
     if not total:
         return '0'
     return f'{total} (' + ', '.join(f'{reason} {n}' for reason, n in counts.items()) + ')'
 
 
-def _number(value, spec):
+def _number(value: Optional[float], spec: str) -> str:
     return '-' if value is None else format(value, spec)
 
 
-def table(rows):
+def table(rows: Sequence[Mapping[str, Any]]) -> str:
     """Return the summary table as text: a header line, then one line per log."""
     header = ('log', 'status', 'messages', 'answered', 'dropped', 'repaired',
               'w2/w1 min', 'cos a', 'w2/w1 max', '1/cos a', 'peak |T1|', 'peak |T2|',
               'time s')
-    lines = [header]
+    lines: List[Sequence[str]] = [header]
     for row in rows:
         peaks = row['peaks']
         lines.append((
@@ -224,7 +226,7 @@ def table(rows):
     return '\n'.join(text)
 
 
-def csv_row(row):
+def csv_row(row: Mapping[str, Any]) -> Dict[str, Any]:
     """Return one row of the --summary CSV as {column: value}."""
     flat = {name: row.get(name) for name in CSV_COLUMNS if name in row}
     flat['dropped'] = sum(row['drops'].values())
@@ -238,7 +240,7 @@ def csv_row(row):
     return {name: ('' if flat.get(name) is None else flat[name]) for name in CSV_COLUMNS}
 
 
-def write_summary(path, rows):
+def write_summary(path: Union[str, Path], rows: Iterable[Mapping[str, Any]]) -> None:
     """Write the rows to ``path``: CSV for ``.csv``, JSON (a list of the dicts) for ``.json``."""
     path = Path(path)
     if path.suffix.lower() == '.csv':
@@ -252,7 +254,7 @@ def write_summary(path, rows):
             stream.write('\n')
 
 
-def _finite(value):
+def _finite(value: Any) -> Any:
     """Return ``value`` with non-finite floats as None, which JSON has no number for."""
     if isinstance(value, dict):
         return {key: _finite(item) for key, item in value.items()}
@@ -263,7 +265,7 @@ def _finite(value):
     return value
 
 
-def summary_format(path):
+def summary_format(path: Union[str, Path]) -> str:
     """Return 'csv' or 'json' for a --summary path, or raise ValueError."""
     suffix = Path(path).suffix.lower()
     if suffix not in ('.csv', '.json'):
