@@ -12,12 +12,14 @@ output as a valid MCAP with what it read, logs not yet started are left out, and
 status is 130.
 """
 
-from concurrent.futures import as_completed, ProcessPoolExecutor
+from concurrent.futures import as_completed, Future, ProcessPoolExecutor
 import multiprocessing
 import os
 from pathlib import Path
 import re
 import signal
+from types import FrameType
+from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
 from ujoint_ros.replay_engine import (default_output_path, failed_summary, OUTPUT_SUFFIX,
                                       replay_file, ReplaySettings)
@@ -25,19 +27,24 @@ from ujoint_ros.replay_engine import (default_output_path, failed_summary, OUTPU
 #: The ``error`` of a log that an interruption left unstarted.
 NOT_STARTED = 'interrupted before it started'
 
+#: A path as the command line or a caller gives it.
+PathLike = Union[str, 'os.PathLike[str]']
+#: One worker's job: (input, output, keywords of replay_file).
+Job = Tuple[str, str, Mapping[str, Any]]
 
-def is_rosbag2_directory(path):
+
+def is_rosbag2_directory(path: PathLike) -> bool:
     """Return whether ``path`` is a rosbag2 directory (it holds a metadata.yaml)."""
     return (Path(path) / 'metadata.yaml').is_file()
 
 
-def logs_in_folder(folder):
+def logs_in_folder(folder: PathLike) -> List[Path]:
     """
     Return the logs directly in ``folder``, sorted: ``.mcap`` files and rosbag2 directories.
 
     Outputs of this command (``*_ujoint.mcap``) are skipped.
     """
-    found = []
+    found: List[Path] = []
     for child in sorted(Path(folder).iterdir()):
         if child.is_dir() and is_rosbag2_directory(child):
             found.append(child)
@@ -47,7 +54,7 @@ def logs_in_folder(folder):
     return found
 
 
-def is_folder_of_logs(path):
+def is_folder_of_logs(path: PathLike) -> bool:
     """
     Return whether ``path`` is a directory holding logs rather than one rosbag2 log.
 
@@ -63,7 +70,7 @@ def is_folder_of_logs(path):
     return bool(logs) and not any(rosbag2_file.fullmatch(log.name) for log in logs)
 
 
-def expand_logs(paths):
+def expand_logs(paths: Iterable[PathLike]) -> List[Path]:
     """
     Return the logs the command line names: files and rosbag2 directories as given, folders.
 
@@ -71,7 +78,8 @@ def expand_logs(paths):
     (a missing path, a directory without logs) is kept as given, so that it fails in its row.
     Each log is listed once.
     """
-    logs, seen = [], set()
+    logs: List[Path] = []
+    seen = set()
     for path in paths:
         for log in (logs_in_folder(path) if is_folder_of_logs(path) else [Path(path)]):
             key = os.path.realpath(log)
@@ -81,18 +89,19 @@ def expand_logs(paths):
     return logs
 
 
-def output_paths(logs, output_dir, output_format='mcap'):
+def output_paths(logs: Sequence[Path], output_dir: Optional[PathLike],
+                 output_format: str = 'mcap') -> List[Path]:
     """
     Return each log's output: ``<stem>_ujoint.mcap`` in ``output_dir`` (None: beside the log).
 
     ``<stem>_ujoint.parquet`` for the ``output_format`` 'parquet'. Raises ValueError if two
     logs would write the same file.
     """
-    outputs = []
+    outputs: List[Path] = []
     for log in logs:
         beside = default_output_path(log, output_format)
         outputs.append(beside if output_dir is None else Path(output_dir) / beside.name)
-    taken = {}
+    taken: Dict[str, Path] = {}
     for log, output in zip(logs, outputs):
         key = os.path.abspath(output)
         if key in taken:
@@ -115,19 +124,19 @@ class _Stop:
     requested = False
 
     @classmethod
-    def asked(cls):
+    def asked(cls) -> bool:
         return cls.requested
 
 
-def _on_sigint(signum, frame):
+def _on_sigint(signum: int, frame: Optional[FrameType]) -> None:
     _Stop.requested = True
 
 
-def _start_worker():
+def _start_worker() -> None:
     signal.signal(signal.SIGINT, _on_sigint)
 
 
-def replay_one(job):
+def replay_one(job: Job) -> Dict[str, Any]:
     """
     Replay one log in a worker; ``job`` is (input, output, keywords of replay_file).
 
@@ -135,12 +144,15 @@ def replay_one(job):
     """
     log, output, options = job
     if _Stop.requested:
-        return failed_summary(ReplaySettings(Path(log), Path(output)), NOT_STARTED,
-                              status='interrupted')
-    return replay_file(log, output, stop=_Stop.asked, **options)
+        return failed_summary(  # type: ignore[no-any-return]  # replay_engine: untyped
+            ReplaySettings(Path(log), Path(output)), NOT_STARTED, status='interrupted')
+    return replay_file(  # type: ignore[no-any-return]  # replay_engine: untyped
+        log, output, stop=_Stop.asked, **options)
 
 
-def replay_many(logs, outputs, options, jobs):
+def replay_many(logs: Sequence[PathLike], outputs: Sequence[PathLike],
+                options: Mapping[str, Any],
+                jobs: int) -> Tuple[List[Dict[str, Any]], bool]:
     """
     Replay ``logs`` into ``outputs`` with ``jobs`` worker processes; return the rows in order.
 
@@ -148,7 +160,7 @@ def replay_many(logs, outputs, options, jobs):
     interrupted). With ``jobs`` 1 the logs run one after the other in this process.
     """
     work = [(str(log), str(output), options) for log, output in zip(logs, outputs)]
-    rows = [None] * len(work)
+    rows: List[Any] = [None] * len(work)
     interrupted = False
     if jobs <= 1 or len(work) <= 1:
         # In this process, as a worker would: Ctrl-C stops the replay between blocks.
@@ -163,7 +175,7 @@ def replay_many(logs, outputs, options, jobs):
             _Stop.requested = False
     else:
         previous = signal.getsignal(signal.SIGINT)
-        futures = {}
+        futures: Dict[Future[Dict[str, Any]], int] = {}
         try:
             with ProcessPoolExecutor(max_workers=min(jobs, len(work)),
                                      initializer=_start_worker) as pool:
@@ -182,7 +194,7 @@ def replay_many(logs, outputs, options, jobs):
                     # others); a SIGINT of the command alone reaches them so.
                     for child in multiprocessing.active_children():
                         try:
-                            os.kill(child.pid, signal.SIGINT)
+                            os.kill(child.pid, signal.SIGINT)  # type: ignore[arg-type]  # started
                         except OSError:
                             pass
                     for future, k in futures.items():
@@ -198,11 +210,12 @@ def replay_many(logs, outputs, options, jobs):
     return rows, interrupted or any(row['status'] == 'interrupted' for row in rows)
 
 
-def _row_of(future, job):
+def _row_of(future: 'Future[Dict[str, Any]]', job: Job) -> Dict[str, Any]:
     """Return the row of a finished future; a worker that died gives a failed row."""
     try:
         return future.result()
     except Exception as error:  # noqa: B902 - a dead worker (BrokenProcessPool) or a bug
         log, output, _ = job
         reason = ' '.join(f'{log}: the worker failed: {type(error).__name__}: {error}'.split())
-        return failed_summary(ReplaySettings(Path(log), Path(output)), reason)
+        return failed_summary(  # type: ignore[no-any-return]  # replay_engine: untyped
+            ReplaySettings(Path(log), Path(output)), reason)
