@@ -18,6 +18,7 @@ import os
 from pathlib import Path
 import sys
 import time
+from typing import Any, Dict, Optional, Sequence
 
 from ujoint_ros import replay_many
 from ujoint_ros.bag import BagError, DEFAULT_CHUNK_SIZE
@@ -37,14 +38,14 @@ __all__ = ['build_parser', 'main', 'replay_file']
 
 # -- command line ------------------------------------------------------------------------------
 
-def _namespace_argument(text):
+def _namespace_argument(text: str) -> str:
     try:
         return normalize_namespace(text)
     except ValueError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
 
 
-def _positive_int(text):
+def _positive_int(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -54,7 +55,7 @@ def _positive_int(text):
     return value
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     """Return the argparse parser of ``ujoint_replay``."""
     parser = argparse.ArgumentParser(
         prog=PROG,
@@ -111,7 +112,7 @@ def build_parser():
     return parser
 
 
-def main(argv=None) -> int:
+def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``ujoint_replay``; return 0, 1 for a problem with a file, 2 for a usage error."""
     parser = build_parser()
     try:
@@ -169,13 +170,13 @@ def main(argv=None) -> int:
     return 0
 
 
-def _usage_error(parser, text):
+def _usage_error(parser: argparse.ArgumentParser, text: str) -> int:
     parser.print_usage(sys.stderr)
     print(f'{PROG}: error: {text}', file=sys.stderr)
     return 2
 
 
-def _main_many(args):
+def _main_many(args: argparse.Namespace) -> int:
     """Replay many logs (``main`` with several LOGs or a folder); return the exit status."""
     logs = replay_many.expand_logs(args.input)
     try:
@@ -183,11 +184,12 @@ def _main_many(args):
     except ValueError as error:
         print(f'{PROG}: {error}', file=sys.stderr)
         return 1
-    options = {'params': args.params_file, 'input_topic': args.input_topic,
-               'namespace': args.namespace, 'copy_input': args.copy_input,
-               'force': args.force, 'compression': args.compression,
-               'chunk_size': args.chunk_size, 'max_chunk_size': args.max_chunk_size,
-               'output_format': args.output_format}
+    options: Dict[str, Any] = {
+        'params': args.params_file, 'input_topic': args.input_topic,
+        'namespace': args.namespace, 'copy_input': args.copy_input,
+        'force': args.force, 'compression': args.compression,
+        'chunk_size': args.chunk_size, 'max_chunk_size': args.max_chunk_size,
+        'output_format': args.output_format}
     started = time.monotonic()
     if args.dask:
         from ujoint_ros import replay_dask   # distributed is imported for --dask only

@@ -23,7 +23,7 @@ import os
 from pathlib import Path
 import signal
 import time
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Sequence, Tuple
 import uuid
 
 from ujoint_ros.replay_engine import failed_summary, replay_file, ReplaySettings
@@ -49,17 +49,17 @@ class _ClusterStop:
     scheduler each time).
     """
 
-    def __init__(self, name: str):
+    def __init__(self, name: str) -> None:
         self.name = name
-        self._event = None
+        self._event: Any = None
         self._asked = -float('inf')
         self._set = False
 
-    def __getstate__(self):
+    def __getstate__(self) -> Dict[str, str]:
         return {'name': self.name}
 
-    def __setstate__(self, state):
-        self.__init__(state['name'])
+    def __setstate__(self, state: Dict[str, str]) -> None:
+        self.__init__(state['name'])  # type: ignore[misc]  # no subclass: this very class
 
     def __call__(self) -> bool:
         if self._set:
@@ -82,9 +82,10 @@ def replay_on_worker(log: str, output: str, options: Dict, stop_event: str) -> D
     """
     stop = _ClusterStop(stop_event)
     if stop():
-        return failed_summary(ReplaySettings(Path(log), Path(output)), NOT_STARTED,
-                              status='interrupted')
-    return replay_file(log, output, stop=stop, **options)
+        return failed_summary(  # type: ignore[no-any-return]  # replay_engine: untyped
+            ReplaySettings(Path(log), Path(output)), NOT_STARTED, status='interrupted')
+    return replay_file(  # type: ignore[no-any-return]  # replay_engine: untyped
+        log, output, stop=stop, **options)
 
 
 def _portable(options: Dict) -> Dict:
@@ -93,7 +94,7 @@ def _portable(options: Dict) -> Dict:
             for key, value in options.items()}
 
 
-def connect(address: str, timeout: float = CONNECT_TIMEOUT_S):
+def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
     """Return a ``distributed.Client`` of the scheduler at ``address``, or raise ClusterError."""
     try:
         from distributed import Client
@@ -108,8 +109,8 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT_S):
                            f'{reason}') from None
 
 
-def replay_on_cluster(address, logs: Sequence, outputs: Sequence, options: Dict,
-                      client=None) -> Tuple[List[Dict], bool]:
+def replay_on_cluster(address: str, logs: Sequence[Any], outputs: Sequence[Any], options: Dict,
+                      client: Any = None) -> Tuple[List[Dict], bool]:
     """
     Replay ``logs`` into ``outputs`` on the Dask cluster at ``address``; (rows, interrupted).
 
@@ -129,7 +130,8 @@ def replay_on_cluster(address, logs: Sequence, outputs: Sequence, options: Dict,
             client.close()
 
 
-def _run(client, logs, outputs, options):
+def _run(client: Any, logs: Sequence[Any], outputs: Sequence[Any],
+         options: Dict) -> Tuple[List[Dict], bool]:
     from distributed import as_completed, Event
     work = [(os.path.abspath(log), os.path.abspath(output)) for log, output in zip(logs, outputs)]
     stop_name = f'ujoint_replay-stop-{uuid.uuid4().hex}'
@@ -157,20 +159,23 @@ def _run(client, logs, outputs, options):
     finally:
         signal.signal(signal.SIGINT, previous)
         stop_event.clear()
-    return rows, interrupted or any(row['status'] == 'interrupted' for row in rows)
+    # Every row is set: each future's row is taken above, also after a Ctrl-C.
+    return rows, interrupted or any(  # type: ignore[return-value]
+        row['status'] == 'interrupted' for row in rows)  # type: ignore[index]
 
 
-def _row_of(future, job):
+def _row_of(future: Any, job: Tuple[str, str]) -> Dict:
     """Return a finished task's row; a task that failed (its worker died) gives a failed row."""
     try:
-        return future.result()
+        return future.result()  # type: ignore[no-any-return]  # distributed: untyped here
     except Exception as error:  # noqa: B902 - KilledWorker, a lost scheduler, or a bug
         log, output = job
         reason = ' '.join(f'{log}: the Dask task failed: {type(error).__name__}: '
                           f'{error}'.split())
-        return failed_summary(ReplaySettings(Path(log), Path(output)), reason)
+        return failed_summary(  # type: ignore[no-any-return]  # replay_engine: untyped
+            ReplaySettings(Path(log), Path(output)), reason)
 
 
-def workers(client) -> int:
+def workers(client: Any) -> int:
     """Return the number of workers the cluster has now."""
     return len(client.scheduler_info().get('workers', {}))
