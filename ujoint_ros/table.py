@@ -52,7 +52,7 @@ dataset, the ``log`` column telling them apart: ``pyarrow.dataset.dataset(folder
 
 import json
 from pathlib import Path
-from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple
+from typing import Any, BinaryIO, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import pyarrow as pa
@@ -92,7 +92,9 @@ class Column:
 
     def arrow_field(self, namespace: str = '') -> pa.Field:
         """Return the pyarrow field, its metadata the unit, description, topic and field."""
-        metadata = {'unit': self.unit, 'description': self.description}
+        metadata: Dict[str, Optional[str]] = {'unit': self.unit,
+                                              'description': self.description}
+        # A column with a topic names its field too (every one in columns() does).
         if self.topic is not None:
             metadata['topic'] = f'{namespace.rstrip("/")}/{self.topic}'
             metadata['field'] = self.field
@@ -101,7 +103,7 @@ class Column:
         if self.joint is not None:
             metadata['joint'] = self.joint
         return pa.field(self.name, self.type, nullable=self.nullable,
-                        metadata={key.encode(): value.encode()
+                        metadata={key.encode(): value.encode()  # type: ignore[union-attr]
                                   for key, value in metadata.items()})
 
 
@@ -178,7 +180,7 @@ def columns(*, moving_bend: bool, base_frame: str, cross_frame: str, output_join
     return tuple(table)
 
 
-def log_name(input_path) -> str:
+def log_name(input_path: Union[str, Path]) -> str:
     """Return a log's name for the ``log`` column: the stem of a file, a directory's name."""
     path = Path(input_path)
     return path.name if path.is_dir() else path.stem
@@ -193,10 +195,11 @@ class TableWriter:
     pyarrow's writer, so memory stays that of one block.
     """
 
-    def __init__(self, path, *, log: str, parameters: Mapping[str, object], shaft_angle: float,
-                 yoke_phase: float, cross_joints: Sequence[str], namespace: str = '',
+    def __init__(self, path: Union[str, Path], *, log: str, parameters: Mapping[str, object],
+                 shaft_angle: float, yoke_phase: float, cross_joints: Sequence[str],
+                 namespace: str = '',
                  source: Optional[Mapping[str, object]] = None, compression: str = 'zstd',
-                 overwrite: bool = False):
+                 overwrite: bool = False) -> None:
         """
         Open ``path`` for writing.
 
@@ -227,7 +230,7 @@ class TableWriter:
         self.rows = 0
         # Opened exclusively, as BagWriter opens its MCAP: an existing file is never truncated
         # by mistake; pyarrow writes into the stream it is given.
-        self._stream = open(self.path, 'wb' if overwrite else 'xb')
+        self._stream: Optional[BinaryIO] = open(self.path, 'wb' if overwrite else 'xb')
         # Floats as BYTE_STREAM_SPLIT (their bytes regrouped by place: the exponents and high
         # mantissa bytes of neighbouring samples compress together), the stamps as deltas (a
         # steady rate is a run of equal numbers): 25 % smaller than PLAIN under zstd for 1 M
@@ -244,16 +247,17 @@ class TableWriter:
             self._stream.close()
             raise
 
-    def __enter__(self):
+    def __enter__(self) -> 'TableWriter':
         """Return the writer."""
         return self
 
-    def __exit__(self, *exc_info):
+    def __exit__(self, *exc_info: object) -> None:
         """Close the file (see :meth:`close`)."""
         self.close()
 
-    def write(self, *, sec, nanosec, log_time, phi1, omega1, epsilon1, torque1, has_torque,
-              solution, cross_position, cross_velocity,
+    def write(self, *, sec: Any, nanosec: Any, log_time: Any, phi1: Any, omega1: Any,
+              epsilon1: Any, torque1: Any, has_torque: Any, solution: Any,
+              cross_position: Any, cross_velocity: Any,
               bend: Optional[Mapping[str, np.ndarray]] = None) -> None:
         """
         Append one block of answered inputs as a row group; every argument is an array (n,).
@@ -295,7 +299,7 @@ class TableWriter:
                 data[f'{name}_{axis}'] = pa.array(column, mask=mask) if nullable else column
         if self.moving_bend:
             for name in ('shaft_angle', 'shaft_angle_rate', 'shaft_angle_acceleration'):
-                data[name] = bend[name]
+                data[name] = bend[name]  # type: ignore[index]  # given with a moving bend
         (gamma, eta), (gamma_rate, eta_rate) = cross_position, cross_velocity
         data.update(cross_joint_position=gamma, cross_joint_velocity=gamma_rate,
                     output_pin_joint_position=eta, output_pin_joint_velocity=eta_rate)
@@ -321,7 +325,7 @@ class TableWriter:
         self.path.unlink(missing_ok=True)
 
 
-def _column_array(values, type_: pa.DataType, count: int) -> pa.Array:
+def _column_array(values: Any, type_: pa.DataType, count: int) -> pa.Array:
     """Return ``values`` (a numpy array, a scalar or a pyarrow array) as a column of ``count``."""
     if isinstance(values, (pa.Array, pa.ChunkedArray)):
         return values
@@ -333,23 +337,23 @@ def _column_array(values, type_: pa.DataType, count: int) -> pa.Array:
     return pa.array(np.ascontiguousarray(values[:count]), type_)
 
 
-def read_metadata(path) -> dict:
+def read_metadata(path: Union[str, Path]) -> Dict[str, Any]:
     """Return the ``ujoint_ros`` metadata of a table written here (the joint, frames, log)."""
     metadata = pq.read_schema(path).metadata or {}
     try:
-        return json.loads(metadata[b'ujoint_ros'])
+        return json.loads(metadata[b'ujoint_ros'])  # type: ignore[no-any-return]  # an object
     except (KeyError, ValueError):
         raise ValueError(f'{path}: no ujoint_ros metadata; not a table ujoint_replay '
                          'wrote') from None
 
 
-def units(path) -> Dict[str, str]:
+def units(path: Union[str, Path]) -> Dict[str, str]:
     """Return ``{column: unit}`` of a table written here, from its field metadata."""
     schema = pq.read_schema(path)
     return {field.name: (field.metadata or {}).get(b'unit', b'').decode()
             for field in schema}
 
 
-def dataset_files(folder) -> Iterable[Path]:
+def dataset_files(folder: Union[str, Path]) -> Iterable[Path]:
     """Return the tables ujoint_replay wrote into ``folder``, sorted."""
     return sorted(Path(folder).glob(f'*_ujoint{SUFFIX}'))
