@@ -18,7 +18,7 @@ block of inputs then costs one numpy structured array, whose bytes are the recor
 ``BagWriter.write_many`` would have written them one by one.
 """
 
-from typing import NamedTuple
+from typing import Any, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 from ujoint_ros import cdr
@@ -47,13 +47,13 @@ class JointStateBlock(NamedTuple):
     sec: np.ndarray
     nanosec: np.ndarray
     values: list
-    common: object
+    common: Optional['CommonRows']
 
 
 class CommonRows(NamedTuple):
     """The messages of a block that share ``layout``: their places, their bytes."""
 
-    layout: object
+    layout: cdr.JointStateLayout
     #: the messages' places in the block (int64)
     rows: np.ndarray
     #: their bytes, an (n, layout.size) uint8 array
@@ -61,7 +61,7 @@ class CommonRows(NamedTuple):
     #: byte offset of each double of the layout, in ``layout.unpack``'s order
     value_offsets: list
 
-    def column(self, value_index):
+    def column(self, value_index: int) -> np.ndarray:
         """Return the float64 column of ``values[value_index]`` as read_joint_state indexes it."""
         # values: header word, sec, nanosec, position count, positions, velocity count, ...
         position_count, velocity_count, _ = self.layout.counts
@@ -71,13 +71,15 @@ class CommonRows(NamedTuple):
         if double >= position_count + velocity_count:
             double -= 1
         at = self.value_offsets[double]
-        return self.raw[:, at:at + 8].copy().view('<f8')[:, 0]
+        # numpy types an indexed view as Any (the ignore below)
+        return self.raw[:, at:at + 8].copy().view('<f8')[:, 0]  # type: ignore[no-any-return]
 
 
-def _value_offsets(layout):
+def _value_offsets(layout: cdr.JointStateLayout) -> Tuple[List[int], List[int]]:
     """Return the byte offsets of the three count fields and of every double of ``layout``."""
     at = 12 + len(layout.names)
-    count_offsets, value_offsets = [], []
+    count_offsets: List[int] = []
+    value_offsets: List[int] = []
     for count in layout.counts:
         aligned = (at + 3) & -4
         pad = aligned & 4 if count else 0   # as JointStateLayout.of lays it out
@@ -88,7 +90,7 @@ def _value_offsets(layout):
     return count_offsets, value_offsets
 
 
-def decode_joint_states(datas):
+def decode_joint_states(datas: Sequence[bytes]) -> JointStateBlock:
     """
     Decode a list of CDR JointState buffers (bytes) into a :class:`JointStateBlock`.
 
@@ -96,13 +98,13 @@ def decode_joint_states(datas):
     :func:`cdr.read_joint_state` gives message by message.
     """
     count = len(datas)
-    layouts = [None] * count
-    values = [None] * count
-    errors = {}
+    layouts: List[Optional[cdr.JointStateLayout]] = [None] * count
+    values: List[Optional[Tuple[Any, ...]]] = [None] * count
+    errors: Dict[int, cdr.CdrError] = {}
     sec = np.zeros(count, dtype=np.int64)
     nanosec = np.zeros(count, dtype=np.int64)
-    common = None
-    first = None
+    common: Optional[CommonRows] = None
+    first: Optional[cdr.JointStateLayout] = None
     for k, data in enumerate(datas):
         try:
             first = cdr.read_joint_state(data)[0]
@@ -161,12 +163,14 @@ class RecordLayout:
     all share the input's log and publish times.
     """
 
-    def __init__(self, outputs):
+    def __init__(self, outputs: Sequence[Tuple[int, Any]]) -> None:
         """Lay out the records of ``outputs``; see the class docstring."""
-        names, formats, offsets = [], [], []
+        names: List[str] = []
+        formats: List[Any] = []
+        offsets: List[int] = []
         template = bytearray()
-        self.record_sizes = []
-        self.channels = []
+        self.record_sizes: List[int] = []
+        self.channels: List[int] = []
         for k, (channel, layout) in enumerate(outputs):
             base = len(template)
             body = layout.size
@@ -201,7 +205,8 @@ class RecordLayout:
         self.dtype = np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
                                'itemsize': self.size})
 
-    def fill(self, count, stamps, columns, sequences, log_times):
+    def fill(self, count: int, stamps: Tuple[Any, Any], columns: Mapping[Tuple[int, str], Any],
+             sequences: Sequence[Any], log_times: Any) -> bytes:
         """
         Return the records of ``count`` inputs as one bytes object.
 
