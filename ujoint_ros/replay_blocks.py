@@ -22,6 +22,7 @@ and has a fixed bend (:func:`supported`); the per-message path does the rest.
 
 import collections
 from itertools import islice
+from typing import Any, Callable, Dict, Iterable, List, Optional
 
 import numpy as np
 from ujoint_ros import cdr, topics
@@ -31,14 +32,14 @@ from ujoint_ros.cdr_block import decode_joint_states, RecordLayout
 from ujoint_ros.model import empty_solution, JointSolution
 
 
-def progress_asks_stop(progress, done, stop):
+def progress_asks_stop(progress: Any, done: int, stop: Optional[Callable[[], Any]]) -> bool:
     """Move ``progress`` (a tqdm bar, or None) to ``done`` messages; return what stop() says."""
     if progress is not None:
         progress.update(done - progress.n)
     return stop is not None and bool(stop())
 
 
-def supported(replayer):
+def supported(replayer: Any) -> bool:
     """Return whether ``replayer`` (a ``replay_engine._Replayer``) can take the block path."""
     return (not replayer.copy and replayer.identification is None
             and supports(replayer.pipeline))
@@ -47,17 +48,19 @@ def supported(replayer):
 class BlockReplay:
     """The block path of one replay, around its ``_Replayer`` (channels, encoders, summary)."""
 
-    def __init__(self, replayer, block_size, progress_step):
+    def __init__(self, replayer: Any, block_size: int, progress_step: int) -> None:
         """Wrap ``replayer``; lay out its records (none for a table output)."""
         self.replayer = replayer
         self.block_size = block_size
         self.progress_step = progress_step
         self.block_pipeline = BlockPipeline(replayer.pipeline)
-        self.plain = self.torque = None
+        # None only for a table output, which never lays out nor uses them (the ignores).
+        self.plain: RecordLayout = None  # type: ignore[assignment]
+        self.torque: RecordLayout = None  # type: ignore[assignment]
         if replayer.table is None:
             self._lay_out_records(replayer)
 
-    def _lay_out_records(self, replayer):
+    def _lay_out_records(self, replayer: Any) -> None:
         """Lay out the MCAP records of an input with and without torque."""
         # The replayer's outputs (topics.OUTPUTS' order: the node's publishing order, the
         # per-message path's order keys 1..6), each with its channel and bulk encoder.
@@ -79,16 +82,17 @@ class BlockReplay:
             (cross_states, cross_states_encoder._layout)])
         self.joint_count = len(cross_states_encoder.joint_names)
 
-    def run(self, messages, progress=None, stop=None):
+    def run(self, messages: Iterable[Any], progress: Any = None,
+            stop: Optional[Callable[[], Any]] = None) -> Optional[BaseException]:
         """``_Replayer.run`` for the block path: same returns, counts, progress and stops."""
         summary = self.replayer.summary
         iterator = iter(messages)
         # BagMessage tuples of the block; list.extend keeps what a damaged input yielded
         # before its BagError.
-        block = []
+        block: List[Any] = []
         read = 0
         next_progress = 1 if stop is not None else self.progress_step   # a stop asked at once
-        error = None
+        error: Optional[BaseException] = None
         try:
             while True:
                 wanted = min(self.block_size - len(block), next_progress - read - len(block))
@@ -119,7 +123,7 @@ class BlockReplay:
             progress.update(read - progress.n)
         return error
 
-    def _flush(self, block):
+    def _flush(self, block: List[Any]) -> None:
         """Decode, rule, solve, encode and write one block of messages; update the summary."""
         datas = [message[2] for message in block]
         log_times = [message[3] for message in block]
@@ -136,7 +140,7 @@ class BlockReplay:
             times = np.array(log_times, dtype=np.int64)[accepted.index]
             self._write(accepted, times)
 
-    def _write(self, accepted, log_times):
+    def _write(self, accepted: Any, log_times: np.ndarray) -> None:
         """Solve the accepted inputs and write their outputs, as ``_solve_block`` does."""
         replayer = self.replayer
         count = len(accepted.index)
@@ -160,12 +164,12 @@ class BlockReplay:
         position = np.stack(position, axis=-1)
         velocity = np.stack(velocity, axis=-1)
         writer = replayer.writer
-        sequence_base = {}
+        sequence_base: Dict[int, int] = {}
         for channel in self.torque.channels:
             sequence_base[channel] = writer.next_sequence(channel)
         torque_rows = np.flatnonzero(has_torque)
         plain_rows = np.flatnonzero(~has_torque)
-        blobs = {}
+        blobs: Dict[RecordLayout, bytes] = {}
         for layout, rows in ((self.plain, plain_rows), (self.torque, torque_rows)):
             if not len(rows):
                 continue
@@ -201,7 +205,8 @@ class BlockReplay:
             for channel in layout.channels:
                 replayer.summary.written[replayer.channel_topics[channel]] += len(rows)
 
-    def _hand_over(self, blobs, has_torque, log_times):
+    def _hand_over(self, blobs: Dict[RecordLayout, bytes], has_torque: np.ndarray,
+                   log_times: np.ndarray) -> None:
         """Interleave the two layouts' records in input order and give them to the writer."""
         writer = self.replayer.writer
         plain, torque = self.plain, self.torque
