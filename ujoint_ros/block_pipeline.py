@@ -22,8 +22,10 @@ Only the fixed bend is handled (``shaft_angle_joint`` empty): :func:`supports` s
 pipeline can go through here; the replay takes the per-message path otherwise.
 """
 
+from __future__ import annotations
+
 import math
-from typing import NamedTuple
+from typing import Any, Dict, List, NamedTuple, Sequence, Tuple, TYPE_CHECKING
 
 import numpy as np
 from ujoint_ros.estimator import _TWO_PI
@@ -32,6 +34,11 @@ from ujoint_ros.pipeline import (DROP_DUPLICATE_STAMP, DROP_MALFORMED, DROP_NON_
                                  REPAIR_GAP, REPAIR_NON_FINITE_EFFORT,
                                  REPAIR_NON_FINITE_VELOCITY, REPAIR_STAMP_BACKWARDS,
                                  REPAIR_ZERO_STAMP)
+
+if TYPE_CHECKING:   # for the annotations alone (postponed): no import at run time
+    from ujoint_ros.cdr import JointStateLayout
+    from ujoint_ros.cdr_block import JointStateBlock
+    from ujoint_ros.pipeline import JointPipeline
 
 #: pi: an angle step within [-pi, pi] is its own remainder modulo 2 pi (_TWO_PI = 2 * _PI)
 _PI = math.pi
@@ -45,7 +52,7 @@ class AcceptedBlock(NamedTuple):
     """The accepted inputs of a block, in order: what ``accept_read`` returned for each."""
 
     #: the accepted messages' places in the block (int64)
-    index: np.ndarray
+    index: np.ndarray  # type: ignore[assignment]  # the field's name hides tuple.index
     #: output stamp (s, ns; int64): the header stamp, or the log time for a zero stamp
     sec: np.ndarray
     nanosec: np.ndarray
@@ -58,7 +65,7 @@ class AcceptedBlock(NamedTuple):
     has_torque: np.ndarray
 
 
-def supports(pipeline):
+def supports(pipeline: JointPipeline) -> bool:
     """Return whether :class:`BlockPipeline` gives ``pipeline``'s results (fixed bend only)."""
     return not pipeline.shaft_angle_joint
 
@@ -66,23 +73,23 @@ def supports(pipeline):
 class BlockPipeline:
     """``pipeline.accept_read`` over blocks; ``pipeline`` keeps the counts and the state."""
 
-    def __init__(self, pipeline):
+    def __init__(self, pipeline: JointPipeline) -> None:
         """Wrap ``pipeline`` (a JointPipeline for which :func:`supports` is true)."""
         if not supports(pipeline):
             raise ValueError('the block path takes a fixed bend only (no shaft_angle_joint)')
         self.pipeline = pipeline
         #: layout -> (position, velocity, effort value indices) or a drop reason
-        self._meaning = {}
+        self._meaning: Dict[int, Tuple[Any, Any]] = {}
 
-    def _indices(self, layout):
+    def _indices(self, layout: JointStateLayout) -> Any:
         meaning = self._meaning.get(id(layout))
         if meaning is None or meaning[0] is not layout:
-            index = self.pipeline.joint_index(layout.name, *layout.counts)
+            index: Any = self.pipeline.joint_index(layout.name, *layout.counts)   # int or str
             at = index if index.__class__ is str else layout.value_indices(index)
             meaning = self._meaning[id(layout)] = (layout, at)
         return meaning[1]
 
-    def accept(self, block, log_times):
+    def accept(self, block: JointStateBlock, log_times: Sequence[int]) -> AcceptedBlock:
         """
         Apply the rules and the estimator to ``block`` (a JointStateBlock); return the accepted.
 
@@ -138,8 +145,9 @@ class BlockPipeline:
                             velocity[chosen], has_velocity[chosen], effort[chosen],
                             has_effort[chosen], log_times)
 
-    def _values(self, chosen, sec, nanosec, phi, velocity, has_velocity, effort, has_effort,
-                log_times):
+    def _values(self, chosen: np.ndarray, sec: np.ndarray, nanosec: np.ndarray, phi: np.ndarray,
+                velocity: np.ndarray, has_velocity: np.ndarray, effort: np.ndarray,
+                has_effort: np.ndarray, log_times: Sequence[int]) -> AcceptedBlock:
         """
         Apply the rules on values as masks (``_accept_values`` up to the estimator), then loop.
 
@@ -225,14 +233,16 @@ class BlockPipeline:
         torque_fits = (np.abs(torque) <= LARGEST_INPUT).tolist()
         kept, omega, epsilon = self._run(times, phi.tolist(), speeds, restart.tolist(),
                                          torque_fits)
-        kept = np.array(kept, dtype=np.int64)
+        kept = np.array(kept, dtype=np.int64)  # type: ignore[assignment]  # the list, as places
         pipeline.accepted += len(kept)
         return AcceptedBlock(
             chosen[kept], sec[kept], nanosec[kept], phi[kept],
             np.array(omega, dtype=np.float64), np.array(epsilon, dtype=np.float64),
             torque[kept], has_torque[kept])
 
-    def _run(self, times, phis, speeds, restarts, torque_fits):
+    def _run(self, times: Sequence[float], phis: Sequence[float], speeds: Sequence[Any],
+             restarts: Sequence[bool],
+             torque_fits: Sequence[bool]) -> Tuple[List[int], List[float], List[float]]:
         """
         Run the estimator over the fresh messages: ``InputEstimator.step`` inlined, and drops.
 
@@ -256,11 +266,15 @@ class BlockPipeline:
          velocity_fading) = (getattr(estimator, name) for name in _STATE)
         reset_reason = estimator.last_reset_reason
         n_duplicate = n_warmup = n_out_of_range = n_backwards = n_gap = 0
-        kept, omegas, epsilons = [], [], []
+        kept: List[int] = []
+        omegas: List[float] = []
+        epsilons: List[float] = []
         keep, keep_omega, keep_epsilon = kept.append, omegas.append, epsilons.append
         # exp(-omega_c dt) of the last dt: the velocity filter's dt is the position filter's
         # whenever every sample has a velocity, and a steady stream repeats its dt.
-        theta_dt = theta_last = None
+        # Any: None until the first dt (mypy would call them Optional in the arithmetic)
+        theta_dt: Any = None
+        theta_last: Any = None
         overflowed = False
         for k, (t, phi1, measured_speed, restart, torque_fits_k) in enumerate(zip(
                 times, phis, speeds, restarts, torque_fits)):
