@@ -32,13 +32,14 @@ import math
 from pathlib import Path
 import sys
 import time
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Set, Tuple, Union
 
 import numpy as np
 
 from ujoint_ros import cdr
 from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader,
                             DEFAULT_MAX_CHUNK_SIZE)
-from ujoint_ros.identify import identify, IdentifyError, output_angle, wrap
+from ujoint_ros.identify import Identification, identify, IdentifyError, output_angle, wrap
 from ujoint_ros.parameters import add_params_file_option, load_params_file
 
 PROG = 'ujoint_identify'
@@ -52,16 +53,18 @@ class LogError(Exception):
     """The log lacks what the fit needs; the message says what, on one line."""
 
 
-def _joint_samples(reader, topic, joints):
+def _joint_samples(reader: Any, topic: str, joints: Iterable[str]
+                   ) -> Tuple[Dict[str, Tuple[np.ndarray, np.ndarray, np.ndarray]], int, Set[str]]:
     """
     Return ``{joint: (stamps_ns, positions, velocities)}`` of the messages on ``topic``.
 
     Velocities are NaN where a message has none for the joint. Also returns the count of
     messages that could not be decoded and the names seen.
     """
-    found = {joint: ([], [], []) for joint in joints}
+    found: Dict[str, Tuple[List[int], List[float], List[float]]] = {
+        joint: ([], [], []) for joint in joints}
     bad = 0
-    seen = set()
+    seen: Set[str] = set()
     for message in reader.messages([topic]):
         try:
             fields = cdr.decode_joint_state(message.data)
@@ -87,13 +90,15 @@ def _joint_samples(reader, topic, joints):
     return arrays, bad, seen
 
 
-def _missing(joint, topic, seen):
+def _missing(joint: str, topic: str, seen: Iterable[str]) -> str:
     have = ', '.join(sorted(seen)) or 'none'
     return f'joint {joint!r} is in no message on {topic} (joints seen there: {have})'
 
 
-def load_samples(bag_path, input_topic, input_joint, output_joint, output_topic=None,
-                 stamp_tolerance=DEFAULT_STAMP_TOLERANCE, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
+def load_samples(bag_path: Union[str, Path], input_topic: str, input_joint: str,
+                 output_joint: str, output_topic: Optional[str] = None,
+                 stamp_tolerance: float = DEFAULT_STAMP_TOLERANCE,
+                 max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE) -> Tuple[Any, ...]:
     """
     Return ``(t, phi1, phi2, omega1, omega2, notes)`` read from the log at ``bag_path``.
 
@@ -127,11 +132,14 @@ def load_samples(bag_path, input_topic, input_joint, output_joint, output_topic=
             stamps, phi1, omega1 = samples[input_joint]
             if stamps.size == 0:
                 raise LogError(_missing(input_joint, input_topic, seen))
-            samples, bad_out, seen = _joint_samples(reader, output_topic, (output_joint,))
+            # Here output_topic is given (not same); mypy does not follow that (the ignores).
+            samples, bad_out, seen = _joint_samples(
+                reader, output_topic, (output_joint,))  # type: ignore[arg-type]
             bad += bad_out
             out_stamps, phi2, omega2 = samples[output_joint]
             if out_stamps.size == 0:
-                raise LogError(_missing(output_joint, output_topic, seen))
+                raise LogError(
+                    _missing(output_joint, output_topic, seen))  # type: ignore[arg-type]
     if bad:
         notes.append(f'{bad} messages could not be decoded and were left out')
     origin = int(stamps.min())
@@ -154,7 +162,8 @@ def load_samples(bag_path, input_topic, input_joint, output_joint, output_topic=
     return t, phi1, phi2, omega1, omega2, notes
 
 
-def write_params(path, result, input_joint, input_topic, source):
+def write_params(path: Union[str, Path], result: Identification, input_joint: str,
+                 input_topic: str, source: Union[str, Path]) -> None:
     """
     Write a ``ros__parameters`` file that ``ujoint_node`` and ``ujoint_replay`` take as it is.
 
@@ -179,7 +188,8 @@ def write_params(path, result, input_joint, input_topic, source):
     Path(path).write_text(text, encoding='utf-8')
 
 
-def plot_fit(path, phi1, phi2, result):
+def plot_fit(path: Union[str, Path], phi1: np.ndarray, phi2: np.ndarray,
+             result: Identification) -> None:
     """Draw the measured and fitted output-minus-input angle (deg) over the input angle."""
     import matplotlib
     matplotlib.use('Agg')
@@ -204,7 +214,7 @@ def plot_fit(path, phi1, phi2, result):
     pyplot.close(figure)
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     """Return the argparse parser of ``ujoint_identify``."""
     parser = argparse.ArgumentParser(
         prog=PROG,
@@ -246,7 +256,7 @@ JOINT_PARAMETERS = (('input_joint', '--input-joint', 'input_joint'),
                     ('output_joint', '--output-joint', 'identify_output_joint'))
 
 
-def joints_from_params(args):
+def joints_from_params(args: argparse.Namespace) -> str:
     """
     Fill ``args.input_joint`` and ``args.output_joint`` left out from ``args.params_file``.
 
@@ -263,7 +273,7 @@ def joints_from_params(args):
     return ''
 
 
-def run(args):
+def run(args: argparse.Namespace) -> Tuple[Identification, List[str], Tuple[Any, Any]]:
     """Identify from parsed ``args``; return the result. Raises LogError, BagError, ..."""
     t, phi1, phi2, omega1, omega2, notes = load_samples(
         args.bag, args.input_topic, args.input_joint, args.output_joint, args.output_topic,
@@ -284,7 +294,7 @@ def run(args):
     return result, notes, (phi1, phi2)
 
 
-def main(argv=None) -> int:
+def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``ujoint_identify``; return 0, 1 when the log cannot identify the joint, 2 usage."""
     parser = build_parser()
     try:
