@@ -187,6 +187,8 @@ def streams(draw):
     return datas, log_times, cuts
 
 
+# Hypothesis: 150 generated streams, each run through both pipelines.
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(streams(), st.sampled_from(['', 'in']), st.booleans(),
        st.sampled_from([0.25, 0.002]))

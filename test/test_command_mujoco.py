@@ -27,6 +27,8 @@ def tool():
     return module
 
 
+# Six seconds of MuJoCo simulation for each bend.
+@pytest.mark.slow
 @pytest.mark.parametrize('moving', [False, True], ids=['fixed', 'moving'])
 def test_converted_command_takes_the_output_speed_swing_below_half_a_percent(tool, moving):
     uniform = tool.swing(*tool.simulate(DURATION, converted=False, moving=moving))

@@ -170,6 +170,8 @@ def test_replay_without_copy_input(camera_log, tmp_path, capsys):
     assert messages_of(output, CAMERA_TOPIC) == []
 
 
+# Copies every camera frame of the log through the replay.
+@pytest.mark.slow
 def test_replay_with_copy_input_copies_the_frames(camera_log, tmp_path, capsys):
     bag, params, frames = camera_log
     output = tmp_path / 'copy.mcap'

@@ -33,6 +33,8 @@ def test_speeds_are_read_in_rpm_rad_per_s_and_hz():
             speed_argument(bad)
 
 
+# Draws the example's ratio plot (matplotlib) besides the check.
+@pytest.mark.slow
 def test_the_check_of_the_example_says_within_or_over_on_every_line(capsys, tmp_path):
     plot = tmp_path / 'ratio.png'
     code, out, _ = check(capsys, EXAMPLE, '--speed', '3000rpm', '--plot', plot)

@@ -11,6 +11,8 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 EXCLUDED = [str(REPO_ROOT / name) for name in ('.venv', 'build', 'install', 'log')]
 
 
+# flake8 over the whole tree: about half a minute here.
+@pytest.mark.slow
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8(monkeypatch):

@@ -338,6 +338,8 @@ def test_identify_refuses_a_hostile_file_in_one_line(tmp_path, name):
     assert str(path) in lines[0] and word in lines[0], lines[0]
 
 
+# Decompresses the bombs (gigabytes) to show their sizes are real.
+@pytest.mark.slow
 def test_the_bombs_are_real():
     import lz4.frame
     import zstandard

@@ -40,6 +40,8 @@ def shadowed(tmp_path, old, new, module=READER):
     return '--shadow-file', module, shadow
 
 
+# mypy over every typed module, from cold.
+@pytest.mark.slow
 def test_the_typed_modules_pass():
     code, report = mypy()
     assert code == 0, report

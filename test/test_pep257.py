@@ -12,6 +12,8 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 EXCLUDED = [str(REPO_ROOT / name) for name in ('.venv', 'build', 'install', 'log')]
 
 
+# pep257 over the whole tree.
+@pytest.mark.slow
 @pytest.mark.pep257
 @pytest.mark.linter
 def test_pep257():

@@ -142,6 +142,8 @@ def test_wrong_namespace_names_the_namespaces_it_looked_for(tmp_path, capsys):
     assert '/front_axle/output_joint_states' in error and error.count('\n') == 1
 
 
+# A replay, then a matplotlib plot of its output.
+@pytest.mark.slow
 def test_plot_of_the_readme_replay_output_with_its_params_file(tmp_path, capsys):
     """
     The README's replay line, then its plot line, with one params file (issue 28).

@@ -434,6 +434,8 @@ def test_quiet_prints_nothing_and_help_exits_zero(tmp_path, capsys):
     assert code == 2 and 'usage:' in stderr
 
 
+# Draws every update of the bar over a 3000-message replay.
+@pytest.mark.slow
 def test_progress_bar_goes_to_stderr_when_asked(tmp_path, capsys, monkeypatch):
     bag = single_joint_bag(tmp_path / 'run.mcap', 3000, np.random.default_rng(24))
     monkeypatch.setattr(replay_engine, 'PROGRESS_STEP', 500)

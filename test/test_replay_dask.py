@@ -24,6 +24,8 @@ from log_helpers import messages, without_times, write_long_log
 import pytest
 from ujoint_ros import replay, replay_engine, replay_many, replay_summary
 
+# Every test here starts a Dask cluster, or a scheduler and workers, of processes.
+pytestmark = pytest.mark.slow
 distributed = pytest.importorskip('distributed')
 replay_dask = pytest.importorskip('ujoint_ros.replay_dask')
 pq = pytest.importorskip('pyarrow.parquet')

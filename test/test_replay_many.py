@@ -178,6 +178,8 @@ def test_replay_file_returns_a_plain_picklable_summary_and_fails_softly(tmp_path
     assert again['status'] == 'failed' and '--force' in again['error']
 
 
+# Starts a Dask cluster of worker processes.
+@pytest.mark.slow
 def test_replay_file_on_a_dask_cluster_equals_the_sequential_replays(tmp_path):
     distributed = pytest.importorskip('distributed')
     logs = sorted(copy_logs(tmp_path / 'logs', bad=True).iterdir())
