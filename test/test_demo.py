@@ -134,13 +134,14 @@ class _Subscription:
         return self.publishers
 
 
-class _Rclpy:
-    """Spinning the listener finds the publishers of ``found`` (a subscription) at last."""
+class _Listener:
+    """A ujoint_ros.listener.Listener whose spinning finds ``found``'s publishers at last."""
 
     def __init__(self, found=None):
         self.found, self.spins = found, 0
+        self.executor = self
 
-    def spin_once(self, node, timeout_sec):
+    def spin_once(self, timeout_sec):
         self.spins += 1
         if self.found is not None and self.spins == 3:
             self.found.publishers = 1
@@ -149,11 +150,11 @@ class _Rclpy:
 def test_drive_waits_for_every_output_and_a_dead_or_silent_node_is_named():
     """The demo starts the drive once each output has a publisher; else it says why not."""
     late = _Subscription(0)
-    rclpy = _Rclpy(found=late)
-    assert _wait_for_publishers(rclpy, None, [_Subscription(1), late], _Process(), 5.0) is None
-    assert rclpy.spins == 3, 'it spun until the last output was found'
+    listener = _Listener(found=late)
+    assert _wait_for_publishers(listener, [_Subscription(1), late], _Process(), 5.0) is None
+    assert listener.spins == 3, 'it spun until the last output was found'
 
-    problem = _wait_for_publishers(_Rclpy(), None, [_Subscription(0)], _Process(2), 5.0)
+    problem = _wait_for_publishers(_Listener(), [_Subscription(0)], _Process(2), 5.0)
     assert problem == 'ujoint_node exited with code 2 before it published'
-    problem = _wait_for_publishers(_Rclpy(), None, [_Subscription(0)], _Process(), 0.01)
+    problem = _wait_for_publishers(_Listener(), [_Subscription(0)], _Process(), 0.01)
     assert problem == 'ujoint_node published no outputs within 0 s'

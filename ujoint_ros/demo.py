@@ -14,21 +14,29 @@ import json
 import math
 import os
 from pathlib import Path
+import subprocess
 import sys
 import time
+from typing import Any, Dict, List, Optional, Sequence, TextIO, Tuple, TYPE_CHECKING
 
 import numpy as np
 
 from ujoint_ros.child_process import ChildProcess
+from ujoint_ros.model import CardanJoint
 from ujoint_ros.parameters import check_parameters, config_path, load_params_file
 from ujoint_ros.stop_signals import StopSignals
 
+if TYPE_CHECKING:   # imported by run_live: --offline and --help need no rclpy
+    from ujoint_ros.listener import Listener
 
-def print_revolution(joint, speed=1.0, torque=1.0, steps=12, stream=None):
+
+def print_revolution(joint: CardanJoint, speed: float = 1.0, torque: float = 1.0,
+                     steps: int = 12, stream: Optional[TextIO] = None) -> None:
     """Print the joint over one input turn at constant ``speed`` (rad/s) and ``torque`` (N*m)."""
     stream = stream or sys.stdout
     phi1 = np.linspace(0.0, 2.0 * math.pi, steps + 1)
-    s = joint.solve(phi1, speed, 0.0, torque)
+    # Any: arrays, phi1 being one (JointSolution's fields say float or array).
+    s: Any = joint.solve(phi1, speed, 0.0, torque)
     alpha = joint.shaft_angle
     print(f'Cardan joint, shaft angle {math.degrees(alpha):.1f} deg, yoke phase '
           f'{joint.yoke_phase:.3f} rad, inertia {list(joint.inertia)} kg*m^2, '
@@ -51,9 +59,10 @@ def print_revolution(joint, speed=1.0, torque=1.0, steps=12, stream=None):
 class Summary:
     """Running extremes over the demo's topics."""
 
-    def __init__(self, joint):
+    def __init__(self, joint: CardanJoint) -> None:
         self.joint = joint
-        self.inputs = {}
+        #: input stamp (ns) -> (position (rad), speed (rad/s)) of inputs awaiting their output
+        self.inputs: Dict[int, Tuple[float, float]] = {}
         self.ratio_min = math.inf
         self.ratio_max = -math.inf
         # Input position (rad) at which each extreme was seen: a check of the ratio there
@@ -63,15 +72,17 @@ class Summary:
             ('input_torque', 'output_torque', 'cross_moment', 'input_secondary_couple',
              'output_secondary_couple'), 0.0)
         self.counts = dict.fromkeys(('inputs', 'outputs'), 0)
-        self.last = None
+        #: (phi1, omega1, phi2, omega2, ratio, T2) of the last pair
+        self.last: Optional[Tuple[float, float, float, float, float, float]] = None
         # Stamp (ns) of the earliest output: inputs before it were answered before this
         # listener's output subscription had matched the node (volatile QoS: never delivered).
-        self.first_output_ns = None
-        self._outputs_first = {}   # outputs that arrived before their input: stamp -> values
+        self.first_output_ns: Optional[int] = None
+        # outputs that arrived before their input: stamp -> values
+        self._outputs_first: Dict[int, Tuple[float, float, float]] = {}
         alpha = joint.shaft_angle
         self._d = (0.0, math.sin(alpha), math.cos(alpha))
 
-    def on_input(self, message):
+    def on_input(self, message: Any) -> None:
         """Keep the input speed by stamp, to pair it with its output."""
         self.counts['inputs'] += 1
         if message.velocity:
@@ -84,7 +95,7 @@ class Summary:
         if message.effort:
             self.peak['input_torque'] = max(self.peak['input_torque'], abs(message.effort[0]))
 
-    def on_output(self, message):
+    def on_output(self, message: Any) -> None:
         """Pair an output with its input and update the speed-ratio extremes."""
         self.counts['outputs'] += 1
         stamp = _stamp_ns(message)
@@ -101,7 +112,7 @@ class Summary:
         if message.effort:
             self.peak['output_torque'] = max(self.peak['output_torque'], abs(message.effort[0]))
 
-    def _pair(self, entry, output):
+    def _pair(self, entry: Tuple[float, float], output: Tuple[float, float, float]) -> None:
         phi1, omega1 = entry
         phi2, omega2, torque2 = output
         if abs(omega1) > 1e-9:
@@ -112,19 +123,19 @@ class Summary:
                 self.ratio_max, self.ratio_max_position = ratio, phi1
             self.last = (phi1, omega1, phi2, omega2, ratio, torque2)
 
-    def on_cross(self, message):
+    def on_cross(self, message: Any) -> None:
         """Peak magnitude of the Euler moment on the cross."""
         t = message.wrench.torque
         self.peak['cross_moment'] = max(self.peak['cross_moment'], math.sqrt(
             t.x * t.x + t.y * t.y + t.z * t.z))
 
-    def on_input_wrench(self, message):
+    def on_input_wrench(self, message: Any) -> None:
         """Peak secondary couple on the input shaft: the moment's part across x3."""
         t = message.wrench.torque
         self.peak['input_secondary_couple'] = max(
             self.peak['input_secondary_couple'], math.hypot(t.x, t.y))
 
-    def on_output_wrench(self, message):
+    def on_output_wrench(self, message: Any) -> None:
         """Peak secondary couple on the output shaft: the moment's part across d."""
         t = message.wrench.torque
         d = self._d
@@ -133,7 +144,7 @@ class Summary:
         self.peak['output_secondary_couple'] = max(
             self.peak['output_secondary_couple'], math.sqrt(sum(c * c for c in across)))
 
-    def readout(self, elapsed):
+    def readout(self, elapsed: float) -> str:
         """Return the live one-line readout."""
         if self.last is None:
             return f't={elapsed:5.1f} s  waiting for outputs...'
@@ -141,19 +152,19 @@ class Summary:
         return (f't={elapsed:5.1f} s  phi1={phi1:8.3f} rad  w1={w1:7.3f}  w2={w2:7.3f} rad/s  '
                 f'w2/w1={ratio:7.5f}  T2={t2:7.4f} N*m  outputs={self.counts["outputs"]}')
 
-    def inputs_without_output(self):
+    def inputs_without_output(self) -> Tuple[int, int]:
         """Return how many inputs have no output: ``(before the first output, after it)``."""
         first = self.first_output_ns
         before = sum(1 for stamp in self.inputs if first is None or stamp < first)
         return before, len(self.inputs) - before
 
-    def awaits_outputs(self):
+    def awaits_outputs(self) -> bool:
         """Return whether outputs are still due: none has come yet, or an input lacks one."""
         if self.first_output_ns is None:
             return bool(self.inputs)
         return self.inputs_without_output()[1] > 0
 
-    def as_dict(self):
+    def as_dict(self) -> Dict[str, Any]:
         """Return the summary as plain numbers."""
         alpha = self.joint.shaft_angle
         early, unanswered = self.inputs_without_output()
@@ -167,7 +178,7 @@ class Summary:
             'ratio_max_position': self.ratio_max_position,
             **{f'peak_{k}': v for k, v in self.peak.items()}, **self.counts}
 
-    def report(self, stream=None):
+    def report(self, stream: Optional[TextIO] = None) -> None:
         """Print the summary."""
         stream = stream or sys.stdout
         s = self.as_dict()
@@ -185,22 +196,21 @@ class Summary:
               f'N*m, output shaft {s["peak_output_secondary_couple"]:.4f} N*m', file=stream)
 
 
-def _stamp_ns(message):
-    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+def _stamp_ns(message: Any) -> int:
+    stamp: int = message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+    return stamp
 
 
-def run_live(args):
+def run_live(args: argparse.Namespace) -> int:
     """Run node and drive as processes; read out their topics until the drive ends."""
     env = dict(os.environ)
     # Loopback only unless the user asked for more: a demo should not talk to the lab's robots.
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     os.environ.update(env)
-    import rclpy
     from geometry_msgs.msg import WrenchStamped
     from rclpy.executors import ExternalShutdownException
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
+    from ujoint_ros.listener import Listener, reliable_qos
 
     config = config_path()
     joint, _ = check_parameters(load_params_file(config))
@@ -222,38 +232,36 @@ def run_live(args):
     # the demo.
     stop = StopSignals()
     stop.finishing()   # never raise: every signal is a request, the loops answer it
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    processes = []
+    processes: List[ChildProcess] = []
     code = 0
     listener = None
     try:
-        listener = rclpy.create_node('ujoint_demo')
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                         reliability=ReliabilityPolicy.RELIABLE)
-        listener.create_subscription(JointState, 'input_joint_states', summary.on_input, qos)
+        # A context of its own on ROS_DOMAIN_ID's domain (the node's and the drive's), which
+        # installs none of rclpy's signal handlers (rclpy.init does so for the default one only).
+        listener = Listener(None, 'ujoint_demo')
+        qos = reliable_qos(1000)
+        listener.subscribe(JointState, 'input_joint_states', summary.on_input, qos)
         outputs = [
-            listener.create_subscription(JointState, 'output_joint_states', summary.on_output,
-                                         qos),
-            listener.create_subscription(WrenchStamped, 'cross_wrench', summary.on_cross, qos),
-            listener.create_subscription(WrenchStamped, 'input_shaft_wrench',
-                                         summary.on_input_wrench, qos),
-            listener.create_subscription(WrenchStamped, 'output_shaft_wrench',
-                                         summary.on_output_wrench, qos)]
+            listener.subscribe(JointState, 'output_joint_states', summary.on_output, qos),
+            listener.subscribe(WrenchStamped, 'cross_wrench', summary.on_cross, qos),
+            listener.subscribe(WrenchStamped, 'input_shaft_wrench', summary.on_input_wrench,
+                               qos),
+            listener.subscribe(WrenchStamped, 'output_shaft_wrench', summary.on_output_wrench,
+                               qos)]
         node = ChildProcess(node_cmd, env, name='ujoint_node')
         processes.append(node)
         # The drive starts once this listener has found every output of the node: with
         # volatile QoS, what the node publishes before its writers have matched the listener
         # never reaches it, and a drive started beside the node lost the listener up to its
         # first 3 s of outputs on a loaded machine.
-        problem = _wait_for_publishers(
-            rclpy, listener, outputs, node.process, NODE_START_TIMEOUT, stop)
+        problem = _wait_for_publishers(listener, outputs, node.process, NODE_START_TIMEOUT,
+                                       stop)
         if problem:
             print(problem, file=sys.stderr)
             code = 1
         elif not stop.requested:
             processes.insert(0, ChildProcess(drive_cmd, env, name='ujoint_drive'))
-            code = _read_out(rclpy, listener, summary, node.process, processes[0].process,
-                             stop)
+            code = _read_out(listener, summary, node.process, processes[0].process, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -264,8 +272,7 @@ def run_live(args):
             if args.verbose or code:
                 _print_log(process)
         if listener is not None:
-            listener.destroy_node()
-        rclpy.try_shutdown()
+            listener.close()
         stop.close()
     summary.report()
     if args.summary_json:
@@ -276,7 +283,7 @@ def run_live(args):
     return code
 
 
-def _print_log(process):
+def _print_log(process: ChildProcess) -> None:
     """Print what a child process printed, headed by its name."""
     print(f'--- {process.name} ---\n{process.output().rstrip()}', file=sys.stderr)
 
@@ -285,9 +292,14 @@ def _print_log(process):
 NODE_START_TIMEOUT = 30.0
 
 
-def _wait_for_publishers(rclpy, listener, subscriptions, node, timeout, stop=None):
+def _wait_for_publishers(listener: 'Listener', subscriptions: Sequence[Any],
+                         node: 'subprocess.Popen[bytes]', timeout: float,
+                         stop: Optional[StopSignals] = None) -> Optional[str]:
     """
     Spin ``listener`` until each subscription has a publisher; return None or the problem.
+
+    ``node`` is the ujoint_node process. Not ``Listener.wait_for_match``, which would wait out
+    ``timeout`` for a node that died or a user who pressed Ctrl-C.
 
     A stop requested (``stop.requested``, Ctrl-C) ends the wait too, with None.
     """
@@ -299,11 +311,12 @@ def _wait_for_publishers(rclpy, listener, subscriptions, node, timeout, stop=Non
             return f'ujoint_node exited with code {node.returncode} before it published'
         if time.monotonic() > deadline:
             return f'ujoint_node published no outputs within {timeout:.0f} s'
-        rclpy.spin_once(listener, timeout_sec=0.05)
+        listener.executor.spin_once(timeout_sec=0.05)
     return None
 
 
-def _read_out(rclpy, listener, summary, node, drive, stop):
+def _read_out(listener: 'Listener', summary: Summary, node: 'subprocess.Popen[bytes]',
+              drive: 'subprocess.Popen[bytes]', stop: StopSignals) -> int:
     """
     Print the readout until the drive ends, then let the last outputs arrive; return a code.
 
@@ -312,8 +325,8 @@ def _read_out(rclpy, listener, summary, node, drive, stop):
     tty = sys.stdout.isatty()
     started = time.monotonic()
     last_print = 0.0
-    while rclpy.ok() and drive.poll() is None and not stop.requested:
-        rclpy.spin_once(listener, timeout_sec=0.02)
+    while listener.context.ok() and drive.poll() is None and not stop.requested:
+        listener.executor.spin_once(timeout_sec=0.02)
         now = time.monotonic()
         if now - last_print >= (0.1 if tty else 1.0):
             last_print = now
@@ -323,13 +336,11 @@ def _read_out(rclpy, listener, summary, node, drive, stop):
             print(f'\nujoint_node exited with code {node.returncode}', file=sys.stderr)
             return 1
     # Let the last outputs arrive (a sample repaired after a loss may take a heartbeat).
-    deadline = time.monotonic() + 3.0
-    while time.monotonic() < deadline and summary.awaits_outputs() and not stop.requested:
-        rclpy.spin_once(listener, timeout_sec=0.02)
+    listener.spin_until(lambda: not summary.awaits_outputs() or stop.requested, 3.0)
     return 0
 
 
-def main(argv=None):
+def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run the demo; see ``--help``."""
     parser = argparse.ArgumentParser(
         prog='ujoint_demo', description=__doc__.strip().splitlines()[0])

@@ -37,12 +37,13 @@ class Listener:
     """
     An rclpy node in a context of its own on ``domain_id``, with the executor that spins it.
 
+    ``domain_id`` None is ROS_DOMAIN_ID's (0 without it), as for ``rclpy.init``;
     ``executor_class`` is any rclpy executor taking ``context=`` (default
     ``SingleThreadedExecutor``); ``args`` goes to ``rclpy.init`` (``[]``: ignore
     ``sys.argv``'s ``--ros-args``). Usable as a context manager, which closes it.
     """
 
-    def __init__(self, domain_id: int, name: str,
+    def __init__(self, domain_id: Optional[int], name: str,
                  executor_class: Type[Any] = SingleThreadedExecutor,
                  args: Optional[List[str]] = None) -> None:
         self.context = rclpy.Context()

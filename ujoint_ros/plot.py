@@ -34,18 +34,22 @@ import math
 import os
 from pathlib import Path
 import sys
-from typing import NamedTuple, Optional
+from typing import (Any, Dict, Iterable, List, Mapping, NamedTuple, Optional, Sequence, Tuple,
+                    Union)
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ujoint_ros import cdr
-from ujoint_ros.bag import BagError, BagReader, DEFAULT_MAX_CHUNK_SIZE
+from ujoint_ros.bag import BagError, BagReader, DEFAULT_MAX_CHUNK_SIZE, PathLike
 from ujoint_ros.cli_args import add_max_chunk_size_option
-from ujoint_ros.parameters import add_params_file_option, load_params_file, params_paths
+from ujoint_ros.parameters import (add_params_file_option, load_params_file, params_paths,
+                                   ParamsPath)
 from ujoint_ros.topics import (CROSS_ORIENTATION, CROSS_WRENCH, find_input_topic,
                                INPUT_SHAFT_WRENCH, JOINT_STATE, normalize_namespace,
                                OUTPUT_JOINT_STATES, output_namespaces, OUTPUT_SHAFT_WRENCH,
                                output_topics)
+
 #: Size of the picture: 10 x 12 in at 100 dpi, 1000 x 1200 pixels.
 FIGURE_SIZE = (10.0, 12.0)
 DPI = 100
@@ -90,11 +94,17 @@ class JointData(NamedTuple):
     alpha: Optional[np.ndarray] = None
 
 
-def _stamp(fields):
+#: A decoded message with a header stamp.
+Stamped = Union[cdr.JointStateFields, cdr.QuaternionStampedFields, cdr.WrenchStampedFields]
+#: A bag's topics: {name: (message type, message count)}.
+Topics = Mapping[str, Tuple[str, int]]
+
+
+def _stamp(fields: Stamped) -> int:
     return fields.sec * 1_000_000_000 + fields.nanosec
 
 
-def _find_namespace(bag, topics, namespace):
+def _find_namespace(bag: Path, topics: Topics, namespace: Optional[str]) -> str:
     """Return the node's namespace: the one given, or the only one with outputs in the bag."""
     msgtypes = {topic: info[0] for topic, info in topics.items()}
     if namespace is not None:
@@ -118,7 +128,8 @@ def _find_namespace(bag, topics, namespace):
     return found[0]
 
 
-def _find_input_topic(bag, topics, namespace, input_topic):
+def _find_input_topic(bag: Path, topics: Topics, namespace: str,
+                      input_topic: Optional[str]) -> Optional[str]:
     """
     Return the input topic: the one given, else the one the replay would take, else None.
 
@@ -132,22 +143,24 @@ def _find_input_topic(bag, topics, namespace, input_topic):
         raise PlotError(f'{bag}: {error}') from None
 
 
-def _read(bag, topics_wanted, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
+def _read(bag: Path, topics_wanted: Iterable[str], max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE
+          ) -> Dict[str, List[bytes]]:
     """Return {topic: [CDR bytes]} of the wanted topics, in log-time order."""
-    data = {topic: [] for topic in topics_wanted}
+    data: Dict[str, List[bytes]] = {topic: [] for topic in topics_wanted}
     with BagReader(bag, max_chunk_size) as reader:
         for message in reader.messages(list(topics_wanted)):
             data[message.topic].append(message.data)
     return data
 
 
-def _decode_wrenches(raws):
+def _decode_wrenches(raws: Sequence[bytes]) -> Series:
     fields = [cdr.decode_wrench_stamped(raw) for raw in raws]
     return Series(np.array([_stamp(f) for f in fields], dtype=np.int64),
                   np.array([f.torque for f in fields], dtype=float).reshape(-1, 3))
 
 
-def _at(stamps, series_stamps, values, what, bag):
+def _at(stamps: np.ndarray, series_stamps: np.ndarray, values: np.ndarray, what: str,
+        bag: Path) -> np.ndarray:
     """Return ``values`` at ``stamps``, which must all be among ``series_stamps``."""
     order = np.argsort(series_stamps, kind='stable')
     rows = np.searchsorted(series_stamps[order], stamps)
@@ -157,7 +170,7 @@ def _at(stamps, series_stamps, values, what, bag):
     return values[order][rows]
 
 
-def _fitted_speed(t, angle, window=FIT_WINDOW):
+def _fitted_speed(t: np.ndarray, angle: np.ndarray, window: int = FIT_WINDOW) -> np.ndarray:
     """Return the slope (rad/s) of a quadratic fit over ``window`` positions around each one."""
     count = len(t)
     half = min(window, count if count % 2 else count - 1) // 2
@@ -171,8 +184,9 @@ def _fitted_speed(t, angle, window=FIT_WINDOW):
     return speed
 
 
-def load(bag, namespace=None, input_topic=None, input_joint=None, shaft_angle_joint=None,
-         max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
+def load(bag: PathLike, namespace: Optional[str] = None, input_topic: Optional[str] = None,
+         input_joint: Optional[str] = None, shaft_angle_joint: Optional[str] = None,
+         max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE) -> JointData:
     """
     Decode what :func:`draw` needs from ``bag``; raise :class:`PlotError` if it cannot.
 
@@ -207,7 +221,9 @@ def load(bag, namespace=None, input_topic=None, input_joint=None, shaft_angle_jo
         raise PlotError(f'{bag}: {error}') from None
 
 
-def _assemble(bag, namespace, input_topic, input_joint, names, raws, shaft_angle_joint=None):
+def _assemble(bag: Path, namespace: str, input_topic: Optional[str], input_joint: Optional[str],
+              names: Mapping[str, str], raws: Mapping[str, List[bytes]],
+              shaft_angle_joint: Optional[str] = None) -> JointData:
     states = [cdr.decode_joint_state(raw) for raw in raws[names[OUTPUT_JOINT_STATES]]]
     if not states:
         raise PlotError(f'{bag}: {names[OUTPUT_JOINT_STATES]} holds no messages')
@@ -278,7 +294,7 @@ def _assemble(bag, namespace, input_topic, input_joint, names, raws, shaft_angle
                      cross, shafts[0], shafts[1], min(starts), alpha)
 
 
-def speed_ratio(data):
+def speed_ratio(data: JointData) -> np.ndarray:
     """Return omega2 / omega1, NaN where the input nearly stands still."""
     omega1 = data.omega1
     peak = np.nanmax(np.abs(omega1)) if np.isfinite(omega1).any() else 0.0
@@ -288,7 +304,7 @@ def speed_ratio(data):
     return ratio
 
 
-def estimate_shaft_angle(ratio):
+def estimate_shaft_angle(ratio: np.ndarray) -> Optional[float]:
     """
     Estimate the shaft angle (rad) from the extremes of the speed ratio, or None.
 
@@ -302,13 +318,16 @@ def estimate_shaft_angle(ratio):
     return math.acos(min(1.0, math.sqrt(low / high)))
 
 
-def cross_roll(quaternion):
+def cross_roll(quaternion: ArrayLike) -> np.ndarray:
     """Return the cross roll gamma (rad, in [0, pi]) of quaternions (x, y, z, w), ``(n, 4)``."""
     x, y, z, w = np.asarray(quaternion, dtype=float).T
-    return 2.0 * np.arctan2(np.hypot(x, y), np.hypot(z, w))
+    gamma: np.ndarray = 2.0 * np.arctan2(np.hypot(x, y), np.hypot(z, w))
+    return gamma
 
 
-def recorded_parameters(bag, namespace, params_file=None):
+def recorded_parameters(bag: PathLike, namespace: Optional[str],
+                        params_file: Optional[ParamsPath] = None
+                        ) -> Tuple[Optional[Dict[str, Any]], Optional[str]]:
     """
     Return ``(values, label)`` of the bag's recorded parameters, or ``(None, None)``.
 
@@ -333,7 +352,8 @@ def recorded_parameters(bag, namespace, params_file=None):
     return values, ' + '.join(path.name for path in paths)
 
 
-def shaft_angle_from(data, params_file=None, shaft_angle=None):
+def shaft_angle_from(data: JointData, params_file: Optional[ParamsPath] = None,
+                     shaft_angle: Optional[float] = None) -> Tuple[Optional[float], str]:
     """
     Return ``(a (rad), where it came from)`` by the order of the module docstring.
 
@@ -351,13 +371,17 @@ def shaft_angle_from(data, params_file=None, shaft_angle=None):
     return estimate, 'ESTIMATED from the speed-ratio extremes'
 
 
-def input_joint_from(data_bag, namespace, params_file, name='input_joint'):
+def input_joint_from(data_bag: PathLike, namespace: Optional[str],
+                     params_file: Optional[ParamsPath], name: str = 'input_joint') -> str:
     """Return the input_joint (or ``name``) parameter of the recorded parameters, or ''."""
     values, _ = recorded_parameters(data_bag, namespace, params_file)
-    return '' if values is None else values[name]
+    if values is None:
+        return ''
+    joint: str = values[name]   # a string parameter of the node (parameters.SPECS)
+    return joint
 
 
-def draw(data, shaft_angle, angle_source):
+def draw(data: JointData, shaft_angle: Optional[float], angle_source: str) -> Any:
     """Return the matplotlib Figure (Agg canvas) of ``data``; ``shaft_angle`` a (rad) or None."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -465,7 +489,7 @@ def draw(data, shaft_angle, angle_source):
     return figure
 
 
-def save_png(figure, path):
+def save_png(figure: Any, path: PathLike) -> None:
     """
     Write ``figure`` as a PNG of 256 colours (about 100 KiB instead of 250 KiB).
 
@@ -479,7 +503,7 @@ def save_png(figure, path):
         path, format='PNG', optimize=True)
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``ujoint_plot``."""
     parser = argparse.ArgumentParser(
         prog='ujoint_plot',
@@ -504,8 +528,11 @@ def build_parser():
     return parser
 
 
-def plot(bag, output, namespace=None, input_topic=None, input_joint=None, params_file=None,
-         shaft_angle=None, shaft_angle_joint=None, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
+def plot(bag: PathLike, output: PathLike, namespace: Optional[str] = None,
+         input_topic: Optional[str] = None, input_joint: Optional[str] = None,
+         params_file: Optional[ParamsPath] = None, shaft_angle: Optional[float] = None,
+         shaft_angle_joint: Optional[str] = None,
+         max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE) -> Optional[float]:
     """Draw ``bag`` into the PNG ``output``; return the shaft angle (rad) used, or None."""
     if input_joint is None:
         input_joint = input_joint_from(bag, namespace, params_file)
@@ -522,7 +549,7 @@ def plot(bag, output, namespace=None, input_topic=None, input_joint=None, params
     return angle
 
 
-def main(argv=None):
+def main(argv: Optional[Sequence[str]] = None) -> int:
     """Run ``ujoint_plot``; return the exit code."""
     args = build_parser().parse_args(argv)
     if args.shaft_angle is not None and not 0.0 <= args.shaft_angle < 0.5 * math.pi:

@@ -82,10 +82,9 @@ def replay_on_worker(log: str, output: str, options: Dict, stop_event: str) -> D
     """
     stop = _ClusterStop(stop_event)
     if stop():
-        return failed_summary(  # type: ignore[no-any-return]  # replay_engine: untyped
+        return failed_summary(
             ReplaySettings(Path(log), Path(output)), NOT_STARTED, status='interrupted')
-    return replay_file(  # type: ignore[no-any-return]  # replay_engine: untyped
-        log, output, stop=stop, **options)
+    return replay_file(log, output, stop=stop, **options)
 
 
 def _portable(options: Dict) -> Dict:
@@ -172,8 +171,7 @@ def _row_of(future: Any, job: Tuple[str, str]) -> Dict:
         log, output = job
         reason = ' '.join(f'{log}: the Dask task failed: {type(error).__name__}: '
                           f'{error}'.split())
-        return failed_summary(  # type: ignore[no-any-return]  # replay_engine: untyped
-            ReplaySettings(Path(log), Path(output)), reason)
+        return failed_summary(ReplaySettings(Path(log), Path(output)), reason)
 
 
 def workers(client: Any) -> int:

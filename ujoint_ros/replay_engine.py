@@ -51,21 +51,28 @@ import os
 from pathlib import Path
 import sys
 import time
-from typing import NamedTuple, Optional
+from typing import (Any, Callable, Dict, Iterable, List, Mapping, NamedTuple,
+                    Optional, Sequence, Set, Tuple, TYPE_CHECKING, Union)
 
 import numpy as np
+from numpy.typing import NDArray
 from ujoint_ros import cdr, replay_blocks
-from ujoint_ros.bag import (BagError, BagReader, BagWriter, DEFAULT_CHUNK_SIZE,
-                            DEFAULT_MAX_CHUNK_SIZE, message_definition)
-from ujoint_ros.model import empty_solution, JointSolution
+from ujoint_ros.bag import (BagError, BagMessage, BagReader, BagWriter, DEFAULT_CHUNK_SIZE,
+                            DEFAULT_MAX_CHUNK_SIZE, message_definition, PathLike, TopicInfo)
+from ujoint_ros.estimator import EstimatorSettings
+from ujoint_ros.model import CardanJoint, empty_solution, JointSolution
 from ujoint_ros.parameters import (check_parameters, config_path, load_params_file, NODE_NAME,
-                                   params_files_label, params_paths, SPEC_BY_NAME)
-from ujoint_ros.pipeline import DROP_MALFORMED, JointPipeline, no_answer_reason
+                                   params_files_label, params_paths, ParamsPath, SPEC_BY_NAME)
+from ujoint_ros.pipeline import DROP_MALFORMED, JointPipeline, no_answer_reason, PipelineOutput
 from ujoint_ros.replay_summary import INTERRUPTED, PROG, ReplaySummary
 from ujoint_ros.topics import (find_input_topic, input_candidates, JOINT_STATE, make_encoder,
-                               normalize_namespace, output_topics, OUTPUTS, WITH_EFFORT)
+                               normalize_namespace, Output, output_topics, OUTPUTS, WITH_EFFORT)
 from ujoint_ros.urdf_joints import CrossJointState, joint_names
 import yaml
+
+if TYPE_CHECKING:   # imported where used, to keep their cost off a replay that needs neither
+    from ujoint_ros.live_identify import ReplayIdentification
+    from ujoint_ros.table import TableWriter
 
 #: Inputs per block of the vectorized model: large enough that numpy's per-call cost vanishes,
 #: small enough that a block's messages take tens of MB at most.
@@ -82,6 +89,18 @@ OUTPUT_SUFFIX = '_ujoint.mcap'
 OUTPUT_SUFFIXES = {'mcap': OUTPUT_SUFFIX, 'parquet': '_ujoint.parquet'}
 FORMATS = tuple(OUTPUT_SUFFIXES)
 
+#: The node's parameter values by name (``load_params_file``, ``check_parameters``).
+Values = Dict[str, Any]
+#: What ``replay_file`` returns: ``ReplaySummary.as_dict``'s plain values.
+SummaryDict = Dict[str, Any]
+#: The asked-between-blocks callable of :func:`replay` (true: stop as an interruption does).
+Stop = Callable[[], Any]
+#: One output piece of a block (see ``_Replayer._flush``): (datas, order keys, channel ids,
+#: log times, publish times).
+Piece = Tuple[Sequence[bytes], NDArray[np.int64], List[int], List[int], List[int]]
+#: The rows of a block that an output takes: all (``slice(None)``) or their places.
+Rows = Union[slice, NDArray[np.intp]]
+
 
 class ReplayError(Exception):
     """A problem that stops the replay before any output is written; one line, naming a file."""
@@ -90,12 +109,12 @@ class ReplayError(Exception):
 class NoAnswerError(ReplayError):
     """No input of the log was answered; ``summary`` (a ``ReplaySummary``) says what came."""
 
-    def __init__(self, message, summary):
+    def __init__(self, message: str, summary: ReplaySummary) -> None:
         super().__init__(message)
         self.summary = summary
 
 
-def default_output_path(input_path, output_format='mcap'):
+def default_output_path(input_path: PathLike, output_format: str = 'mcap') -> Path:
     """
     Return ``<input stem>_ujoint.mcap`` beside the input (a file or a rosbag2 directory).
 
@@ -113,7 +132,7 @@ class ReplaySettings(NamedTuple):
     input_path: Path
     output_path: Optional[Path] = None
     #: the node's parameters files, merged in order (None: the package's config/ujoint.yaml)
-    params_file: Optional[tuple] = None
+    params_file: Optional[ParamsPath] = None
     input_topic: Optional[str] = None
     namespace: str = ''
     copy_input: bool = False
@@ -129,7 +148,8 @@ class ReplaySettings(NamedTuple):
 
 # -- set-up: parameters, input, output ---------------------------------------------------------
 
-def load_parameters(params_file, namespace=''):
+def load_parameters(params_file: ParamsPath, namespace: str = ''
+                    ) -> Tuple[Values, Tuple[CardanJoint, EstimatorSettings], List[str]]:
     """
     Return the node's parameter values from ``params_file`` and the (joint, settings) they give.
 
@@ -151,7 +171,8 @@ def load_parameters(params_file, namespace=''):
     return values, (joint, settings), ignored
 
 
-def choose_input_topic(bag_path, topics, requested=None, namespace=''):
+def choose_input_topic(bag_path: PathLike, topics: Mapping[str, TopicInfo],
+                       requested: Optional[str] = None, namespace: str = '') -> str:
     """
     Return the input topic of a bag whose ``topics`` are its :class:`TopicInfo` by name.
 
@@ -180,7 +201,7 @@ def choose_input_topic(bag_path, topics, requested=None, namespace=''):
                       '--input-topic')
 
 
-def input_files(input_path):
+def input_files(input_path: PathLike) -> List[Path]:
     """Return the resolved paths of the input: the file, or the directory and its files."""
     path = Path(input_path).resolve()
     if path.is_dir():
@@ -188,7 +209,7 @@ def input_files(input_path):
     return [path]
 
 
-def check_output_path(output_path, input_path, force):
+def check_output_path(output_path: PathLike, input_path: PathLike, force: bool) -> None:
     """
     Raise ReplayError unless ``output_path`` can be written.
 
@@ -215,7 +236,7 @@ def check_output_path(output_path, input_path, force):
         raise ReplayError(f'{output}: cannot create it: no directory {resolved.parent}')
 
 
-def offered_qos(profile_yaml):
+def offered_qos(profile_yaml: Optional[str]) -> Optional[Tuple[str, int]]:
     """
     Return (reliability, depth) of a channel's ``offered_qos_profiles`` YAML, or None.
 
@@ -239,7 +260,8 @@ def offered_qos(profile_yaml):
     return reliability, depth
 
 
-def copy_plan(input_path, topics, outputs):
+def copy_plan(input_path: PathLike, topics: Mapping[str, TopicInfo], outputs: Iterable[str]
+              ) -> List[Tuple[str, str, Dict[str, Any]]]:
     """
     Return [(topic, msgtype, add_topic keywords)] to copy every topic of the input as it is.
 
@@ -260,7 +282,7 @@ def copy_plan(input_path, topics, outputs):
             except (LookupError, ValueError, OSError) as error:
                 raise ReplayError(f'{input_path}: cannot copy topic {topic}: no message '
                                   f'definition of {info.msgtype!r} here ({error})') from None
-        keywords = {'definition': info.definition, 'type_hash': info.type_hash}
+        keywords: Dict[str, Any] = {'definition': info.definition, 'type_hash': info.type_hash}
         try:
             profiles = yaml.safe_load(info.offered_qos) if info.offered_qos else None
         except yaml.YAMLError:
@@ -279,9 +301,12 @@ class _Replayer:
     #: whether :meth:`run` may take the block path (tests compare it with the per-message one)
     block_path = True
 
-    def __init__(self, writer, summary, joint, settings, values, input_topic, copy_topics,
-                 table=None):
-        self.writer = writer
+    def __init__(self, writer: Optional[BagWriter], summary: ReplaySummary, joint: CardanJoint,
+                 settings: EstimatorSettings, values: Values, input_topic: str,
+                 copy_topics: Sequence[Tuple[str, str, Dict[str, Any]]],
+                 table: Optional['TableWriter'] = None) -> None:
+        # None only with a table (--format parquet), which never writes messages (the ignore).
+        self.writer: BagWriter = writer  # type: ignore[assignment]
         #: a ujoint_ros.table.TableWriter that takes each block's values instead of the
         #: writer's messages (--format parquet); the writer is then None
         self.table = table
@@ -294,25 +319,31 @@ class _Replayer:
                                       values['shaft_angle_joint'])
         # The model's outputs, kept from block to block (out=): taking 10 MB fresh for each
         # block of 50,000 inputs costs the model time (benchmarks/NOTES.md).
-        self._solution_arrays = None
+        self._solution_arrays: Optional[JointSolution] = None
         self.cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
-        self.outputs, self.channel_topics, self.copy_channels, self.copy = [], {}, {}, False
-        self.identification = summary.identification = None
+        #: (output, its channel id, its encoder's encode_many), in topics.OUTPUTS' order
+        self.outputs: List[Tuple[Output, int, Callable[..., List[bytes]]]] = []
+        self.channel_topics: Dict[int, str] = {}
+        self.copy_channels: Dict[str, int] = {}
+        self.copy = False
+        self.identification: Optional['ReplayIdentification'] = None
+        summary.identification = None
         if writer is not None:
             self._add_channels(writer, values, copy_topics)
         # identify_output_joint: what the node reports of it, on /diagnostics (live_identify).
         if values['identify_output_joint']:
             # Imported here: live_identify imports scipy.optimize, 1.0-1.4 s of every replay's
             # start-up (a fifth of a 100k-message replay) that a replay without it never uses.
-            from ujoint_ros.live_identify import ReplayIdentification
+            from ujoint_ros import live_identify
             status_name = summary.topics[0].rsplit('/', 1)[0] + '/' + NODE_NAME
-            self.identification = summary.identification = ReplayIdentification(
+            self.identification = summary.identification = live_identify.ReplayIdentification(
                 values, status_name)
             if writer is not None:
                 self.channel_diagnostics = writer.add_topic(
                     '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', 10)
 
-    def _add_channels(self, writer, values, copy_topics):
+    def _add_channels(self, writer: BagWriter, values: Values,
+                      copy_topics: Sequence[Tuple[str, str, Dict[str, Any]]]) -> None:
         """Add the output topics, their encoders and the copied topics to the MCAP writer."""
         qos, depth = values['qos_reliability'], values['qos_depth']
         # One channel and one bulk encoder per output of topics.OUTPUTS, in its order (the
@@ -326,7 +357,8 @@ class _Replayer:
                               for topic, msgtype, keywords in copy_topics}
         self.copy = bool(copy_topics)
 
-    def run(self, messages, progress=None, stop=None):
+    def run(self, messages: Iterable[BagMessage], progress: Any = None,
+            stop: Optional[Stop] = None) -> Optional[BaseException]:
         """
         Replay ``messages`` (BagMessage, log-time order); return what ended them early, or None.
 
@@ -349,13 +381,16 @@ class _Replayer:
         malformed = cdr.CdrError
         input_topic = self.input_topic
         copy = self.copy
-        rows, positions, log_times, copied = [], [], [], []
+        rows: List[PipelineOutput] = []
+        positions: List[int] = []
+        log_times: List[int] = []
+        copied: List[BagMessage] = []
         append_row, append_position, append_log = rows.append, positions.append, log_times.append
         append_copied = copied.append
         index = 0
         read = 0
         next_progress = 1 if stop is not None else PROGRESS_STEP   # a stop asked at once
-        error = None
+        error: Optional[BaseException] = None
         try:
             for message in messages:
                 if message.topic == input_topic:
@@ -400,12 +435,15 @@ class _Replayer:
             progress.update(read - progress.n)
         return error
 
-    def _identify(self, layout, sec, nanosec, values, log_time):
-        due = self.identification.record_read(layout, sec, nanosec, values, log_time)
+    def _identify(self, layout: Any, sec: int, nanosec: int, values: Sequence[float],
+                  log_time: int) -> None:
+        due = self.identification.record_read(  # type: ignore[union-attr]  # called when set
+            layout, sec, nanosec, values, log_time)
         if due is not None and self.writer is not None:
             self.writer.write(self.channel_diagnostics, due[1], due[0])
 
-    def _flush(self, rows, positions, log_times, copied):
+    def _flush(self, rows: List[PipelineOutput], positions: List[int], log_times: List[int],
+               copied: List[BagMessage]) -> None:
         """Solve, encode and write one block, in log-time order; update the counts."""
         summary = self.summary
         pipeline = self.pipeline
@@ -414,14 +452,17 @@ class _Replayer:
         summary.repairs = collections.Counter(pipeline.repairs)
         # Pieces: (datas, order keys, channel ids, log times, publish times), one per output
         # topic (two for the JointState: with and without effort) and one for copied messages.
-        pieces = []
+        pieces: List[Piece] = []
         if rows:
             pieces.extend(self._solve_block(rows, positions, log_times))
         if copied:
             pieces.append(self._copied_piece(copied))
         if not pieces:
             return
-        datas, channels, logs, publishes = [], [], [], []
+        datas: List[bytes] = []
+        channels: List[int] = []
+        logs: List[int] = []
+        publishes: List[int] = []
         for piece_datas, _, piece_channels, piece_logs, piece_publishes in pieces:
             datas.extend(piece_datas)
             channels.extend(piece_channels)
@@ -441,26 +482,30 @@ class _Replayer:
             summary.written[topic] += counts.get(channel, 0)
         summary.copied += len(copied)
 
-    def _solve_block(self, rows, positions, log_times):
+    def _solve_block(self, accepted: List[PipelineOutput], positions: List[int],
+                     log_times: List[int]) -> List[Piece]:
         """Return the output pieces of one block of accepted inputs (see :meth:`_flush`)."""
-        count = len(rows)
-        sec, nanosec, phi1, omega1, epsilon1, torque1, _, bends = zip(*rows)
-        phi1 = np.array(phi1, dtype=np.float64)
-        sec = np.array(sec, dtype=np.int64)
-        nanosec = np.array(nanosec, dtype=np.int64)
+        count = len(accepted)
+        # The inputs' fields as tuples; each becomes the array of the same name.
+        sec_, nanosec_, phi1_, omega1_, epsilon1_, torque1, _, bends = zip(*accepted)
+        phi1 = np.array(phi1_, dtype=np.float64)
+        sec = np.array(sec_, dtype=np.int64)
+        nanosec = np.array(nanosec_, dtype=np.int64)
         has_torque = np.fromiter((t is not None for t in torque1), dtype=bool, count=count)
         torque = np.fromiter((0.0 if t is None else t for t in torque1), dtype=np.float64,
                              count=count)
-        omega1 = np.array(omega1, dtype=np.float64)
-        if self._solution_arrays is None or len(self._solution_arrays.output_angle) < count:
-            self._solution_arrays = empty_solution(max(count, BLOCK_SIZE))
+        omega1 = np.array(omega1_, dtype=np.float64)
+        # Any: empty_solution's fields are all arrays (JointSolution's say float or array).
+        arrays: Any = self._solution_arrays
+        if arrays is None or len(arrays.output_angle) < count:
+            arrays = self._solution_arrays = empty_solution(max(count, BLOCK_SIZE))
         # A moving bend (shaft_angle_joint): every row has its (alpha, rate, acceleration).
-        bend = {} if bends[0] is None else dict(zip(
+        bend: Dict[str, NDArray[np.float64]] = {} if bends[0] is None else dict(zip(
             ('shaft_angle', 'shaft_angle_rate', 'shaft_angle_acceleration'),
             np.array(bends, dtype=np.float64).T))
-        epsilon1 = np.array(epsilon1, dtype=np.float64)
+        epsilon1 = np.array(epsilon1_, dtype=np.float64)
         solution = self.joint.solve(phi1, omega1, epsilon1, torque, check=False,
-                                    out=JointSolution(*(v[:count] for v in self._solution_arrays)),
+                                    out=JointSolution(*(v[:count] for v in arrays)),
                                     **bend)
         self.summary.add_solutions(omega1, torque, has_torque, solution)
         if self.table is not None:   # --format parquet: the block's row group, no messages
@@ -471,29 +516,32 @@ class _Replayer:
                              has_torque=has_torque, solution=solution,
                              cross_position=position, cross_velocity=velocity,
                              bend=bend or None)
-            self.summary.table_rows += count
+            self.summary.table_rows += count  # type: ignore[operator]  # 0 for a table
             return []
         keys = np.array(positions, dtype=np.int64) * 8
         angle, speed = solution.output_angle, solution.output_speed
         zeros = np.zeros(count)
         every = slice(None)
 
-        def piece(datas, sub_order, channel, taken=every):
+        def piece(datas: Sequence[bytes], sub_order: int, channel: int,
+                  taken: Rows = every) -> Piece:
             if taken is every:
                 times = log_times
-            else:
-                times = [log_times[k] for k in taken.tolist()]
+            else:   # the places: an array (mypy does not narrow by `is every`)
+                times = [log_times[k] for k in taken.tolist()]  # type: ignore[union-attr]
             return datas, keys[taken] + sub_order, [channel] * len(times), times, times
 
         # Rows with an input torque get an effort and the two shaft wrenches, as in the node.
+        torque_rows: Optional[Rows]
+        plain_rows: Optional[Rows]
         if has_torque.all():
             torque_rows, plain_rows = every, None
         elif not has_torque.any():
             torque_rows, plain_rows = None, every
         else:
             torque_rows, plain_rows = np.flatnonzero(has_torque), np.flatnonzero(~has_torque)
-        cross_joints = None
-        pieces = []
+        cross_joints: Optional[Tuple[NDArray[np.float64], NDArray[np.float64]]] = None
+        pieces: List[Piece] = []
         for sub_order, (output, channel, encode) in enumerate(self.outputs, start=1):
             if output.encoder is cdr.SingleJointStateEncoder:
                 # The output state: with its torque where the input had one, else without.
@@ -524,7 +572,7 @@ class _Replayer:
                                 rows))
         return pieces
 
-    def _copied_piece(self, copied):
+    def _copied_piece(self, copied: List[BagMessage]) -> Piece:
         """Return the piece of one block's copied input messages (see :meth:`_flush`)."""
         channels = self.copy_channels
         return ([message.data for message in copied],
@@ -534,7 +582,8 @@ class _Replayer:
                 [message.publish_time for message in copied])
 
 
-def replay(settings, warn=None, stop=None):
+def replay(settings: ReplaySettings, warn: Optional[Callable[[str], Any]] = None,
+           stop: Optional[Stop] = None) -> ReplaySummary:
     """
     Run one replay; return its :class:`ReplaySummary` (``error`` set if it ended early).
 
@@ -560,8 +609,8 @@ def replay(settings, warn=None, stop=None):
     if output_format == 'parquet':
         try:
             import pyarrow.parquet  # noqa: F401 - only to say now, not half-way, if it is missing
-        except ImportError as error:
-            raise ReplayError(f'--format parquet needs pyarrow ({error}); pip install '
+        except ImportError as missing:
+            raise ReplayError(f'--format parquet needs pyarrow ({missing}); pip install '
                               'pyarrow') from None
     if output_format != 'mcap' and settings.copy_input:
         raise ReplayError('--copy-input copies the input messages into the output MCAP; a '
@@ -628,7 +677,8 @@ def replay(settings, warn=None, stop=None):
     return summary
 
 
-def _open_table(output_path, settings, values, joint, input_topic):
+def _open_table(output_path: Path, settings: ReplaySettings, values: Values, joint: CardanJoint,
+                input_topic: str) -> 'TableWriter':
     """Return the TableWriter of a --format parquet replay (pyarrow is imported only here)."""
     from ujoint_ros import table
     try:
@@ -643,10 +693,12 @@ def _open_table(output_path, settings, values, joint, input_topic):
                           f'{error.strerror or error}') from None
 
 
-def replay_file(input_path, output_path=None, params=None, *, input_topic=None, namespace='',
-                copy_input=False, force=False, compression='zstd',
-                chunk_size=DEFAULT_CHUNK_SIZE, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE, stop=None,
-                output_format='mcap'):
+def replay_file(input_path: PathLike, output_path: Optional[PathLike] = None,
+                params: Optional[ParamsPath] = None, *, input_topic: Optional[str] = None,
+                namespace: str = '', copy_input: bool = False, force: bool = False,
+                compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
+                max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE, stop: Optional[Stop] = None,
+                output_format: str = 'mcap') -> SummaryDict:
     """
     Replay one log; return its summary as a plain dict (:meth:`ReplaySummary.as_dict`).
 
@@ -673,7 +725,7 @@ def replay_file(input_path, output_path=None, params=None, *, input_topic=None, 
         compression=compression, chunk_size=chunk_size, max_chunk_size=max_chunk_size,
         output_format=output_format)
     started = time.monotonic()
-    warnings = []
+    warnings: List[str] = []
     try:
         summary = replay(settings, warn=warnings.append, stop=stop).as_dict()
     except NoAnswerError as error:   # a row with what was read and dropped, and no output
@@ -685,7 +737,8 @@ def replay_file(input_path, output_path=None, params=None, *, input_topic=None, 
     return summary
 
 
-def failed_summary(settings, reason, elapsed=0.0, status='failed'):
+def failed_summary(settings: ReplaySettings, reason: str, elapsed: float = 0.0,
+                   status: str = 'failed') -> SummaryDict:
     """Return the :func:`replay_file` dict of a log that gave no output, for ``reason``."""
     output = settings.output_path or default_output_path(settings.input_path,
                                                          settings.output_format)
@@ -702,9 +755,10 @@ def failed_summary(settings, reason, elapsed=0.0, status='failed'):
 _NAMES_SCAN_LIMIT = 100_000
 
 
-def _joint_names(input_path, input_topic, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE):
+def _joint_names(input_path: PathLike, input_topic: str,
+                 max_chunk_size: int = DEFAULT_MAX_CHUNK_SIZE) -> List[str]:
     """Return the sorted joint names of the first messages of ``input_topic`` that decode."""
-    names = set()
+    names: Set[str] = set()
     with BagReader(input_path, max_chunk_size) as bag:
         for count, message in enumerate(bag.messages([input_topic])):
             if count >= _NAMES_SCAN_LIMIT:
@@ -717,12 +771,12 @@ def _joint_names(input_path, input_topic, max_chunk_size=DEFAULT_MAX_CHUNK_SIZE)
     return sorted(names)
 
 
-def _progress_bar(total):
+def _progress_bar(total: int) -> Any:
     from tqdm import tqdm   # only a run that draws it pays the import
     return tqdm(total=total, unit='msg', unit_scale=True, file=sys.stderr, desc=PROG,
                 dynamic_ncols=True, leave=False)
 
 
-def one_line(error):
+def one_line(error: object) -> str:
     """Return an error message on one line (YAML errors, for one, span several)."""
     return ' '.join(str(error).split())

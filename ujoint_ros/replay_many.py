@@ -144,10 +144,9 @@ def replay_one(job: Job) -> Dict[str, Any]:
     """
     log, output, options = job
     if _Stop.requested:
-        return failed_summary(  # type: ignore[no-any-return]  # replay_engine: untyped
+        return failed_summary(
             ReplaySettings(Path(log), Path(output)), NOT_STARTED, status='interrupted')
-    return replay_file(  # type: ignore[no-any-return]  # replay_engine: untyped
-        log, output, stop=_Stop.asked, **options)
+    return replay_file(log, output, stop=_Stop.asked, **options)
 
 
 def replay_many(logs: Sequence[PathLike], outputs: Sequence[PathLike],
@@ -217,5 +216,4 @@ def _row_of(future: 'Future[Dict[str, Any]]', job: Job) -> Dict[str, Any]:
     except Exception as error:  # noqa: B902 - a dead worker (BrokenProcessPool) or a bug
         log, output, _ = job
         reason = ' '.join(f'{log}: the worker failed: {type(error).__name__}: {error}'.split())
-        return failed_summary(  # type: ignore[no-any-return]  # replay_engine: untyped
-            ReplaySettings(Path(log), Path(output)), reason)
+        return failed_summary(ReplaySettings(Path(log), Path(output)), reason)
