@@ -6,7 +6,8 @@ mypy runs in a child process from the repository root with the repository's mypy
 cache is ``.mypy_cache`` there (a warm run takes a few seconds, a cold one about 20 s on a busy
 machine). The other tests give mypy a changed copy of a module (``--shadow-file``) and check
 that it fails: a wrong argument type in a call from one module of ``ujoint_ros/bag/`` to another,
-and from ``command.py`` into ``model.py``; and a function without annotations.
+from ``command.py`` into ``model.py`` and from ``replay.py`` into ``replay_engine.py``; and a
+function without annotations.
 """
 
 from pathlib import Path
@@ -18,6 +19,7 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parent.parent
 READER = REPO_ROOT / 'ujoint_ros' / 'bag' / 'mcap_reader.py'
 COMMAND = REPO_ROOT / 'ujoint_ros' / 'command.py'
+REPLAY = REPO_ROOT / 'ujoint_ros' / 'replay.py'
 
 pytest.importorskip('mypy', reason='mypy is a test requirement (requirements.txt)')
 
@@ -60,6 +62,16 @@ def test_a_wrong_argument_type_from_command_into_the_model_is_caught(tmp_path):
                                   'joint.solve_input(p, v, a, str(effort),', COMMAND))
     assert code == 1, report
     assert 'command.py' in report and 'solve_input' in report, report
+    assert '[arg-type]' in report, report
+
+
+# The replay's command line handing the engine the error itself, not its one line (the summary's
+# 'error' would be an exception object): passed unseen while replay_engine was untyped.
+def test_a_wrong_argument_type_from_the_command_line_into_the_engine_is_caught(tmp_path):
+    code, report = mypy(*shadowed(tmp_path, 'settings, one_line(error), time.monotonic()',
+                                  'settings, error, time.monotonic()', REPLAY))
+    assert code == 1, report
+    assert 'replay.py' in report and 'failed_summary' in report, report
     assert '[arg-type]' in report, report
 
 
