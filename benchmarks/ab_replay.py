@@ -9,7 +9,8 @@ inputs with velocity and effort (``run.write_bag``, once, into a temporary folde
 per-pair throughput ratios after / before. ``git archive COMMIT | tar -x -C /tmp/before``
 makes a tree of an earlier commit. ``--after-arg=--compression --after-arg=none`` passes
 arguments to the after tree's replay alone (for an option the before tree lacks: outputs
-compressed by default since issue 23, uncompressed before).
+compressed by default since issue 23, uncompressed before); ``--arg=--copy-input`` passes one to
+both (``--copy-input`` takes the per-message path instead of the block path).
 """
 
 import argparse
@@ -34,6 +35,8 @@ def main(argv=None):
     parser.add_argument('--pairs', type=int, default=5)
     parser.add_argument('--after-arg', action='append', default=[], metavar='ARG',
                         help="an argument of the after tree's replay alone (repeatable)")
+    parser.add_argument('--arg', action='append', default=[], metavar='ARG',
+                        help="an argument of both trees' replays (repeatable)")
     args = parser.parse_args(argv)
     trees = [str(Path(tree).resolve()) for tree in (args.before, args.after)]
     with tempfile.TemporaryDirectory(prefix='ujoint_ab_replay_') as folder:
@@ -47,7 +50,7 @@ def main(argv=None):
             output = Path(folder) / f'output_{side}.mcap'
             start = time.perf_counter()
             subprocess.run([sys.executable, '-m', 'ujoint_ros.replay', str(bag), '-o',
-                            str(output), '--force'] + (args.after_arg if side else []),
+                            str(output), '--force'] + args.arg + (args.after_arg if side else []),
                            cwd=trees[side],
                            env=dict(os.environ, PYTHONPATH=trees[side]), check=True,
                            capture_output=True)
