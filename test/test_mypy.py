@@ -49,30 +49,31 @@ def test_the_typed_modules_pass():
     assert code == 0, report
 
 
-def test_a_wrong_argument_type_between_modules_is_caught(tmp_path):
-    code, report = mypy(*shadowed(tmp_path, 'parse_chunk_header(mm, offset, self._size)',
-                                  'parse_chunk_header(mm, str(offset), self._size)'))
+def assert_wrong_argument_caught(tmp_path, old, new, module, called):
+    """Assert that mypy reports [arg-type] in ``module``'s call of ``called`` with ``new``."""
+    code, report = mypy(*shadowed(tmp_path, old, new, module))
     assert code == 1, report
-    assert 'mcap_reader.py' in report and 'parse_chunk_header' in report, report
+    assert module.name in report and called in report, report
     assert '[arg-type]' in report, report
+
+
+def test_a_wrong_argument_type_between_modules_is_caught(tmp_path):
+    assert_wrong_argument_caught(tmp_path, 'parse_chunk_header(mm, offset, self._size)',
+                                 'parse_chunk_header(mm, str(offset), self._size)', READER,
+                                 'parse_chunk_header')
 
 
 def test_a_wrong_argument_type_from_command_into_the_model_is_caught(tmp_path):
-    code, report = mypy(*shadowed(tmp_path, 'joint.solve_input(p, v, a, effort,',
-                                  'joint.solve_input(p, v, a, str(effort),', COMMAND))
-    assert code == 1, report
-    assert 'command.py' in report and 'solve_input' in report, report
-    assert '[arg-type]' in report, report
+    assert_wrong_argument_caught(tmp_path, 'joint.solve_input(p, v, a, effort,',
+                                 'joint.solve_input(p, v, a, str(effort),', COMMAND,
+                                 'solve_input')
 
 
 # The replay's command line handing the engine the error itself, not its one line (the summary's
 # 'error' would be an exception object): passed unseen while replay_engine was untyped.
 def test_a_wrong_argument_type_from_the_command_line_into_the_engine_is_caught(tmp_path):
-    code, report = mypy(*shadowed(tmp_path, 'settings, one_line(error), time.monotonic()',
-                                  'settings, error, time.monotonic()', REPLAY))
-    assert code == 1, report
-    assert 'replay.py' in report and 'failed_summary' in report, report
-    assert '[arg-type]' in report, report
+    assert_wrong_argument_caught(tmp_path, 'settings, one_line(error), time.monotonic()',
+                                 'settings, error, time.monotonic()', REPLAY, 'failed_summary')
 
 
 def test_a_function_without_annotations_is_caught(tmp_path):
