@@ -379,8 +379,10 @@ def test_help_lists_every_parameter_and_exits_0_without_starting(installed, requ
     assert completed.returncode == 0, completed.stdout + completed.stderr
     text = completed.stdout
     assert text.startswith('usage: ros2 run ujoint_ros ujoint_drive'), text
+    lines = text.splitlines()
     for name, default, _ in parameter_declarations():
-        assert f'  {name} ({default!r}): ' in text, name
+        (line,) = [line for line in lines if line.startswith(f'  {name} (')]
+        assert f', {default!r}): ' in line, line   # after its type, as every node's --help
     assert 'profile on /' not in text + completed.stderr, 'the node started'   # its log line
 
 

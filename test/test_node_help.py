@@ -6,8 +6,13 @@ import sys
 
 import pytest
 import rclpy
-from ujoint_ros import node
+from ujoint_ros import command_node, drive, driveline_node, node
+from ujoint_ros.command_parameters import COMMAND_SPECS
+from ujoint_ros.driveline_parameters import SPECS as DRIVELINE_SPECS
 from ujoint_ros.parameters import bounds_text, SPECS
+
+# The ROS parameter type of each kind of default, as ros2 param describe names it.
+ROS_TYPE = {float: 'double', int: 'integer', bool: 'bool', str: 'string', list: 'double array'}
 
 
 @pytest.mark.parametrize('argv', [
@@ -42,3 +47,28 @@ def test_help_as_its_own_process_exits_0_at_once():
     assert completed.returncode == 0, completed.stderr
     assert 'shaft_angle (double, 0.5235987755982988)' in completed.stdout
     assert completed.stderr == ''
+
+
+@pytest.mark.parametrize('module, specs', [
+    (node, SPECS), (command_node, COMMAND_SPECS), (driveline_node, DRIVELINE_SPECS),
+    (drive, drive.DRIVE_SPECS)], ids=['ujoint_node', 'ujoint_command', 'ujoint_driveline_node',
+                                      'ujoint_drive'])
+def test_every_node_lists_its_parameters_in_the_same_columns(module, specs):
+    # Before: ujoint_command gave no type and wrote ranges '0.0 .. 1.57 (upper excluded)',
+    # ujoint_driveline_node gave neither ranges nor choices, ujoint_drive printed its own.
+    lines = module.help_text().splitlines()
+    (heading,) = [line for line in lines if line.startswith('parameters (')]
+    assert heading.startswith('parameters (name, type, default: description; range'), heading
+    assert lines.index(heading) + 1 + len(specs) == len(lines), 'one line a parameter, last'
+    for spec in specs:
+        (line,) = [line for line in lines if line.startswith(f'  {spec.name} (')]
+        start = (f'  {spec.name} ({ROS_TYPE[type(spec.default)]}, {spec.default!r}): '
+                 f'{spec.description}')
+        assert line.startswith(start), line
+        bracket = line[len(start):]
+        assert ('read-only' in bracket) == spec.read_only, line
+        assert ('range ' in bracket) == (spec.bounds is not None), line
+        if spec.bounds is not None:
+            assert f'range {bounds_text(spec)}' in bracket, line
+        for choice in spec.choices or ():
+            assert choice in bracket, line

@@ -46,6 +46,7 @@ from ujoint_ros.command import CommandConverter, input_trajectory, interpolation
 from ujoint_ros.command_parameters import (check_command_parameters, COMMAND_NODE_NAME,
                                            COMMAND_SPECS)
 from ujoint_ros.node import parameter_descriptor, qos_profile
+from ujoint_ros.parameters import parameter_help_lines
 from ujoint_ros.stop_signals import StopSignals
 
 OUTPUT_COMMAND = 'output_command'
@@ -380,20 +381,8 @@ def help_text() -> str:
         f'  {OUTPUT_TRAJECTORY} -> {INPUT_TRAJECTORY} (trajectory_msgs/JointTrajectory);',
         f'  {INPUT_JOINT_STATES} (sensor_msgs/JointState, optional: the measured motor);',
         f'  {DIAGNOSTICS}.',
-        '',
-        'parameters (name, default: description; range; read-only ones act at start):']
-    for spec in COMMAND_SPECS:
-        extra = []
-        if spec.bounds is not None:
-            extra.append(f'{spec.bounds[0]} .. {spec.bounds[1]}'
-                         + (' (upper excluded)' if spec.open_above else ''))
-        if spec.choices is not None:
-            extra.append('one of: ' + ', '.join(spec.choices))
-        if spec.read_only:
-            extra.append('read-only')
-        lines.append(f'  {spec.name} ({spec.default!r}): {spec.description}'
-                     + (f' [{"; ".join(extra)}]' if extra else ''))
-    return '\n'.join(lines)
+        '']
+    return '\n'.join(lines + parameter_help_lines(COMMAND_SPECS))
 
 
 def main(args: Optional[list[str]] = None) -> int:

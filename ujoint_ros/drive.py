@@ -53,6 +53,7 @@ from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from ujoint_ros.cli_args import wants_help
 from ujoint_ros.input_thread import SPIN_BACKSTOP
+from ujoint_ros.parameters import parameter_help_lines, ParameterSpec
 from ujoint_ros.stop_signals import StopSignals
 
 #: The speed profiles :func:`profile_state` knows.
@@ -171,72 +172,85 @@ def measured_position(phi: Union[float, NDArray[np.floating[Any]]], encoder_coun
     return count * step
 
 
-def _descriptor(description: str, read_only: bool = False,
-                floating: Optional[tuple[float, float]] = None,
-                integer: Optional[tuple[int, int]] = None,
-                constraints: str = '') -> ParameterDescriptor:
-    """Build a ParameterDescriptor; ``floating``/``integer`` are (from, to) range bounds."""
-    descriptor = ParameterDescriptor(
-        description=description, read_only=read_only, additional_constraints=constraints)
-    if floating is not None:
+#: Every parameter of ``ujoint_drive``, declared once: its descriptors and its ``--help``.
+#: Profile parameters are read-only because the profile is one closed-form function of time
+#: from the first sample: a change could only be honoured by a jump in position. The QoS and
+#: ``wait_for_subscribers`` act once, at start.
+DRIVE_SPECS = (
+    ParameterSpec('rate', 100.0, 'publish rate (Hz)', bounds=(0.1, 10000.0)),
+    ParameterSpec('profile', 'constant', 'speed profile', read_only=True, choices=PROFILES),
+    ParameterSpec(
+        'speed', ProfileSettings().speed,
+        'mean or base input speed (rad/s): the constant speed, the ramp end, the sine mean, the '
+        'reversal peak', read_only=True),
+    ParameterSpec(
+        'amplitude', ProfileSettings().amplitude,
+        'sine profile: speed amplitude (rad/s), signed', read_only=True),
+    ParameterSpec(
+        'frequency', ProfileSettings().frequency, 'sine profile: frequency (Hz)',
+        read_only=True, bounds=(0.0, 1000.0)),
+    ParameterSpec(
+        'ramp_time', ProfileSettings().ramp_time,
+        'ramp profile: time from 0 to speed (s), then constant', read_only=True,
+        bounds=(0.0, 1.0e6)),
+    ParameterSpec(
+        'reversal_period', ProfileSettings().reversal_period,
+        'reversal profile: period of +speed -> -speed -> +speed (s)', read_only=True,
+        bounds=(1.0e-3, 1.0e6)),
+    ParameterSpec(
+        'duration', 0.0,
+        'run time from the first sample (s), then the node exits with code 0; 0 = forever',
+        bounds=(0.0, 1.0e9)),
+    ParameterSpec('torque', 1.0, 'input torque published as effort (N*m), about +x3'),
+    ParameterSpec('joint_name', 'input_shaft', 'name of the published joint'),
+    ParameterSpec('publish_velocity', True, 'publish the exact speed (rad/s) as velocity'),
+    ParameterSpec('publish_effort', True, 'publish the torque (N*m) as effort'),
+    ParameterSpec('wrap_position', False, 'keep the published position in [-pi, pi) rad'),
+    ParameterSpec(
+        'encoder_counts', 0,
+        'counts per turn the position is quantized to (2 pi / counts rad); 0 = exact',
+        bounds=(0, 1 << 30)),
+    ParameterSpec(
+        'wait_for_subscribers', 0,
+        'start the profile only once this many subscriptions are matched; 0 = at once',
+        read_only=True, bounds=(0, 1000)),
+    ParameterSpec(
+        'qos_reliability', 'reliable', 'publisher reliability', read_only=True,
+        choices=('reliable', 'best_effort')),
+    ParameterSpec(
+        'qos_depth', 1000,
+        "publisher history depth (messages), as the node's: a reader that stalls for longer "
+        'than depth / rate loses the samples overwritten meanwhile', read_only=True,
+        bounds=(1, 100000)),
+)
+
+
+def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """
+    Build the ParameterDescriptor of one spec: its range, and its rule in the constraints.
+
+    The constraints say what no range can: the choices of a string, or that a double without
+    a range must be finite (rclpy would take inf and nan).
+    """
+    constraints = ''
+    if spec.choices is not None:
+        constraints = 'one of: ' + ', '.join(spec.choices)
+    elif isinstance(spec.default, float) and spec.bounds is None:
+        constraints = 'finite'
+    descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only,
+                                     additional_constraints=constraints)
+    if spec.bounds is not None and isinstance(spec.default, float):
         descriptor.floating_point_range = [
-            FloatingPointRange(from_value=floating[0], to_value=floating[1], step=0.0)]
-    if integer is not None:
+            FloatingPointRange(from_value=spec.bounds[0], to_value=spec.bounds[1], step=0.0)]
+    elif spec.bounds is not None:
         descriptor.integer_range = [
-            IntegerRange(from_value=integer[0], to_value=integer[1], step=0)]
+            IntegerRange(from_value=spec.bounds[0], to_value=spec.bounds[1], step=0)]
     return descriptor
 
 
 def parameter_declarations() -> tuple[tuple[str, Any, ParameterDescriptor], ...]:
-    """
-    Return every parameter as ``(name, default, ParameterDescriptor)``, freshly built.
-
-    Profile parameters are read-only because the profile is one closed-form function of time
-    from the first sample: a change could only be honoured by a jump in position. The QoS and
-    ``wait_for_subscribers`` act once, at start.
-    """
-    defaults = ProfileSettings()
-    return (
-        ('rate', 100.0, _descriptor(
-            'publish rate (Hz)', floating=(0.1, 10000.0))),
-        ('profile', 'constant', _descriptor(
-            'speed profile', read_only=True, constraints='one of: ' + ', '.join(PROFILES))),
-        ('speed', defaults.speed, _descriptor(
-            'mean or base input speed (rad/s): the constant speed, the ramp end, the sine mean,'
-            ' the reversal peak', read_only=True, constraints='finite')),
-        ('amplitude', defaults.amplitude, _descriptor(
-            'sine profile: speed amplitude (rad/s), signed', read_only=True,
-            constraints='finite')),
-        ('frequency', defaults.frequency, _descriptor(
-            'sine profile: frequency (Hz)', read_only=True, floating=(0.0, 1000.0))),
-        ('ramp_time', defaults.ramp_time, _descriptor(
-            'ramp profile: time from 0 to speed (s), then constant', read_only=True,
-            floating=(0.0, 1.0e6))),
-        ('reversal_period', defaults.reversal_period, _descriptor(
-            'reversal profile: period of +speed -> -speed -> +speed (s)', read_only=True,
-            floating=(1.0e-3, 1.0e6))),
-        ('duration', 0.0, _descriptor(
-            'run time from the first sample (s), then the node exits with code 0; 0 = forever',
-            floating=(0.0, 1.0e9))),
-        ('torque', 1.0, _descriptor(
-            'input torque published as effort (N*m), about +x3', constraints='finite')),
-        ('joint_name', 'input_shaft', _descriptor('name of the published joint')),
-        ('publish_velocity', True, _descriptor('publish the exact speed (rad/s) as velocity')),
-        ('publish_effort', True, _descriptor('publish the torque (N*m) as effort')),
-        ('wrap_position', False, _descriptor('keep the published position in [-pi, pi) rad')),
-        ('encoder_counts', 0, _descriptor(
-            'counts per turn the position is quantized to (2 pi / counts rad); 0 = exact',
-            integer=(0, 1 << 30))),
-        ('wait_for_subscribers', 0, _descriptor(
-            'start the profile only once this many subscriptions are matched; 0 = at once',
-            read_only=True, integer=(0, 1000))),
-        ('qos_reliability', 'reliable', _descriptor(
-            'publisher reliability', read_only=True, constraints='one of: reliable, best_effort')),
-        ('qos_depth', 1000, _descriptor(
-            "publisher history depth (messages), as the node's: a reader that stalls for longer "
-            'than depth / rate loses the samples overwritten meanwhile', read_only=True,
-            integer=(1, 100000))),
-    )
+    """Return every parameter of :data:`DRIVE_SPECS` as ``(name, default, descriptor)``, new."""
+    return tuple((spec.name, spec.default, _descriptor(spec)) for spec in DRIVE_SPECS)
 
 
 _FINITE = ('speed', 'amplitude', 'torque')
@@ -348,17 +362,8 @@ def help_text() -> str:
              '',
              __doc__.strip().split('\n\n')[0].strip(),
              f'Publishes on the relative topic {TOPIC}.',
-             '',
-             'parameters (name, default: description; range; read-only ones act at start):']
-    for name, default, descriptor in parameter_declarations():
-        limits = [f'{r.from_value:g} .. {r.to_value:g}' for r in descriptor.floating_point_range]
-        limits += [f'{r.from_value} .. {r.to_value}' for r in descriptor.integer_range]
-        if descriptor.additional_constraints:
-            limits.append(descriptor.additional_constraints)
-        extra = '; '.join(limits + (['read-only'] if descriptor.read_only else []))
-        lines.append(f'  {name} ({default!r}): {descriptor.description}'
-                     + (f' [{extra}]' if extra else ''))
-    return '\n'.join(lines)
+             '']
+    return '\n'.join(lines + parameter_help_lines(DRIVE_SPECS))
 
 
 def main(args: Optional[list[str]] = None) -> int:

@@ -30,7 +30,7 @@ from ujoint_ros.driveline_parameters import (driveline_of, DRIVELINE_PARAMETERS,
                                              INPUT_JOINT_STATES, NODE_NAME, SPEC_BY_NAME, SPECS)
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.node import declare_parameters, qos_profile
-from ujoint_ros.parameters import _check_one
+from ujoint_ros.parameters import _check_one, parameter_help_lines
 from ujoint_ros.pipeline import DROP_MALFORMED
 from ujoint_ros.stop_signals import StopSignals
 
@@ -152,12 +152,8 @@ def help_text() -> str:
     """Return what ``--help`` prints: usage, topics, every parameter with its default."""
     lines = ['usage: ros2 run ujoint_ros ujoint_driveline_node [--help] '
              '[--ros-args -p driveline_file:=FILE -p NAME:=VALUE ...]', '',
-             __doc__.strip().split('\n\n')[1].strip(), '',
-             'parameters (name (default): description; read-only ones act at start):']
-    for spec in SPECS:
-        extra = ' [read-only]' if spec.read_only else ''
-        lines.append(f'  {spec.name} ({spec.default!r}): {spec.description}{extra}')
-    return '\n'.join(lines)
+             __doc__.strip().split('\n\n')[1].strip(), '']
+    return '\n'.join(lines + parameter_help_lines(SPECS))
 
 
 def main(args: Optional[list[str]] = None) -> int:

@@ -50,9 +50,9 @@ from ujoint_ros.cli_args import wants_help
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.live_identify import closest_yoke_phase, diagnostics_pairs, LiveIdentifier
 from ujoint_ros.os_tuning import check_cpu, tune_process
-from ujoint_ros.parameters import _type_name as type_name
 from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARAMETERS,
-                                   estimator_settings, JOINT_PARAMETERS, NODE_NAME, SPECS)
+                                   estimator_settings, JOINT_PARAMETERS, NODE_NAME,
+                                   parameter_help_lines, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
                                  no_answer_reason, REPAIR_REASONS)
 from ujoint_ros.stop_signals import StopSignals
@@ -581,19 +581,8 @@ def help_text():
              'cross and the output shaft out.',
              f'Node {NODE_NAME}; subscribes {topics.INPUT_JOINT_STATES}, publishes '
              + ', '.join(topics.OUTPUT_NAMES) + f', {topics.MARKERS}, {topics.DIAGNOSTICS}.',
-             '',
-             'parameters (name, type, default: description; range; read-only ones are set at '
-             'start, the others at run time too):']
-    for spec in SPECS:
-        limits = []
-        if spec.bounds is not None:
-            limits.append('range ' + bounds_text(spec))
-        if spec.choices is not None:
-            limits.append('one of: ' + ', '.join(spec.choices))
-        extra = '; '.join(limits + (['read-only'] if spec.read_only else []))
-        lines.append(f'  {spec.name} ({type_name(spec.default)}, {spec.default!r}): '
-                     f'{spec.description}' + (f' [{extra}]' if extra else ''))
-    return '\n'.join(lines)
+             '']
+    return '\n'.join(lines + parameter_help_lines(SPECS))
 
 
 def main(args=None):

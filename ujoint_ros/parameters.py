@@ -272,6 +272,32 @@ def _type_name(default: object) -> str:
     return {float: 'double', int: 'integer', bool: 'bool', str: 'string'}[type(default)]
 
 
+def parameter_help_lines(specs: Iterable[ParameterSpec]) -> List[str]:
+    """
+    Return the parameters part of a node's ``--help``: a heading, then one line a parameter.
+
+    Every node's ``--help`` lists its specs through this, so that all show the same columns:
+    ``  name (type, default): description [range [from, to]; one of: a, b; read-only]``, the
+    bracket left out when there is nothing to put in it. ``type`` is the ROS parameter type the
+    default fixes (``double``, ``integer``, ``bool``, ``string``, ``double array``); the range
+    is :func:`bounds_text`'s interval. A double must be finite whether it has a range or not.
+    """
+    lines = ['parameters (name, type, default: description; range; a double is finite; read-only '
+             'ones are set at start, the others at run time too):']
+    for spec in specs:
+        limits = []
+        if spec.bounds is not None:
+            limits.append('range ' + bounds_text(spec))
+        if spec.choices is not None:
+            limits.append('one of: ' + ', '.join(spec.choices))
+        if spec.read_only:
+            limits.append('read-only')
+        extra = f' [{"; ".join(limits)}]' if limits else ''
+        lines.append(f'  {spec.name} ({_type_name(spec.default)}, {spec.default!r}): '
+                     f'{spec.description}{extra}')
+    return lines
+
+
 def markdown_table() -> List[str]:
     """
     Return the README's parameter table, one line a row: name, default, read-only, meaning.
