@@ -11,7 +11,7 @@ No rclpy import.
 from typing import Any, Mapping
 
 from ujoint_ros.model import CardanJoint
-from ujoint_ros.parameters import _check_one, ParameterSpec, SPEC_BY_NAME
+from ujoint_ros.parameters import check_parameter_value, ParameterSpec, SPEC_BY_NAME
 
 #: Node name of the command node (``ros2 run ujoint_ros ujoint_command`` starts it).
 COMMAND_NODE_NAME = 'ujoint_command'
@@ -65,7 +65,7 @@ def check_command_parameters(values: Mapping[str, Any]) -> CardanJoint:
         spec = COMMAND_SPEC_BY_NAME.get(name)
         if spec is None:
             raise ValueError(f'unknown parameter {name!r}')
-        _check_one(spec, value)
+        check_parameter_value(spec, value)
     for name in ('input_joint', 'output_joint'):
         if not values.get(name, COMMAND_SPEC_BY_NAME[name].default):
             raise ValueError(f'{name} must name a joint; got an empty string')

@@ -30,7 +30,7 @@ from ujoint_ros.driveline_parameters import (driveline_of, DRIVELINE_PARAMETERS,
                                              INPUT_JOINT_STATES, NODE_NAME, SPEC_BY_NAME, SPECS)
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.node import declare_parameters, qos_profile
-from ujoint_ros.parameters import _check_one, parameter_help_lines
+from ujoint_ros.parameters import check_parameter_value, parameter_help_lines
 from ujoint_ros.pipeline import DROP_MALFORMED
 from ujoint_ros.stop_signals import StopSignals
 
@@ -106,7 +106,7 @@ class DrivelineNode(Node):
                 return SetParametersResult(successful=False,
                                            reason=f'{parameter.name} is read-only')
             try:
-                _check_one(spec, parameter.value)
+                check_parameter_value(spec, parameter.value)
             except ValueError as error:
                 return SetParametersResult(successful=False, reason=str(error))
             values[parameter.name] = parameter.value

@@ -130,7 +130,7 @@ def check_parameters(values: Mapping[str, Any]) -> tuple[Driveline, Any]:
         spec = SPEC_BY_NAME.get(name)
         if spec is None:
             raise ValueError(f'unknown parameter {name!r}')
-        parameters._check_one(spec, value)
+        parameters.check_parameter_value(spec, value)
     check_prefix(values['urdf_prefix'])
     driveline = driveline_of(values)
     return driveline, parameters.estimator_settings(values)

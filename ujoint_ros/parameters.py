@@ -200,7 +200,7 @@ def check_parameters(values: Mapping[str, Any]) -> Tuple[CardanJoint, EstimatorS
         spec = SPEC_BY_NAME.get(name)
         if spec is None:
             raise ValueError(f'unknown parameter {name!r}')
-        _check_one(spec, value)
+        check_parameter_value(spec, value)
     if 'urdf_prefix' in values:
         check_prefix(values['urdf_prefix'])
     output_joint = values.get('identify_output_joint', '')
@@ -236,7 +236,23 @@ def estimator_settings(values: Mapping[str, Any]) -> EstimatorSettings:
     return settings
 
 
-def _check_one(spec: ParameterSpec, value: Any) -> None:
+def check_parameter_value(spec: ParameterSpec, value: Any) -> None:
+    """
+    Check one value against its spec alone; raise ValueError with the reason, else return None.
+
+    In this order, the message naming the parameter and ending ``; got <repr of value>``:
+
+    - type, as the default fixes it: a double takes a float or an int (not a bool) and must be
+      finite (``NAME must be finite``); a double array takes a list, tuple or ``array.array``
+      (as rclpy hands it over) of such numbers; any other takes exactly the default's type
+      (``NAME must be of type double|integer|bool|string|double array``);
+    - bounds, when the spec has them: ``from <= value <= to``, or ``< to`` when ``open_above``
+      (``NAME must be in [from, to]`` or ``[from, to)``);
+    - choices, when the spec has them (``NAME must be one of [...]``).
+
+    What depends on other parameters (two joints with one name, the model's own rules) is
+    left to the node's check of a complete set, such as :func:`check_parameters`.
+    """
     expected = type(spec.default)
     if expected is float:
         ok = isinstance(value, (float, int)) and not isinstance(value, bool)
