@@ -165,7 +165,18 @@ def test_replay_refuses_to_overwrite_and_names_a_bad_log(tmp_path, capsys):
     assert main(['replay', str(log), '-o', str(out), '--driveline', str(EXAMPLE),
                  '--quiet']) == 1
     assert out.read_bytes() == b'keep'
-    assert 'already exists' in capsys.readouterr().err
+    # Before: '... (pass overwrite=True to replace it)', the writer's word to Python callers.
+    refused = capsys.readouterr().err
+    assert f'{out}: already exists; pass --force to replace it' in refused, refused
+    assert 'overwrite=True' not in refused, refused
+    for same in (log, tmp_path / '.' / 'run.mcap'):   # never the input, even with --force
+        assert main(['replay', str(log), '-o', str(same), '--driveline', str(EXAMPLE),
+                     '--force', '--quiet']) == 1
+        assert 'is the input' in capsys.readouterr().err
+    assert main(['replay', str(log), '-o', str(out), '--driveline', str(EXAMPLE),
+                 '--force', '--quiet']) == 0
+    assert out.read_bytes()[:8] == b'\x89MCAP0\r\n'   # replaced, by an MCAP
+    capsys.readouterr()
     bad = tmp_path / 'not_a_bag.mcap'
     bad.write_bytes(b'nothing')
     assert main(['replay', str(bad), '-o', str(tmp_path / 'o2.mcap'), '--driveline',

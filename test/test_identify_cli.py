@@ -274,3 +274,14 @@ def test_joint_names_come_from_repeated_params_files_merged_in_order(tmp_path, c
     code, _, err = identify_cli(capsys, bag, '--input-topic', '/joint_states',
                                 '--params-file', wheel)
     assert code == 2 and '--input-joint is required' in err
+
+
+@pytest.mark.parametrize('flag, name', [('-o', 'params.yaml'), ('--plot', 'fit.png')])
+def test_a_file_that_cannot_be_written_is_named_with_the_reason(tmp_path, capsys, flag, name):
+    # Before: "ujoint_identify: [Errno 2] No such file or directory: '.../params.yaml'".
+    t, x, y, _ = motion(duration=2.0)
+    bag = write_one_topic(tmp_path / 'run.mcap', t, x, y)
+    target = tmp_path / 'no_such_directory' / name
+    code, _, err = identify_cli(capsys, *one_topic_args(bag), flag, target)
+    assert code == 1
+    assert err == f'ujoint_identify: {target}: cannot write it: No such file or directory\n'

@@ -252,6 +252,7 @@ def run_replay(arguments: argparse.Namespace) -> int:
     from ujoint_ros.driveline_outputs import DrivelineOutputs
     from ujoint_ros.driveline_parameters import defaults, load_params_file
     from ujoint_ros.pipeline import DROP_MALFORMED
+    from ujoint_ros.replay_engine import check_output_path, ReplayError
     try:
         values = (load_params_file(arguments.params_file) if arguments.params_file
                   else defaults())
@@ -261,8 +262,12 @@ def run_replay(arguments: argparse.Namespace) -> int:
         print(f'ujoint_driveline replay: {error}', file=sys.stderr)
         return 1
     topic = arguments.input_topic
-    if Path(arguments.output).resolve() == Path(arguments.log).resolve():
-        print(f'ujoint_driveline replay: {arguments.output} is the input log', file=sys.stderr)
+    try:
+        # Before the writer is opened: its own refusal tells a Python caller to pass
+        # overwrite=True, and this command line's user needs --force.
+        check_output_path(arguments.output, arguments.log, arguments.force)
+    except ReplayError as error:
+        print(f'ujoint_driveline replay: {error}', file=sys.stderr)
         return 1
     try:
         with BagReader(arguments.log) as bag:

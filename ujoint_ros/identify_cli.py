@@ -32,7 +32,7 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Set, Tuple, Union
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Set, Tuple, Union
 
 import numpy as np
 
@@ -324,16 +324,22 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'note: {note}')
     print(result.report())
     print(f'fitted in {time.perf_counter() - started:.2f} s')
-    try:
-        if args.output is not None:
-            write_params(args.output, result, args.input_joint, args.input_topic, args.bag)
-            print(f'wrote {args.output}')
-        if args.plot is not None:
-            plot_fit(args.plot, phi1, phi2, result)
-            print(f'wrote {args.plot}')
-    except (OSError, ValueError) as error:
-        print(f'{PROG}: {" ".join(str(error).split())}', file=sys.stderr)
-        return 1
+    writers: Tuple[Tuple[Optional[Path], Callable[[Path], None]], ...] = (
+        (args.output, lambda path: write_params(path, result, args.input_joint,
+                                                args.input_topic, args.bag)),
+        (args.plot, lambda path: plot_fit(path, phi1, phi2, result)))
+    for path, write in writers:
+        if path is None:
+            continue
+        try:
+            write(path)
+        except (OSError, ValueError) as error:
+            # The file and the reason, not Python's "[Errno 2] ...: 'path'".
+            reason = (error.strerror if isinstance(error, OSError) and error.strerror
+                      else ' '.join(str(error).split()))
+            print(f'{PROG}: {path}: cannot write it: {reason}', file=sys.stderr)
+            return 1
+        print(f'wrote {path}')
     return 0
 
 
