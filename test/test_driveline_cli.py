@@ -107,6 +107,21 @@ def test_a_bad_driveline_file_fails_in_one_line_naming_it(capsys, tmp_path):
     assert err.count('\n') == 1 and str(bad) in err
 
 
+def test_a_file_that_cannot_be_read_or_written_is_named_in_one_line(capsys, tmp_path):
+    # Before: Python's "[Errno 2] No such file or directory: '...'" for the driveline, and a
+    # traceback from matplotlib for a --plot in no directory.
+    missing = tmp_path / 'missing.yaml'
+    code, out, err = check(capsys, missing, '--speed', '3000rpm')
+    assert code == 1 and out == ''
+    assert err == (f'ujoint_driveline check: {missing}: cannot read a driveline: No such file '
+                   'or directory\n')
+    picture = tmp_path / 'no_such_directory' / 'ratio.png'
+    code, out, err = check(capsys, EXAMPLE, '--speed', '3000rpm', '--plot', picture)
+    assert code == 1
+    assert err == (f'ujoint_driveline check: {picture}: cannot write it: No such file or '
+                   'directory\n'), err
+
+
 def write_log(path, count=300, effort=True):
     """Write an MCAP of a motor turning at a varying speed, velocity (and effort) given."""
     t = 1_700_000_000_000_000_000 + np.arange(count) * 2_000_000

@@ -231,7 +231,8 @@ def test_directory_without_metadata(tmp_path, capsys):
 
 
 @pytest.mark.parametrize('content, words', [
-    (None, ('cannot read parameters file',)),
+    # Before: '... parameters file: [Errno 2] No such file or directory: ...', Python's words.
+    (None, ('cannot read parameters file: No such file or directory',)),
     ('/**: [unclosed\n', ('cannot read parameters file',)),
     ('- just\n- a list\n', ('maps node names',)),
     ('/**:\n  shaft_angle: 0.5\n', ('no ros__parameters',)),

@@ -2,8 +2,8 @@
 """
 Command-line helpers shared by the executables.
 
-``--help`` wherever it stands beside ``--ros-args`` (every node), and the options of the
-commands that read logs (replay, plot, identify).
+``--help`` wherever it stands beside ``--ros-args`` (every node), the options of the
+commands that read logs (replay, plot, identify), and the reason a file could not be written.
 """
 
 import argparse
@@ -40,3 +40,16 @@ def wants_help(argv: Sequence[str]) -> bool:
     # rcl knows no --help among --ros-args (it refused it: "cannot start: ['--help']"), and
     # none of its own options is spelt -h or --help, so either is the user's, wherever it is.
     return any(word in ('--help', '-h') for word in argv[1:])
+
+
+def error_reason(error: BaseException) -> str:
+    """
+    Return why a file operation failed, on one line, for the user of a command line.
+
+    An OSError gives the system's words (``No such file or directory``), not Python's
+    ``[Errno 2] No such file or directory: 'x'``; the message names the file itself. Any other
+    error gives its message, its lines joined.
+    """
+    if isinstance(error, OSError) and error.strerror:
+        return error.strerror
+    return ' '.join(str(error).split())

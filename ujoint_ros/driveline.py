@@ -87,6 +87,23 @@ class DrivelineError(ValueError):
     """A driveline that cannot be used; the message names its file when there is one."""
 
 
+def read_yaml(path: Union[str, os.PathLike[str]]) -> Any:
+    """
+    Return the YAML document of a driveline file, not yet checked.
+
+    Raises :class:`DrivelineError` that names the file and says why: the system's words for
+    a file that cannot be opened (``No such file or directory``), the parser's for bad YAML.
+    """
+    try:
+        with open(path, encoding='utf-8') as stream:
+            return yaml.safe_load(stream)
+    except OSError as error:
+        raise DrivelineError(f'{path}: cannot read a driveline: {error.strerror or error}'
+                             ) from None
+    except yaml.YAMLError as error:
+        raise DrivelineError(f'{path}: cannot read a driveline: {error}') from None
+
+
 def _unit(vector: ArrayLike, what: str) -> NDArray[np.float64]:
     norm = float(np.linalg.norm(vector))
     if not norm > MIN_SHAFT_LENGTH:
@@ -246,12 +263,7 @@ class Driveline:
 
         Raises :class:`DrivelineError` whose message begins with the file's name.
         """
-        try:
-            with open(path, encoding='utf-8') as stream:
-                document = yaml.safe_load(stream)
-        except (OSError, yaml.YAMLError) as error:
-            raise DrivelineError(f'{path}: cannot read a driveline: {error}') from None
-        return cls.from_mapping(document, shaft_inertia, cross_inertia, source=str(path))
+        return cls.from_mapping(read_yaml(path), shaft_inertia, cross_inertia, source=str(path))
 
     @classmethod
     def from_mapping(cls, document: object, shaft_inertia: Optional[Sequence[float]] = None,

@@ -26,6 +26,7 @@ from typing import Any, Optional, Sequence, Union
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from ujoint_ros import cdr, model
+from ujoint_ros.cli_args import error_reason
 from ujoint_ros.driveline import Driveline, DrivelineError
 
 #: Angles and ratios: float arrays (float64, or what numpy's products of them give).
@@ -240,7 +241,12 @@ def run_check(arguments: argparse.Namespace) -> int:
     for text in check_lines(line, arguments.speed, arguments, best):
         print(text)
     if arguments.plot:
-        plot(line, best[0], arguments.plot)
+        try:
+            plot(line, best[0], arguments.plot)
+        except (OSError, ValueError) as error:   # no such directory, a suffix of no format
+            print(f'ujoint_driveline check: {arguments.plot}: cannot write it: '
+                  f'{error_reason(error)}', file=sys.stderr)
+            return 1
         print(f'plot: {arguments.plot}')
     return 0
 

@@ -13,7 +13,7 @@ import os
 from typing import Any, Mapping, Optional, Union
 
 from ujoint_ros import parameters
-from ujoint_ros.driveline import Driveline, DrivelineError, example_path
+from ujoint_ros.driveline import Driveline, example_path, read_yaml
 from ujoint_ros.parameters import ParameterSpec
 from ujoint_ros.urdf_joints import check_prefix
 import yaml
@@ -96,21 +96,13 @@ def defaults() -> dict[str, Any]:
 def driveline_of(values: Mapping[str, Any]) -> Driveline:
     """Return the :class:`Driveline` the parameter ``values`` describe; ValueError if none."""
     path = values['driveline_file'] or str(example_path())
-    document = _read(path)
+    document = read_yaml(path)
     inertia = [float(v) for v in values['shaft_inertia']]
     shafts = _shaft_count(document)
     if len(inertia) == 1 and shafts is not None:
         inertia = inertia * shafts
     return Driveline.from_mapping(document, inertia, [float(v) for v in values['cross_inertia']],
                                   source=path)
-
-
-def _read(path: Union[str, os.PathLike[str]]) -> Any:
-    try:
-        with open(path, encoding='utf-8') as stream:
-            return yaml.safe_load(stream)
-    except (OSError, yaml.YAMLError) as error:
-        raise DrivelineError(f'{path}: cannot read a driveline: {error}') from None
 
 
 def _shaft_count(document: Any) -> Optional[int]:

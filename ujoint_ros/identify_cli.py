@@ -39,6 +39,7 @@ import numpy as np
 from ujoint_ros import cdr
 from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader,
                             DEFAULT_MAX_CHUNK_SIZE)
+from ujoint_ros.cli_args import error_reason
 from ujoint_ros.identify import Identification, identify, IdentifyError, output_angle, wrap
 from ujoint_ros.parameters import add_params_file_option, load_params_file
 
@@ -334,10 +335,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         try:
             write(path)
         except (OSError, ValueError) as error:
-            # The file and the reason, not Python's "[Errno 2] ...: 'path'".
-            reason = (error.strerror if isinstance(error, OSError) and error.strerror
-                      else ' '.join(str(error).split()))
-            print(f'{PROG}: {path}: cannot write it: {reason}', file=sys.stderr)
+            print(f'{PROG}: {path}: cannot write it: {error_reason(error)}', file=sys.stderr)
             return 1
         print(f'wrote {path}')
     return 0

@@ -390,7 +390,10 @@ def _params_file_values(path: Path, node_name: str, namespace: str) -> Dict[str,
     try:
         with open(path, encoding='utf-8') as stream:
             document = yaml.safe_load(stream)
-    except (OSError, yaml.YAMLError) as error:
+    except OSError as error:   # the system's words, not Python's "[Errno 2] ...: 'path'"
+        raise ValueError(f'{path}: cannot read parameters file: {error.strerror or error}'
+                         ) from None
+    except yaml.YAMLError as error:
         raise ValueError(f'{path}: cannot read parameters file: {error}') from None
     if not isinstance(document, dict):
         raise ValueError(f'{path}: a parameters file maps node names to ros__parameters')
