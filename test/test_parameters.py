@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: Apache-2.0
-"""The check of one parameter value (``parameters.check_parameter_value``), public for all nodes."""
+"""The check of one parameter value, ``parameters.check_parameter_value``, public for all nodes."""
 
 import array
 import ast

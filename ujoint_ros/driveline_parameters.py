@@ -16,7 +16,6 @@ from ujoint_ros import parameters
 from ujoint_ros.driveline import Driveline, example_path, read_yaml
 from ujoint_ros.parameters import ParameterSpec
 from ujoint_ros.urdf_joints import check_prefix
-import yaml
 
 #: Node name of ``ujoint_driveline_node``.
 NODE_NAME = 'ujoint_driveline'
