@@ -28,13 +28,25 @@ instead, as in a plain rclpy node: the same callbacks under the same lock, an ex
 the same way, at the executor's cost per message.
 """
 
+from __future__ import annotations
+
 from contextlib import ExitStack
 import threading
 import time
+from typing import Any, Callable, Iterable, Optional, TYPE_CHECKING, Union
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.guard_condition import GuardCondition
 from ujoint_ros import rclpy_private
+
+if TYPE_CHECKING:   # for the annotations alone (postponed): no import at run time
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from rclpy.executors import Executor
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+
+#: What the thread calls with each message (a ROS message, or its CDR bytes when raw) or event.
+MessageCallback = Callable[[Any], None]
 
 #: Longest wait (ns) before the thread looks at its stop flag again even without a wake-up.
 _WAIT_NS = 200_000_000
@@ -55,13 +67,13 @@ class _NotForTheExecutor(CallbackGroup):
     woke at the input rate and cost more than the relay it was meant to spare.
     """
 
-    def can_execute(self, entity):
+    def can_execute(self, entity: Any) -> bool:
         return False
 
-    def beginning_execution(self, entity):
+    def beginning_execution(self, entity: Any) -> bool:
         return False
 
-    def ending_execution(self, entity):
+    def ending_execution(self, entity: Any) -> None:
         pass
 
 
@@ -79,8 +91,10 @@ class InputThread:
     triggers a guard condition of ``node``, which wakes an executor that serves the node.
     """
 
-    def __init__(self, node, msg_type, topic, callback, qos, *, raw=False, event_callbacks=None,
-                 keep_in_use=()):
+    def __init__(self, node: Node, msg_type: Any, topic: str, callback: MessageCallback,
+                 qos: Union[QoSProfile, int], *, raw: bool = False,
+                 event_callbacks: Optional[SubscriptionEventCallbacks] = None,
+                 keep_in_use: Iterable[Any] = ()) -> None:
         self._wait_set_class = rclpy_private.wait_set_class()
         #: Whether a thread of its own takes the messages (else the node's executor does).
         self.own_thread = self._wait_set_class is not None
@@ -96,20 +110,21 @@ class InputThread:
         self._callback = callback
         self._raw = raw
         self._keep_in_use = tuple(keep_in_use)
-        self._stop_condition = GuardCondition(None, None, context=node.context)
+        self._stop_condition: Optional[GuardCondition] = GuardCondition(
+            None, None, context=node.context)
         # Triggered when the thread ends, so that the node's executor wakes and sees it (in the
         # node's default callback group: the executor waits for it).
         self._ended_condition = node.create_guard_condition(_nothing)
         self._context = node.context
         self._stopping = False
         self.lock = threading.Lock()
-        self.error = None
+        self.error: Optional[BaseException] = None
         self._thread = threading.Thread(
             target=self._run, name=f'input {self.subscription.topic_name}', daemon=True)
 
-    def _on_executor(self, callback):
+    def _on_executor(self, callback: MessageCallback) -> MessageCallback:
         """Wrap ``callback`` for the executor: under the lock, an error kept and ending it."""
-        def on_message(message):
+        def on_message(message: Any) -> None:
             if self._stopping:
                 return   # after stop() or an error: left untaken, as the thread leaves it
             try:
@@ -121,7 +136,8 @@ class InputThread:
                 self._ended_condition.trigger()
         return on_message
 
-    def _events_on_executor(self, event_callbacks):
+    def _events_on_executor(self, event_callbacks: Optional[SubscriptionEventCallbacks]
+                            ) -> Optional[SubscriptionEventCallbacks]:
         """Return ``event_callbacks`` with each of its callbacks run under the lock."""
         if event_callbacks is None:
             return None
@@ -132,25 +148,25 @@ class InputThread:
                 setattr(event_callbacks, name, self._locked(function))
         return event_callbacks
 
-    def _locked(self, function):
-        def locked(info):
+    def _locked(self, function: MessageCallback) -> MessageCallback:
+        def locked(info: Any) -> None:
             with self.lock:
                 function(info)
         return locked
 
-    def start(self):
+    def start(self) -> None:
         """Start taking messages."""
         self._started = True
         if self.own_thread:
             self._thread.start()
 
-    def is_alive(self):
+    def is_alive(self) -> bool:
         """Return whether the thread still runs (False after :meth:`stop` or an error)."""
         if self.own_thread:
             return self._thread.is_alive()
         return self._started and not self._stopping
 
-    def stop(self):
+    def stop(self) -> None:
         """Stop the thread and wait for it; messages still queued stay untaken. Idempotent."""
         if self._stop_condition is None:
             return
@@ -161,15 +177,20 @@ class InputThread:
         self._stop_condition.destroy()
         self._stop_condition = None
 
-    def _run(self):
+    def _run(self) -> None:
         subscription = self.subscription
-        handle, stop_handle = subscription.handle, self._stop_condition.handle
+        # None after stop(), which ends this thread before it sets it.
+        stop_handle = self._stop_condition.handle  # type: ignore[union-attr]
+        handle = subscription.handle
         take, msg_type, raw = handle.take_message, subscription.msg_type, self._raw
-        events = list(subscription.event_handlers)
+        # rclpy's hint says one EventHandler; the attribute holds a list of them.
+        events: list[Any] = list(subscription.event_handlers)  # type: ignore[call-overload]
         callback, lock = self._callback, self.lock
         monotonic, next_event_poll = time.monotonic, 0.0
         try:
-            with handle, stop_handle, self._context.handle, ExitStack() as in_use:
+            # The context's handle is None only once the context is destroyed.
+            with handle, stop_handle, self._context.handle, (  # type: ignore[union-attr]
+                    ExitStack()) as in_use:
                 for held in events + list(self._keep_in_use):
                     in_use.enter_context(held)
                 wait_set = self._wait_set_class(1, 1, 0, 0, 0, 0, self._context.handle)
@@ -199,7 +220,7 @@ class InputThread:
             if self._context.ok():
                 self._ended_condition.trigger()
 
-    def _poll_events(self, wait_set, events):
+    def _poll_events(self, wait_set: Any, events: list[Any]) -> None:
         """Handle the QoS events that are ready now, without waiting for any."""
         wait_set.clear_entities()
         for event in events:
@@ -209,7 +230,7 @@ class InputThread:
             if event.is_ready(wait_set):
                 self._handle_event(event)
 
-    def _handle_event(self, event):
+    def _handle_event(self, event: Any) -> None:
         """Take a QoS event and call its callback, as an executor would."""
         info = event.take_data()
         if info and event.callback is not None:
@@ -217,11 +238,12 @@ class InputThread:
                 event.callback(info)
 
 
-def _nothing():
+def _nothing() -> None:
     """Do nothing: the guard condition that wakes the executor needs no callback of its own."""
 
 
-def spin(executor, input_thread, stop_requested=lambda: False):
+def spin(executor: Executor, input_thread: InputThread,
+         stop_requested: Callable[[], bool] = lambda: False) -> None:
     """
     Start ``input_thread``, spin ``executor`` until a stop, a shutdown or the thread's end.
 

@@ -31,6 +31,7 @@ import math
 from operator import attrgetter
 import sys
 import time
+from typing import Any, Callable, Optional, Sequence, Union
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -42,19 +43,23 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr, rclpy_private, topics
 from ujoint_ros.cli_args import wants_help
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
-from ujoint_ros.live_identify import closest_yoke_phase, diagnostics_pairs, LiveIdentifier
+from ujoint_ros.live_identify import (closest_yoke_phase, diagnostics_pairs, LiveEstimate,
+                                      LiveIdentifier)
+from ujoint_ros.model import CardanJoint
 from ujoint_ros.os_tuning import check_cpu, tune_process
 from ujoint_ros.parameters import _type_name as type_name
 from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARAMETERS,
-                                   estimator_settings, JOINT_PARAMETERS, NODE_NAME, SPECS)
+                                   estimator_settings, JOINT_PARAMETERS, NODE_NAME,
+                                   ParameterSpec, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
-                                 no_answer_reason, REPAIR_REASONS)
+                                 no_answer_reason, PipelineOutput, REPAIR_REASONS)
 from ujoint_ros.stop_signals import StopSignals
 from ujoint_ros.topics import make_encoder
 from ujoint_ros.urdf_joints import CrossJointState, is_cross_joint_states
@@ -69,6 +74,9 @@ FIRST_SECOND = 1.0
 # What the input callback computes (UJointNode._work): the model's whole solution, its output
 # state alone, or no model call at all.
 _WORK_FULL, _WORK_STATE, _WORK_NONE = 'full solution', 'output state', 'input rules only'
+#: ``emit(sec, nanosec, solution, out)``: encode and publish one output for an input (see
+#: UJointNode._emitter); the solution is the model's JointSolution or OutputState.
+Emit = Callable[[int, int, Any, PipelineOutput], None]
 
 
 class NodeOutput:
@@ -76,14 +84,14 @@ class NodeOutput:
 
     __slots__ = ('spec', 'publisher', 'emit')
 
-    def __init__(self, spec, publisher, emit):
+    def __init__(self, spec: topics.Output, publisher: Publisher, emit: Emit) -> None:
         """Hold ``spec`` (a topics.Output), its ``publisher``, ``emit`` (UJointNode._emitter)."""
         self.spec = spec
         self.publisher = publisher
         self.emit = emit
 
 
-def message_class(msgtype):
+def message_class(msgtype: str) -> Any:
     """Return the rclpy message class of a type name such as 'sensor_msgs/msg/JointState'."""
     package, interface, name = msgtype.split('/')
     return getattr(importlib.import_module(f'{package}.{interface}'), name)
@@ -93,7 +101,7 @@ class StartupError(Exception):
     """A parameter given at start-up that the node cannot run with."""
 
 
-def qos_profile(reliability, depth):
+def qos_profile(reliability: str, depth: int) -> QoSProfile:
     """Return the QoS the node uses for its input and every output (volatile, keep last)."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=depth,
@@ -101,7 +109,7 @@ def qos_profile(reliability, depth):
                      else ReliabilityPolicy.RELIABLE))
 
 
-def parameter_descriptor(spec):
+def parameter_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     """Return the rclpy ParameterDescriptor of a :class:`ujoint_ros.parameters.ParameterSpec`."""
     descriptor = ParameterDescriptor(description=spec.description, read_only=spec.read_only)
     numeric = isinstance(spec.default, (float, list)) and not isinstance(spec.default, bool)
@@ -111,8 +119,9 @@ def parameter_descriptor(spec):
     if spec.open_above:
         # A FloatingPointRange is closed, and rclpy would refuse a value outside it with its
         # own message before the node's check could give the reason: the constraints say it.
+        # open_above: a spec with bounds (parameters.py), which mypy cannot tell.
         descriptor.additional_constraints = (
-            f'in {bounds_text(spec)}: {spec.bounds[1]} excluded')
+            f'in {bounds_text(spec)}: {spec.bounds[1]} excluded')  # type: ignore[index]
     elif spec.bounds is not None and isinstance(spec.default, float):
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=float(spec.bounds[0]), to_value=float(spec.bounds[1]), step=0.0)]
@@ -124,7 +133,8 @@ def parameter_descriptor(spec):
     return descriptor
 
 
-def declare_parameters(node, specs, startup_error):
+def declare_parameters(node: Node, specs: Sequence[ParameterSpec],
+                       startup_error: type[Exception]) -> dict[str, Any]:
     """
     Declare every ``ParameterSpec`` of ``specs`` on ``node`` with its descriptor.
 
@@ -142,7 +152,7 @@ def declare_parameters(node, specs, startup_error):
 class UJointNode(Node):
     """The live Cardan joint node; see the module docstring for its topics."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self._values = declare_parameters(self, SPECS, StartupError)
         try:
@@ -163,14 +173,15 @@ class UJointNode(Node):
         # Inputs heard that are cross_joint_states (this node's own, when both topics are
         # remapped to one /joint_states): ignored, neither answered nor counted as received.
         self.cross_joint_states_ignored = 0
-        self._seen_names, self._seen_is_cross = None, False
+        self._seen_names: Optional[bytes] = None
+        self._seen_is_cross = False
         # One publisher per output of topics.OUTPUTS (the table says its topic, type, frame,
         # encoder, what it carries and when), each with the function that encodes and publishes
         # it from the pipeline's output. The hot path publishes its bytes through the
         # publishers' handles (a private rclpy API, in rclpy_private): rclpy's Publisher.publish
         # wraps each call in Python and a handle context (measured: benchmarks/NOTES.md); the
         # input thread holds the handles in use for as long as it runs.
-        self._outputs = {}
+        self._outputs: dict[str, NodeOutput] = {}
         for output in topics.OUTPUTS:
             publisher = self.create_publisher(message_class(output.msgtype), output.name, qos)
             self._outputs[output.name] = NodeOutput(
@@ -183,8 +194,9 @@ class UJointNode(Node):
         # SUBSCRIPTION_POLL_PERIOD s, so a new subscriber gets outputs within 0.1 s.
         self._hot_publishers = hot
         self._hot_handles = tuple(publisher.handle for publisher in hot)
-        self._subscribed = (False,) * len(hot)
-        self._serving = self._serving_without_effort = ()
+        self._subscribed: tuple[bool, ...] = (False,) * len(hot)
+        self._serving: tuple[Emit, ...] = ()
+        self._serving_without_effort: tuple[Emit, ...] = ()
         self._next_subscription_poll = -math.inf
         # What the callback computes follows from the same matches: the whole solution, the
         # output state alone (output_joint_states the only output subscribed: the model's
@@ -206,13 +218,13 @@ class UJointNode(Node):
         self.received = 0
         self._received_at_last_report = 0
         self._last_report = time.monotonic()
-        self._last_input = None
+        self._last_input: Optional[float] = None
         self._last_marker = -math.inf
         # The first second of dropped inputs (see _check_first_second).
-        self._first_drop_at = None
+        self._first_drop_at: Optional[float] = None
         self._first_second_checked = False
-        self._first_second_layout = None
-        self._first_second_names = set()
+        self._first_second_layout: Optional[cdr.JointStateLayout] = None
+        self._first_second_names: set[str] = set()
         self._diagnostics_timer = self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(
             f'ready: {self.get_fully_qualified_name()} shaft_angle={joint.shaft_angle:.6f} rad '
@@ -221,18 +233,18 @@ class UJointNode(Node):
 
     # -- hot path ------------------------------------------------------------------------------
 
-    def _receive_time_ns(self):
+    def _receive_time_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _matched_outputs(self):
+    def _matched_outputs(self) -> tuple[bool, ...]:
         """Return, for each of the six outputs, whether a subscription matches it."""
         return tuple(handle.get_subscription_count() > 0 for handle in self._hot_handles)
 
-    def _poll_subscriptions(self, now):
+    def _poll_subscriptions(self, now: float) -> None:
         self._next_subscription_poll = now + SUBSCRIPTION_POLL_PERIOD
         self._set_subscribed(self._matched_outputs())
 
-    def _set_subscribed(self, subscribed):
+    def _set_subscribed(self, subscribed: tuple[bool, ...]) -> None:
         """Serve the outputs flagged in ``subscribed`` (a bool each), computing what they need."""
         self._subscribed = subscribed
         served = [output for output, on in zip(self._outputs.values(), subscribed) if on]
@@ -247,7 +259,7 @@ class UJointNode(Node):
         else:
             self._work = _WORK_STATE if served else _WORK_NONE
 
-    def _emitter(self, output, publish):
+    def _emitter(self, output: topics.Output, publish: Callable[[bytes], Any]) -> Emit:
         """
         Return ``emit(sec, nanosec, solution, out)``: encode and publish ``output`` for an input.
 
@@ -263,29 +275,31 @@ class UJointNode(Node):
         if output.carries == ('cross_joints',):
             node = self   # its _cross_joints follow the parameters
 
-            def emit(sec, nanosec, solution, out):
+            def emit_cross_joints(sec: int, nanosec: int, solution: Any,
+                                  out: PipelineOutput) -> None:
                 if out.bend is None:
                     position, velocity = node._cross_joints.of(out.phi1, solution)
                 else:   # a moving bend: the instant's alpha and alpha-dot
                     position, velocity = node._cross_joints.of(out.phi1, solution,
                                                                *out.bend[:2])
                 publish(encode(sec, nanosec, position, velocity))
-            return emit
+            return emit_cross_joints
         if len(output.carries) == 3:   # three scalars: the output state
             first, second, third = (attrgetter(name) for name in output.carries)
 
-            def emit(sec, nanosec, solution, out):
+            def emit_state(sec: int, nanosec: int, solution: Any, out: PipelineOutput) -> None:
                 publish(encode(sec, nanosec, first(solution), second(solution), third(solution)))
-            return emit
+            return emit_state
         vector, = (attrgetter(name) for name in output.carries)
         if output.encoder is cdr.WrenchStampedEncoder:
             encode = encoder.encode_torque
 
-        def emit(sec, nanosec, solution, out):
+        def emit_vector(sec: int, nanosec: int, solution: Any, out: PipelineOutput) -> None:
             publish(encode(sec, nanosec, *vector(solution)))
-        return emit
+        return emit_vector
 
-    def _on_input(self, data):
+    def _on_input(self, data: bytes) -> None:
+        layout: Union[cdr.JointStateLayout, cdr.CdrError]   # an annotation: no work at run time
         try:
             layout, sec, nanosec, values = cdr.read_joint_state(data)
         except cdr.CdrError as error:
@@ -328,7 +342,7 @@ class UJointNode(Node):
         if self._values['publish_markers']:
             self._publish_markers(out)
 
-    def _warn_drop(self, layout):
+    def _warn_drop(self, layout: cdr.JointStateLayout) -> None:
         self._check_first_second(layout)
         drops = self.pipeline.drops
         if len(drops) == 1 and DROP_WARMUP in drops:
@@ -336,7 +350,7 @@ class UJointNode(Node):
         self.get_logger().warn(f'dropping inputs, so far by reason: {dict(drops)}',
                                throttle_duration_sec=5.0)
 
-    def _check_first_second(self, layout):
+    def _check_first_second(self, layout: Optional[cdr.JointStateLayout]) -> None:
         """
         Once the first second of inputs is all dropped for one reason, WARN once, saying why.
 
@@ -361,7 +375,7 @@ class UJointNode(Node):
             pipeline.drops, self._subscription.topic_name, self._values['input_joint'],
             sorted(self._first_second_names)))
 
-    def _publish_markers(self, out):
+    def _publish_markers(self, out: PipelineOutput) -> None:
         now = time.monotonic()
         if now - self._last_marker < 1.0 / self._values['marker_rate']:
             return
@@ -375,7 +389,7 @@ class UJointNode(Node):
 
     # -- events --------------------------------------------------------------------------------
 
-    def _on_incompatible_qos(self, info):
+    def _on_incompatible_qos(self, info: Any) -> None:
         self.incompatible_qos_events += 1
         self.get_logger().warn(
             f'a publisher on {self._subscription.topic_name} offers incompatible QoS '
@@ -384,7 +398,7 @@ class UJointNode(Node):
 
     # -- parameters ----------------------------------------------------------------------------
 
-    def _check_parameter_change(self, parameters):
+    def _check_parameter_change(self, parameters: list[Parameter]) -> SetParametersResult:
         candidate = dict(self._values)
         for parameter in parameters:
             if parameter.name not in candidate:
@@ -396,7 +410,7 @@ class UJointNode(Node):
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
 
-    def _apply_parameter_change(self, parameters):
+    def _apply_parameter_change(self, parameters: list[Parameter]) -> None:
         names = set()
         for parameter in parameters:
             if parameter.name in self._values:
@@ -408,7 +422,7 @@ class UJointNode(Node):
         with self.input.lock:   # the input thread sees the old joint or the new, never a mix
             self._apply_checked(names, joint)
 
-    def _apply_checked(self, names, joint):
+    def _apply_checked(self, names: set[str], joint: CardanJoint) -> None:
         if names & set(JOINT_PARAMETERS):
             self.pipeline.set_joint(joint)
             self._cross_joints = CrossJointState(joint.shaft_angle, joint.yoke_phase)
@@ -423,7 +437,7 @@ class UJointNode(Node):
 
     # -- diagnostics ---------------------------------------------------------------------------
 
-    def diagnostics_status(self):
+    def diagnostics_status(self) -> DiagnosticStatus:
         """Return the node's DiagnosticStatus: rates, ages, counts, the joint's limits."""
         now = time.monotonic()
         period = max(now - self._last_report, 1e-9)
@@ -450,7 +464,7 @@ class UJointNode(Node):
         if real_drops:
             level = max(level, DiagnosticStatus.WARN)
             problems.append(f'{real_drops} inputs dropped')
-        identified = []
+        identified: list[tuple[str, str]] = []
         if self.identifier is not None:
             identified, drifted = diagnostics_pairs(
                 self.identifier.estimate, *self._configured_geometry,
@@ -487,7 +501,7 @@ class UJointNode(Node):
             hardware_id=self.hardware_id(),
             values=[KeyValue(key=k, value=v) for k, v in pairs])
 
-    def hardware_id(self):
+    def hardware_id(self) -> str:
         """
         Return the joint's own identity for /diagnostics: its namespace and output joint.
 
@@ -498,13 +512,13 @@ class UJointNode(Node):
 
     # -- identification ------------------------------------------------------------------------
 
-    def _start_identification(self, values, joint):
+    def _start_identification(self, values: dict[str, Any], joint: CardanJoint) -> None:
         """With ``identify_output_joint`` set, record both shafts and fit them on a timer."""
         # The geometry set by the user (at start-up or with ros2 param set), which the drift
         # warning compares with; the node's own writes of the estimates do not change it.
         self._configured_geometry = (joint.shaft_angle, joint.yoke_phase)
-        self._writing_identified = False
-        self.identifier = None
+        self._writing_identified: bool = False
+        self.identifier: Optional[LiveIdentifier] = None
         if not values['identify_output_joint']:
             return
         self.identifier = LiveIdentifier(values['input_joint'], values['identify_output_joint'],
@@ -513,14 +527,15 @@ class UJointNode(Node):
         self._identify_timer = self.create_timer(1.0 / values['identify_rate'],
                                                  self.identify_once)
 
-    def identify_once(self):
+    def identify_once(self) -> LiveEstimate:
         """Fit the window (executor thread); with use_identified_geometry, adopt the estimate."""
-        identifier = self.identifier
+        # Its timer exists only with an identifier (see _start_identification).
+        identifier: LiveIdentifier = self.identifier  # type: ignore[assignment]
         identifier.converged_sigma = self._values['identify_converged_sigma']
         estimate = identifier.update()
-        if not (estimate.converged and self._values['use_identified_geometry']):
+        result = estimate.result   # not None when it converged
+        if result is None or not (estimate.converged and self._values['use_identified_geometry']):
             return estimate
-        result = estimate.result
         # beta is known modulo pi: keep the representative nearest the one in use.
         beta = closest_yoke_phase(result.yoke_phase, self._values['yoke_phase'])
         if (abs(result.shaft_angle - self._values['shaft_angle']) <= result.shaft_angle_sigma
@@ -538,7 +553,7 @@ class UJointNode(Node):
                                        throttle_duration_sec=10.0)
         return estimate
 
-    def publish_diagnostics(self):
+    def publish_diagnostics(self) -> None:
         """Publish one DiagnosticArray on /diagnostics."""
         with self.input.lock:   # counts of one instant, not of a message half counted
             status = self.diagnostics_status()
@@ -547,7 +562,7 @@ class UJointNode(Node):
         self._pub_diagnostics.publish(array)
 
 
-def spin(node, stop_requested=lambda: False):
+def spin(node: UJointNode, stop_requested: Callable[[], bool] = lambda: False) -> None:
     """
     Serve ``node`` until a stop or a shutdown: its input thread takes inputs, an executor the rest.
 
@@ -565,14 +580,14 @@ def spin(node, stop_requested=lambda: False):
         executor.shutdown()   # its guard conditions go now, on this thread, not in a __del__
 
 
-def _check_cpu(cpu):
+def _check_cpu(cpu: int) -> None:
     try:
         check_cpu(cpu)
     except ValueError as error:
         raise StartupError(str(error)) from None
 
 
-def help_text():
+def help_text() -> str:
     """Return what ``ujoint_node --help`` prints: how to run it, and every parameter."""
     lines = ['usage: ros2 run ujoint_ros ujoint_node [--help] [--ros-args --params-file FILE '
              '-p NAME:=VALUE -r FROM:=TO ...]',
@@ -596,7 +611,7 @@ def help_text():
     return '\n'.join(lines)
 
 
-def main(args=None):
+def main(args: Optional[list[str]] = None) -> int:
     """
     Run ``ujoint_node``; exit 1 with a message for a parameter it cannot run with.
 
@@ -620,7 +635,7 @@ def main(args=None):
         stop.close(exiting=True)
 
 
-def _run(stop):
+def _run(stop: StopSignals) -> int:
     node = None
     code = 0
     try:
