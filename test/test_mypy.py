@@ -6,7 +6,8 @@ mypy runs in a child process from the repository root with the repository's mypy
 cache is ``.mypy_cache`` there (a warm run takes a few seconds, a cold one about 20 s on a busy
 machine). The other tests give mypy a changed copy of a module (``--shadow-file``) and check
 that it fails: a wrong argument type in a call from one module of ``ujoint_ros/bag/`` to another,
-and from ``command.py`` into ``model.py``; and a function without annotations.
+from ``command.py`` into ``model.py``, from ``command_node.py`` into ``node.py`` and from
+``driveline_node.py`` into ``input_thread.py``; and a function without annotations.
 """
 
 from pathlib import Path
@@ -18,6 +19,8 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parent.parent
 READER = REPO_ROOT / 'ujoint_ros' / 'bag' / 'mcap_reader.py'
 COMMAND = REPO_ROOT / 'ujoint_ros' / 'command.py'
+COMMAND_NODE = REPO_ROOT / 'ujoint_ros' / 'command_node.py'
+DRIVELINE_NODE = REPO_ROOT / 'ujoint_ros' / 'driveline_node.py'
 
 pytest.importorskip('mypy', reason='mypy is a test requirement (requirements.txt)')
 
@@ -60,6 +63,27 @@ def test_a_wrong_argument_type_from_command_into_the_model_is_caught(tmp_path):
                                   'joint.solve_input(p, v, a, str(effort),', COMMAND))
     assert code == 1, report
     assert 'command.py' in report and 'solve_input' in report, report
+    assert '[arg-type]' in report, report
+
+
+def test_a_wrong_argument_type_into_the_node_is_caught(tmp_path):
+    # qos_profile(reliability: str, depth: int): a depth given as text.
+    code, report = mypy(*shadowed(
+        tmp_path, "qos_profile(self._values['qos_reliability'], self._values['qos_depth'])",
+        "qos_profile(self._values['qos_reliability'], str(self._values['qos_depth']))",
+        COMMAND_NODE))
+    assert code == 1, report
+    assert 'command_node.py' in report and 'qos_profile' in report, report
+    assert '[arg-type]' in report, report
+
+
+def test_a_wrong_argument_type_into_the_input_thread_is_caught(tmp_path):
+    # spin(executor, input_thread: InputThread, ...): the node given for its input thread.
+    code, report = mypy(*shadowed(
+        tmp_path, 'spin_with_input_thread(executor, node.input,',
+        'spin_with_input_thread(executor, node,', DRIVELINE_NODE))
+    assert code == 1, report
+    assert 'driveline_node.py' in report and '"spin"' in report, report
     assert '[arg-type]' in report, report
 
 
