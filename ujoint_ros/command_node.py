@@ -431,12 +431,7 @@ def main(args: Optional[list[str]] = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
         pass
     finally:
-        stop.finishing()   # a second Ctrl-C (launch forwards it) must not interrupt this
-        stop.unwake()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        stop.close(exiting=True)
+        stop.tear_down(node)   # a second Ctrl-C (launch forwards it) cannot interrupt it
     return code
 
 

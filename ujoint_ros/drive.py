@@ -388,12 +388,7 @@ def main(args: Optional[list[str]] = None) -> int:
         print(f'ujoint_drive: {error}', file=sys.stderr, flush=True)
         return 2
     finally:
-        stop.finishing()
-        stop.unwake()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        stop.close(exiting=True)
+        stop.tear_down(node)
     return 0
 
 

@@ -72,6 +72,11 @@ class DrivelineNode(Node):
             f'ready: {self.get_fully_qualified_name()} driveline {line.source}, '
             f'{len(line.joints)} joints in frame {line.frame}; ' + '; '.join(line.describe()))
 
+    def destroy_node(self) -> None:
+        """Stop and join the input thread, which uses the node's handles; destroy the node."""
+        self.input.stop()
+        super().destroy_node()
+
     def _on_input(self, data: bytes) -> None:
         self.received += 1
         self._last_input = time.monotonic()
@@ -187,13 +192,7 @@ def main(args: Optional[list[str]] = None) -> int:
         print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
         code = 1
     finally:
-        stop.finishing()   # a second Ctrl-C (launch forwards it) must not interrupt this
-        stop.unwake()
-        if node is not None:
-            node.input.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-        stop.close(exiting=True)
+        stop.tear_down(node)   # a second Ctrl-C (launch forwards it) cannot interrupt it
     return code
 
 

@@ -231,6 +231,11 @@ class UJointNode(Node):
             f'yoke_phase={joint.yoke_phase:.6f} rad, input '
             f'{self._subscription.topic_name}')
 
+    def destroy_node(self) -> None:
+        """Stop and join the input thread, which uses the node's handles; destroy the node."""
+        self.input.stop()   # already stopped by spin(), unless start-up failed after it
+        super().destroy_node()
+
     # -- hot path ------------------------------------------------------------------------------
 
     def _receive_time_ns(self) -> int:
@@ -624,21 +629,14 @@ def main(args: Optional[list[str]] = None) -> int:
         print(help_text())
         return 0
     stop = StopSignals()
+    node = None
+    code = 0
     try:
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         except RuntimeError as error:   # rclpy's RCLError: a params file that rcl cannot parse
             print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
             return 1
-        return _run(stop)
-    finally:
-        stop.close(exiting=True)
-
-
-def _run(stop: StopSignals) -> int:
-    node = None
-    code = 0
-    try:
         node = UJointNode()
         stop.wake(node)
         try:
@@ -653,12 +651,7 @@ def _run(stop: StopSignals) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
         pass
     finally:
-        stop.finishing()
-        stop.unwake()
-        if node is not None:
-            node.input.stop()   # already stopped by spin(), unless start-up failed after it
-            node.destroy_node()
-        rclpy.try_shutdown()
+        stop.tear_down(node)   # a second Ctrl-C (launch forwards it) cannot interrupt it
     return code
 
 

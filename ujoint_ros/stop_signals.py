@@ -20,7 +20,8 @@ KeyboardInterrupt, as a second Ctrl-C forces a program that is slow to stop, unt
 :meth:`StopSignals.finishing` says the last steps (destroying the node, shutting the context
 down) have begun: under ``ros2 launch`` a Ctrl-C reaches every node twice, from the terminal
 and from launch, which forwards it, and the second one raised a KeyboardInterrupt traceback
-out of ``destroy_node`` (exit -2).
+out of ``destroy_node`` (exit -2). :meth:`StopSignals.tear_down` is those last steps, in order,
+for every executable's ``main``.
 """
 
 import os
@@ -28,6 +29,9 @@ import signal
 import threading
 from types import FrameType
 from typing import Any, Iterable, Optional
+
+import rclpy
+from rclpy.node import Node
 
 #: The signals that ask the node to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -39,7 +43,8 @@ class StopSignals:
 
     Create it on the main thread, before ``rclpy.init(..., signal_handler_options=NO)``; then
     :meth:`wake` a node once it exists (its executor wakes at each signal), :meth:`unwake`
-    before the node is destroyed, and :meth:`close` at the end, which restores the handlers.
+    before the node is destroyed, and :meth:`close` at the end, which restores the handlers;
+    an executable's ``main`` does the last three with :meth:`tear_down`.
     """
 
     def __init__(self, signums: Iterable[int] = STOP_SIGNALS) -> None:
@@ -79,6 +84,22 @@ class StopSignals:
     def finishing(self) -> None:
         """From now on a signal only sets :attr:`requested`: the stop is past what can hang."""
         self._finishing = True
+
+    def tear_down(self, node: Optional[Node]) -> None:
+        """
+        End an executable's ``main``: destroy ``node`` (None: none was made), shut ROS down, close.
+
+        In this order: :meth:`finishing` (a second Ctrl-C, which ``ros2 launch`` forwards, must
+        not interrupt what follows), :meth:`unwake`, ``node.destroy_node()`` (a node with an input
+        thread stops and joins it first), ``rclpy.try_shutdown()`` (the context last, after the
+        node), ``close(exiting=True)``.
+        """
+        self.finishing()
+        self.unwake()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        self.close(exiting=True)
 
     def close(self, exiting: bool = False) -> None:
         """
