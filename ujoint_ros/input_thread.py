@@ -179,9 +179,9 @@ class InputThread:
 
     def _run(self) -> None:
         subscription = self.subscription
-        # None after stop(), which ends this thread before it sets it.
-        stop_handle = self._stop_condition.handle  # type: ignore[union-attr]
-        handle = subscription.handle
+        # The stop condition is None after stop(), which ends this thread before it sets it.
+        handle, stop_handle = (subscription.handle,
+                               self._stop_condition.handle)  # type: ignore[union-attr]
         take, msg_type, raw = handle.take_message, subscription.msg_type, self._raw
         # rclpy's hint says one EventHandler; the attribute holds a list of them.
         events: list[Any] = list(subscription.event_handlers)  # type: ignore[call-overload]
