@@ -50,40 +50,32 @@ def test_the_typed_modules_pass():
     assert code == 0, report
 
 
-def test_a_wrong_argument_type_between_modules_is_caught(tmp_path):
-    code, report = mypy(*shadowed(tmp_path, 'parse_chunk_header(mm, offset, self._size)',
-                                  'parse_chunk_header(mm, str(offset), self._size)'))
-    assert code == 1, report
-    assert 'mcap_reader.py' in report and 'parse_chunk_header' in report, report
-    assert '[arg-type]' in report, report
-
-
-def test_a_wrong_argument_type_from_command_into_the_model_is_caught(tmp_path):
-    code, report = mypy(*shadowed(tmp_path, 'joint.solve_input(p, v, a, effort,',
-                                  'joint.solve_input(p, v, a, str(effort),', COMMAND))
-    assert code == 1, report
-    assert 'command.py' in report and 'solve_input' in report, report
-    assert '[arg-type]' in report, report
-
-
-def test_a_wrong_argument_type_into_the_node_is_caught(tmp_path):
-    # qos_profile(reliability: str, depth: int): a depth given as text.
-    code, report = mypy(*shadowed(
-        tmp_path, "qos_profile(self._values['qos_reliability'], self._values['qos_depth'])",
+# A wrong argument type in a call from one module into another: (the module calling, its call,
+# the call made wrong, the callee the report names).
+WRONG_CALLS = {
+    'within bag/': (READER, 'parse_chunk_header(mm, offset, self._size)',
+                    'parse_chunk_header(mm, str(offset), self._size)', 'parse_chunk_header'),
+    'command.py into model.py': (COMMAND, 'joint.solve_input(p, v, a, effort,',
+                                 'joint.solve_input(p, v, a, str(effort),', 'solve_input'),
+    # qos_profile(reliability: str, depth: int): a depth given as text
+    'command_node.py into node.py': (
+        COMMAND_NODE, "qos_profile(self._values['qos_reliability'], self._values['qos_depth'])",
         "qos_profile(self._values['qos_reliability'], str(self._values['qos_depth']))",
-        COMMAND_NODE))
-    assert code == 1, report
-    assert 'command_node.py' in report and 'qos_profile' in report, report
-    assert '[arg-type]' in report, report
+        'qos_profile'),
+    # spin(executor, input_thread: InputThread, ...): the node given for its input thread
+    'driveline_node.py into input_thread.py': (
+        DRIVELINE_NODE, 'spin_with_input_thread(executor, node.input,',
+        'spin_with_input_thread(executor, node,', '"spin"'),
+}
 
 
-def test_a_wrong_argument_type_into_the_input_thread_is_caught(tmp_path):
-    # spin(executor, input_thread: InputThread, ...): the node given for its input thread.
-    code, report = mypy(*shadowed(
-        tmp_path, 'spin_with_input_thread(executor, node.input,',
-        'spin_with_input_thread(executor, node,', DRIVELINE_NODE))
+@pytest.mark.parametrize('module, call, wrong_call, callee', WRONG_CALLS.values(),
+                         ids=WRONG_CALLS)
+def test_a_wrong_argument_type_between_modules_is_caught(tmp_path, module, call, wrong_call,
+                                                         callee):
+    code, report = mypy(*shadowed(tmp_path, call, wrong_call, module))
     assert code == 1, report
-    assert 'driveline_node.py' in report and '"spin"' in report, report
+    assert module.name in report and callee in report, report
     assert '[arg-type]' in report, report
 
 
