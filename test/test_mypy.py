@@ -6,7 +6,8 @@ mypy runs in a child process from the repository root with the repository's mypy
 cache is ``.mypy_cache`` there (a warm run takes a few seconds, a cold one about 20 s on a busy
 machine). The other tests give mypy a changed copy of a module (``--shadow-file``) and check
 that it fails: a wrong argument type in a call from one module of ``ujoint_ros/bag/`` to another,
-and from ``command.py`` into ``model.py``; and a function without annotations.
+from ``command.py`` into ``model.py``, from ``command_node.py`` into ``node.py`` and from
+``driveline_node.py`` into ``input_thread.py``; and a function without annotations.
 """
 
 from pathlib import Path
@@ -18,6 +19,8 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parent.parent
 READER = REPO_ROOT / 'ujoint_ros' / 'bag' / 'mcap_reader.py'
 COMMAND = REPO_ROOT / 'ujoint_ros' / 'command.py'
+COMMAND_NODE = REPO_ROOT / 'ujoint_ros' / 'command_node.py'
+DRIVELINE_NODE = REPO_ROOT / 'ujoint_ros' / 'driveline_node.py'
 
 pytest.importorskip('mypy', reason='mypy is a test requirement (requirements.txt)')
 
@@ -47,19 +50,32 @@ def test_the_typed_modules_pass():
     assert code == 0, report
 
 
-def test_a_wrong_argument_type_between_modules_is_caught(tmp_path):
-    code, report = mypy(*shadowed(tmp_path, 'parse_chunk_header(mm, offset, self._size)',
-                                  'parse_chunk_header(mm, str(offset), self._size)'))
-    assert code == 1, report
-    assert 'mcap_reader.py' in report and 'parse_chunk_header' in report, report
-    assert '[arg-type]' in report, report
+# A wrong argument type in a call from one module into another: (the module calling, its call,
+# the call made wrong, the callee the report names).
+WRONG_CALLS = {
+    'within bag/': (READER, 'parse_chunk_header(mm, offset, self._size)',
+                    'parse_chunk_header(mm, str(offset), self._size)', 'parse_chunk_header'),
+    'command.py into model.py': (COMMAND, 'joint.solve_input(p, v, a, effort,',
+                                 'joint.solve_input(p, v, a, str(effort),', 'solve_input'),
+    # qos_profile(reliability: str, depth: int): a depth given as text
+    'command_node.py into node.py': (
+        COMMAND_NODE, "qos_profile(self._values['qos_reliability'], self._values['qos_depth'])",
+        "qos_profile(self._values['qos_reliability'], str(self._values['qos_depth']))",
+        'qos_profile'),
+    # spin(executor, input_thread: InputThread, ...): the node given for its input thread
+    'driveline_node.py into input_thread.py': (
+        DRIVELINE_NODE, 'spin_with_input_thread(executor, node.input,',
+        'spin_with_input_thread(executor, node,', '"spin"'),
+}
 
 
-def test_a_wrong_argument_type_from_command_into_the_model_is_caught(tmp_path):
-    code, report = mypy(*shadowed(tmp_path, 'joint.solve_input(p, v, a, effort,',
-                                  'joint.solve_input(p, v, a, str(effort),', COMMAND))
+@pytest.mark.parametrize('module, call, wrong_call, callee', WRONG_CALLS.values(),
+                         ids=WRONG_CALLS)
+def test_a_wrong_argument_type_between_modules_is_caught(tmp_path, module, call, wrong_call,
+                                                         callee):
+    code, report = mypy(*shadowed(tmp_path, call, wrong_call, module))
     assert code == 1, report
-    assert 'command.py' in report and 'solve_input' in report, report
+    assert module.name in report and callee in report, report
     assert '[arg-type]' in report, report
 
 
