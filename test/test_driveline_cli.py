@@ -107,6 +107,21 @@ def test_a_bad_driveline_file_fails_in_one_line_naming_it(capsys, tmp_path):
     assert err.count('\n') == 1 and str(bad) in err
 
 
+def test_a_file_that_cannot_be_read_or_written_is_named_in_one_line(capsys, tmp_path):
+    # Before: Python's "[Errno 2] No such file or directory: '...'" for the driveline, and a
+    # traceback from matplotlib for a --plot in no directory.
+    missing = tmp_path / 'missing.yaml'
+    code, out, err = check(capsys, missing, '--speed', '3000rpm')
+    assert code == 1 and out == ''
+    assert err == (f'ujoint_driveline check: {missing}: cannot read a driveline: No such file '
+                   'or directory\n')
+    picture = tmp_path / 'no_such_directory' / 'ratio.png'
+    code, out, err = check(capsys, EXAMPLE, '--speed', '3000rpm', '--plot', picture)
+    assert code == 1
+    assert err == (f'ujoint_driveline check: {picture}: cannot write it: No such file or '
+                   'directory\n'), err
+
+
 def write_log(path, count=300, effort=True):
     """Write an MCAP of a motor turning at a varying speed, velocity (and effort) given."""
     t = 1_700_000_000_000_000_000 + np.arange(count) * 2_000_000
@@ -165,7 +180,18 @@ def test_replay_refuses_to_overwrite_and_names_a_bad_log(tmp_path, capsys):
     assert main(['replay', str(log), '-o', str(out), '--driveline', str(EXAMPLE),
                  '--quiet']) == 1
     assert out.read_bytes() == b'keep'
-    assert 'already exists' in capsys.readouterr().err
+    # Before: '... (pass overwrite=True to replace it)', the writer's word to Python callers.
+    refused = capsys.readouterr().err
+    assert f'{out}: already exists; pass --force to replace it' in refused, refused
+    assert 'overwrite=True' not in refused, refused
+    for same in (log, tmp_path / '.' / 'run.mcap'):   # never the input, even with --force
+        assert main(['replay', str(log), '-o', str(same), '--driveline', str(EXAMPLE),
+                     '--force', '--quiet']) == 1
+        assert 'is the input' in capsys.readouterr().err
+    assert main(['replay', str(log), '-o', str(out), '--driveline', str(EXAMPLE),
+                 '--force', '--quiet']) == 0
+    assert out.read_bytes()[:8] == b'\x89MCAP0\r\n'   # replaced, by an MCAP
+    capsys.readouterr()
     bad = tmp_path / 'not_a_bag.mcap'
     bad.write_bytes(b'nothing')
     assert main(['replay', str(bad), '-o', str(tmp_path / 'o2.mcap'), '--driveline',

@@ -26,6 +26,7 @@ from typing import Any, Optional, Sequence, Union
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from ujoint_ros import cdr, model
+from ujoint_ros.cli_args import error_reason
 from ujoint_ros.driveline import Driveline, DrivelineError
 
 #: Angles and ratios: float arrays (float64, or what numpy's products of them give).
@@ -240,7 +241,12 @@ def run_check(arguments: argparse.Namespace) -> int:
     for text in check_lines(line, arguments.speed, arguments, best):
         print(text)
     if arguments.plot:
-        plot(line, best[0], arguments.plot)
+        try:
+            plot(line, best[0], arguments.plot)
+        except (OSError, ValueError) as error:   # no such directory, a suffix of no format
+            print(f'ujoint_driveline check: {arguments.plot}: cannot write it: '
+                  f'{error_reason(error)}', file=sys.stderr)
+            return 1
         print(f'plot: {arguments.plot}')
     return 0
 
@@ -252,6 +258,7 @@ def run_replay(arguments: argparse.Namespace) -> int:
     from ujoint_ros.driveline_outputs import DrivelineOutputs
     from ujoint_ros.driveline_parameters import defaults, load_params_file
     from ujoint_ros.pipeline import DROP_MALFORMED
+    from ujoint_ros.replay_engine import check_output_path, ReplayError
     try:
         values = (load_params_file(arguments.params_file) if arguments.params_file
                   else defaults())
@@ -261,8 +268,12 @@ def run_replay(arguments: argparse.Namespace) -> int:
         print(f'ujoint_driveline replay: {error}', file=sys.stderr)
         return 1
     topic = arguments.input_topic
-    if Path(arguments.output).resolve() == Path(arguments.log).resolve():
-        print(f'ujoint_driveline replay: {arguments.output} is the input log', file=sys.stderr)
+    try:
+        # Before the writer is opened: its own refusal tells a Python caller to pass
+        # overwrite=True, and this command line's user needs --force.
+        check_output_path(arguments.output, arguments.log, arguments.force)
+    except ReplayError as error:
+        print(f'ujoint_driveline replay: {error}', file=sys.stderr)
         return 1
     try:
         with BagReader(arguments.log) as bag:

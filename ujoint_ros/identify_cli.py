@@ -32,13 +32,14 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Set, Tuple, Union
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Set, Tuple, Union
 
 import numpy as np
 
 from ujoint_ros import cdr
 from ujoint_ros.bag import (add_max_chunk_size_option, BagError, BagReader,
                             DEFAULT_MAX_CHUNK_SIZE)
+from ujoint_ros.cli_args import error_reason
 from ujoint_ros.identify import Identification, identify, IdentifyError, output_angle, wrap
 from ujoint_ros.parameters import add_params_file_option, load_params_file
 
@@ -324,16 +325,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'note: {note}')
     print(result.report())
     print(f'fitted in {time.perf_counter() - started:.2f} s')
-    try:
-        if args.output is not None:
-            write_params(args.output, result, args.input_joint, args.input_topic, args.bag)
-            print(f'wrote {args.output}')
-        if args.plot is not None:
-            plot_fit(args.plot, phi1, phi2, result)
-            print(f'wrote {args.plot}')
-    except (OSError, ValueError) as error:
-        print(f'{PROG}: {" ".join(str(error).split())}', file=sys.stderr)
-        return 1
+    writers: Tuple[Tuple[Optional[Path], Callable[[Path], None]], ...] = (
+        (args.output, lambda path: write_params(path, result, args.input_joint,
+                                                args.input_topic, args.bag)),
+        (args.plot, lambda path: plot_fit(path, phi1, phi2, result)))
+    for path, write in writers:
+        if path is None:
+            continue
+        try:
+            write(path)
+        except (OSError, ValueError) as error:
+            print(f'{PROG}: {path}: cannot write it: {error_reason(error)}', file=sys.stderr)
+            return 1
+        print(f'wrote {path}')
     return 0
 
 

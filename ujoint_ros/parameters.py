@@ -200,7 +200,7 @@ def check_parameters(values: Mapping[str, Any]) -> Tuple[CardanJoint, EstimatorS
         spec = SPEC_BY_NAME.get(name)
         if spec is None:
             raise ValueError(f'unknown parameter {name!r}')
-        _check_one(spec, value)
+        check_parameter_value(spec, value)
     if 'urdf_prefix' in values:
         check_prefix(values['urdf_prefix'])
     output_joint = values.get('identify_output_joint', '')
@@ -236,7 +236,23 @@ def estimator_settings(values: Mapping[str, Any]) -> EstimatorSettings:
     return settings
 
 
-def _check_one(spec: ParameterSpec, value: Any) -> None:
+def check_parameter_value(spec: ParameterSpec, value: Any) -> None:
+    """
+    Check one value against its spec alone; raise ValueError with the reason, else return None.
+
+    In this order, the message naming the parameter and ending ``; got <repr of value>``:
+
+    - type, as the default fixes it: a double takes a float or an int (not a bool) and must be
+      finite (``NAME must be finite``); a double array takes a list, tuple or ``array.array``
+      (as rclpy hands it over) of such numbers; any other takes exactly the default's type
+      (``NAME must be of type double|integer|bool|string|double array``);
+    - bounds, when the spec has them: ``from <= value <= to``, or ``< to`` when ``open_above``
+      (``NAME must be in [from, to]`` or ``[from, to)``);
+    - choices, when the spec has them (``NAME must be one of [...]``).
+
+    What depends on other parameters (two joints with one name, the model's own rules) is
+    left to the node's check of a complete set, such as :func:`check_parameters`.
+    """
     expected = type(spec.default)
     if expected is float:
         ok = isinstance(value, (float, int)) and not isinstance(value, bool)
@@ -270,6 +286,32 @@ def _type_name(default: object) -> str:
     if isinstance(default, list):
         return 'double array'
     return {float: 'double', int: 'integer', bool: 'bool', str: 'string'}[type(default)]
+
+
+def parameter_help_lines(specs: Iterable[ParameterSpec]) -> List[str]:
+    """
+    Return the parameters part of a node's ``--help``: a heading, then one line a parameter.
+
+    Every node's ``--help`` lists its specs through this, so that all show the same columns:
+    ``  name (type, default): description [range [from, to]; one of: a, b; read-only]``, the
+    bracket left out when there is nothing to put in it. ``type`` is the ROS parameter type the
+    default fixes (``double``, ``integer``, ``bool``, ``string``, ``double array``); the range
+    is :func:`bounds_text`'s interval. A double must be finite whether it has a range or not.
+    """
+    lines = ['parameters (name, type, default: description; range; a double is finite; read-only '
+             'ones are set at start, the others at run time too):']
+    for spec in specs:
+        limits = []
+        if spec.bounds is not None:
+            limits.append('range ' + bounds_text(spec))
+        if spec.choices is not None:
+            limits.append('one of: ' + ', '.join(spec.choices))
+        if spec.read_only:
+            limits.append('read-only')
+        extra = f' [{"; ".join(limits)}]' if limits else ''
+        lines.append(f'  {spec.name} ({_type_name(spec.default)}, {spec.default!r}): '
+                     f'{spec.description}{extra}')
+    return lines
 
 
 def markdown_table() -> List[str]:
@@ -348,7 +390,10 @@ def _params_file_values(path: Path, node_name: str, namespace: str) -> Dict[str,
     try:
         with open(path, encoding='utf-8') as stream:
             document = yaml.safe_load(stream)
-    except (OSError, yaml.YAMLError) as error:
+    except OSError as error:   # the system's words, not Python's "[Errno 2] ...: 'path'"
+        raise ValueError(f'{path}: cannot read parameters file: {error.strerror or error}'
+                         ) from None
+    except yaml.YAMLError as error:
         raise ValueError(f'{path}: cannot read parameters file: {error}') from None
     if not isinstance(document, dict):
         raise ValueError(f'{path}: a parameters file maps node names to ros__parameters')
