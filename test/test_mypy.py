@@ -6,8 +6,9 @@ mypy runs in a child process from the repository root with the repository's mypy
 cache is ``.mypy_cache`` there (a warm run takes a few seconds, a cold one about 20 s on a busy
 machine). The other tests give mypy a changed copy of a module (``--shadow-file``) and check
 that it fails: a wrong argument type in a call from one module of ``ujoint_ros/bag/`` to another,
-from ``command.py`` into ``model.py`` and from ``replay.py`` into ``replay_engine.py``; and a
-function without annotations.
+from ``command.py`` into ``model.py``, from ``command_node.py`` into ``node.py``, from
+``driveline_node.py`` into ``input_thread.py`` and from ``replay.py`` into ``replay_engine.py``;
+and a function without annotations.
 """
 
 from pathlib import Path
@@ -19,6 +20,8 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parent.parent
 READER = REPO_ROOT / 'ujoint_ros' / 'bag' / 'mcap_reader.py'
 COMMAND = REPO_ROOT / 'ujoint_ros' / 'command.py'
+COMMAND_NODE = REPO_ROOT / 'ujoint_ros' / 'command_node.py'
+DRIVELINE_NODE = REPO_ROOT / 'ujoint_ros' / 'driveline_node.py'
 REPLAY = REPO_ROOT / 'ujoint_ros' / 'replay.py'
 
 pytest.importorskip('mypy', reason='mypy is a test requirement (requirements.txt)')
@@ -49,31 +52,38 @@ def test_the_typed_modules_pass():
     assert code == 0, report
 
 
-def assert_wrong_argument_caught(tmp_path, old, new, module, called):
-    """Assert that mypy reports [arg-type] in ``module``'s call of ``called`` with ``new``."""
-    code, report = mypy(*shadowed(tmp_path, old, new, module))
+# A wrong argument type in a call from one module into another: (the module calling, its call,
+# the call made wrong, the callee the report names).
+WRONG_CALLS = {
+    'within bag/': (READER, 'parse_chunk_header(mm, offset, self._size)',
+                    'parse_chunk_header(mm, str(offset), self._size)', 'parse_chunk_header'),
+    'command.py into model.py': (COMMAND, 'joint.solve_input(p, v, a, effort,',
+                                 'joint.solve_input(p, v, a, str(effort),', 'solve_input'),
+    # qos_profile(reliability: str, depth: int): a depth given as text
+    'command_node.py into node.py': (
+        COMMAND_NODE, "qos_profile(self._values['qos_reliability'], self._values['qos_depth'])",
+        "qos_profile(self._values['qos_reliability'], str(self._values['qos_depth']))",
+        'qos_profile'),
+    # spin(executor, input_thread: InputThread, ...): the node given for its input thread
+    'driveline_node.py into input_thread.py': (
+        DRIVELINE_NODE, 'spin_with_input_thread(executor, node.input,',
+        'spin_with_input_thread(executor, node,', '"spin"'),
+    # failed_summary(settings, reason: str, ...): the error itself for its one line (the
+    # summary's 'error' an exception object); passed unseen while replay_engine was untyped
+    'replay.py into replay_engine.py': (
+        REPLAY, 'settings, one_line(error), time.monotonic()',
+        'settings, error, time.monotonic()', 'failed_summary'),
+}
+
+
+@pytest.mark.parametrize('module, call, wrong_call, callee', WRONG_CALLS.values(),
+                         ids=WRONG_CALLS)
+def test_a_wrong_argument_type_between_modules_is_caught(tmp_path, module, call, wrong_call,
+                                                         callee):
+    code, report = mypy(*shadowed(tmp_path, call, wrong_call, module))
     assert code == 1, report
-    assert module.name in report and called in report, report
+    assert module.name in report and callee in report, report
     assert '[arg-type]' in report, report
-
-
-def test_a_wrong_argument_type_between_modules_is_caught(tmp_path):
-    assert_wrong_argument_caught(tmp_path, 'parse_chunk_header(mm, offset, self._size)',
-                                 'parse_chunk_header(mm, str(offset), self._size)', READER,
-                                 'parse_chunk_header')
-
-
-def test_a_wrong_argument_type_from_command_into_the_model_is_caught(tmp_path):
-    assert_wrong_argument_caught(tmp_path, 'joint.solve_input(p, v, a, effort,',
-                                 'joint.solve_input(p, v, a, str(effort),', COMMAND,
-                                 'solve_input')
-
-
-# The replay's command line handing the engine the error itself, not its one line (the summary's
-# 'error' would be an exception object): passed unseen while replay_engine was untyped.
-def test_a_wrong_argument_type_from_the_command_line_into_the_engine_is_caught(tmp_path):
-    assert_wrong_argument_caught(tmp_path, 'settings, one_line(error), time.monotonic()',
-                                 'settings, error, time.monotonic()', REPLAY, 'failed_summary')
 
 
 def test_a_function_without_annotations_is_caught(tmp_path):

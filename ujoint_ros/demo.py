@@ -26,7 +26,7 @@ from ujoint_ros.model import CardanJoint
 from ujoint_ros.parameters import check_parameters, config_path, load_params_file
 from ujoint_ros.stop_signals import StopSignals
 
-if TYPE_CHECKING:   # imported by run_live: --offline and --help need no rclpy
+if TYPE_CHECKING:   # imported in run_live, beside the ROS messages: --offline needs none
     from ujoint_ros.listener import Listener
 
 

@@ -30,7 +30,7 @@ from ujoint_ros.driveline_parameters import (driveline_of, DRIVELINE_PARAMETERS,
                                              INPUT_JOINT_STATES, NODE_NAME, SPEC_BY_NAME, SPECS)
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
 from ujoint_ros.node import declare_parameters, qos_profile
-from ujoint_ros.parameters import _check_one
+from ujoint_ros.parameters import check_parameter_value, parameter_help_lines
 from ujoint_ros.pipeline import DROP_MALFORMED
 from ujoint_ros.stop_signals import StopSignals
 
@@ -72,6 +72,11 @@ class DrivelineNode(Node):
             f'ready: {self.get_fully_qualified_name()} driveline {line.source}, '
             f'{len(line.joints)} joints in frame {line.frame}; ' + '; '.join(line.describe()))
 
+    def destroy_node(self) -> None:
+        """Stop and join the input thread, which uses the node's handles; destroy the node."""
+        self.input.stop()
+        super().destroy_node()
+
     def _on_input(self, data: bytes) -> None:
         self.received += 1
         self._last_input = time.monotonic()
@@ -106,7 +111,7 @@ class DrivelineNode(Node):
                 return SetParametersResult(successful=False,
                                            reason=f'{parameter.name} is read-only')
             try:
-                _check_one(spec, parameter.value)
+                check_parameter_value(spec, parameter.value)
             except ValueError as error:
                 return SetParametersResult(successful=False, reason=str(error))
             values[parameter.name] = parameter.value
@@ -152,12 +157,8 @@ def help_text() -> str:
     """Return what ``--help`` prints: usage, topics, every parameter with its default."""
     lines = ['usage: ros2 run ujoint_ros ujoint_driveline_node [--help] '
              '[--ros-args -p driveline_file:=FILE -p NAME:=VALUE ...]', '',
-             __doc__.strip().split('\n\n')[1].strip(), '',
-             'parameters (name (default): description; read-only ones act at start):']
-    for spec in SPECS:
-        extra = ' [read-only]' if spec.read_only else ''
-        lines.append(f'  {spec.name} ({spec.default!r}): {spec.description}{extra}')
-    return '\n'.join(lines)
+             __doc__.strip().split('\n\n')[1].strip(), '']
+    return '\n'.join(lines + parameter_help_lines(SPECS))
 
 
 def main(args: Optional[list[str]] = None) -> int:
@@ -187,13 +188,7 @@ def main(args: Optional[list[str]] = None) -> int:
         print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
         code = 1
     finally:
-        stop.finishing()   # a second Ctrl-C (launch forwards it) must not interrupt this
-        stop.unwake()
-        if node is not None:
-            node.input.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-        stop.close(exiting=True)
+        stop.tear_down(node)   # a second Ctrl-C (launch forwards it) cannot interrupt it
     return code
 
 

@@ -13,10 +13,9 @@ import os
 from typing import Any, Mapping, Optional, Union
 
 from ujoint_ros import parameters
-from ujoint_ros.driveline import Driveline, DrivelineError, example_path
+from ujoint_ros.driveline import Driveline, example_path, read_yaml
 from ujoint_ros.parameters import ParameterSpec
 from ujoint_ros.urdf_joints import check_prefix
-import yaml
 
 #: Node name of ``ujoint_driveline_node``.
 NODE_NAME = 'ujoint_driveline'
@@ -96,21 +95,13 @@ def defaults() -> dict[str, Any]:
 def driveline_of(values: Mapping[str, Any]) -> Driveline:
     """Return the :class:`Driveline` the parameter ``values`` describe; ValueError if none."""
     path = values['driveline_file'] or str(example_path())
-    document = _read(path)
+    document = read_yaml(path)
     inertia = [float(v) for v in values['shaft_inertia']]
     shafts = _shaft_count(document)
     if len(inertia) == 1 and shafts is not None:
         inertia = inertia * shafts
     return Driveline.from_mapping(document, inertia, [float(v) for v in values['cross_inertia']],
                                   source=path)
-
-
-def _read(path: Union[str, os.PathLike[str]]) -> Any:
-    try:
-        with open(path, encoding='utf-8') as stream:
-            return yaml.safe_load(stream)
-    except (OSError, yaml.YAMLError) as error:
-        raise DrivelineError(f'{path}: cannot read a driveline: {error}') from None
 
 
 def _shaft_count(document: Any) -> Optional[int]:
@@ -130,7 +121,7 @@ def check_parameters(values: Mapping[str, Any]) -> tuple[Driveline, Any]:
         spec = SPEC_BY_NAME.get(name)
         if spec is None:
             raise ValueError(f'unknown parameter {name!r}')
-        parameters._check_one(spec, value)
+        parameters.check_parameter_value(spec, value)
     check_prefix(values['urdf_prefix'])
     driveline = driveline_of(values)
     return driveline, parameters.estimator_settings(values)
