@@ -6,8 +6,9 @@ mypy runs in a child process from the repository root with the repository's mypy
 cache is ``.mypy_cache`` there (a warm run takes a few seconds, a cold one about 20 s on a busy
 machine). The other tests give mypy a changed copy of a module (``--shadow-file``) and check
 that it fails: a wrong argument type in a call from one module of ``ujoint_ros/bag/`` to another,
-from ``command.py`` into ``model.py``, from ``command_node.py`` into ``node.py`` and from
-``driveline_node.py`` into ``input_thread.py``; and a function without annotations.
+from ``command.py`` into ``model.py``, from ``command_node.py`` into ``node.py``, from
+``driveline_node.py`` into ``input_thread.py`` and from ``replay.py`` into ``replay_engine.py``;
+and a function without annotations.
 """
 
 from pathlib import Path
@@ -21,6 +22,7 @@ READER = REPO_ROOT / 'ujoint_ros' / 'bag' / 'mcap_reader.py'
 COMMAND = REPO_ROOT / 'ujoint_ros' / 'command.py'
 COMMAND_NODE = REPO_ROOT / 'ujoint_ros' / 'command_node.py'
 DRIVELINE_NODE = REPO_ROOT / 'ujoint_ros' / 'driveline_node.py'
+REPLAY = REPO_ROOT / 'ujoint_ros' / 'replay.py'
 
 pytest.importorskip('mypy', reason='mypy is a test requirement (requirements.txt)')
 
@@ -66,6 +68,11 @@ WRONG_CALLS = {
     'driveline_node.py into input_thread.py': (
         DRIVELINE_NODE, 'spin_with_input_thread(executor, node.input,',
         'spin_with_input_thread(executor, node,', '"spin"'),
+    # failed_summary(settings, reason: str, ...): the error itself for its one line (the
+    # summary's 'error' an exception object); passed unseen while replay_engine was untyped
+    'replay.py into replay_engine.py': (
+        REPLAY, 'settings, one_line(error), time.monotonic()',
+        'settings, error, time.monotonic()', 'failed_summary'),
 }
 
 
