@@ -11,6 +11,7 @@ from ``command.py`` into ``model.py``, from ``command_node.py`` into ``node.py``
 and a function without annotations.
 """
 
+import configparser
 from pathlib import Path
 import subprocess
 import sys
@@ -91,3 +92,34 @@ def test_a_function_without_annotations_is_caught(tmp_path):
                                   'def _touch(self, length):'))
     assert code == 1, report
     assert '[no-untyped-def]' in report, report
+
+
+def strict_modules(config):
+    """Return the module patterns of mypy.ini's sections with ``disallow_untyped_defs = True``."""
+    patterns = set()
+    for section in config.sections():
+        if section.startswith('mypy-') and config[section].getboolean('disallow_untyped_defs'):
+            patterns.update(name.strip() for name in section[len('mypy-'):].split(','))
+    return patterns
+
+
+def test_every_module_of_the_package_is_checked_strictly():
+    """A module added to ujoint_ros/ without joining mypy.ini's lists would go unchecked."""
+    config = configparser.ConfigParser()
+    config.read(REPO_ROOT / 'mypy.ini', encoding='utf-8')
+    files = {name.strip() for name in config['mypy']['files'].split(',')}
+    strict = strict_modules(config)
+    unchecked, lax = [], []
+    for path in sorted((REPO_ROOT / 'ujoint_ros').rglob('*.py')):
+        relative = path.relative_to(REPO_ROOT)
+        module = '.'.join(relative.with_suffix('').parts).removesuffix('.__init__')
+        listed = {str(relative), *(str(parent) for parent in relative.parents)}
+        if not listed & files:
+            unchecked.append(str(relative))
+        # mypy's `pkg.*` covers pkg itself and every module below it
+        packages = {module, module + '.*', *(module.rsplit('.', depth)[0] + '.*'
+                                             for depth in range(1, module.count('.') + 1))}
+        if not packages & strict:
+            lax.append(module)
+    assert not unchecked, f'not in mypy.ini [mypy] files: {unchecked}'
+    assert not lax, f'not in a disallow_untyped_defs section of mypy.ini: {lax}'
