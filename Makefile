@@ -31,11 +31,18 @@ $(ROS2_TOOLS_STAMP): $(STAMP) $(wildcard $(ROS2_TOOLS)/install.sh $(ROS2_TOOLS)/
 demo: $(ENV_STAMPS)
 	$(PY) -m ujoint_ros.demo
 
+# Two pytest-xdist workers, a test file each at a time (a file's tests share module fixtures and
+# the README's blocks run in order); then the `serial` tests alone. Both parts always run.
 test: $(ENV_STAMPS)
-	$(PY) -m pytest -q test
+	@status=0; \
+	echo '$(PY) -m pytest -q -n 2 --dist loadfile -m "not serial" test'; \
+	$(PY) -m pytest -q -n 2 --dist loadfile -m "not serial" test || status=$$?; \
+	echo '$(PY) -m pytest -q -m serial test'; \
+	$(PY) -m pytest -q -m serial test || status=$$?; \
+	exit $$status
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not dds and not colcon and not slow" test
+	$(PY) -m pytest -q -n 2 --dist loadfile -m "not dds and not colcon and not slow" test
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run

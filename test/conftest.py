@@ -31,28 +31,45 @@ _CACHE_EXCLUDES = shutil.ignore_patterns(
 colcon_build_seconds = None
 
 
-#: ROS domain ids that the ``ros_domain`` fixtures hand out, one per request and never twice in a
-#: run. No test writes a domain id of its own; the tools and benchmarks take theirs below 100.
-#: Fast DDS puts domain d on UDP ports from 7400 + 250 d, which must stay below 65535: d <= 232.
+#: ROS domain ids that the ``ros_domain`` fixtures hand out. No test writes a domain id of its
+#: own; the tools and benchmarks take theirs below 100. Fast DDS puts domain d on UDP ports from
+#: 7400 + 250 d, which must stay below 65535: d <= 232.
 ROS_DOMAIN_IDS = range(100, 231)
 
 
-class DomainIds:
-    """Hand out ROS domain ids from ``ROS_DOMAIN_IDS``, each once per test session."""
+def worker_share(ids=ROS_DOMAIN_IDS, environ=os.environ):
+    """
+    Return the ids of ``ids`` this pytest process may use: all, or one xdist worker's share.
 
-    def __init__(self, ids=ROS_DOMAIN_IDS):
-        self._ids = iter(ids)
-        self._range = ids
+    ``make test`` runs the suite in two pytest-xdist workers (gw0, gw1) at once; worker k of n
+    takes every n-th id from the k-th, so two workers never share a domain (their graphs would
+    see each other).
+    """
+    worker = environ.get('PYTEST_XDIST_WORKER')
+    if worker is None:
+        return ids
+    count = int(environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
+    return ids[int(worker.removeprefix('gw')) % count::count]
+
+
+class DomainIds:
+    """
+    Hand out ROS domain ids in turn; an id comes back only after every other one was handed out.
+
+    A test's processes and contexts are gone when it ends (the tests check that nothing is left
+    running), so an id handed out again a whole round of tests later meets no one; until the
+    round is used up, no two requests of a run share an id.
+    """
+
+    def __init__(self, ids=None):
+        self._range = worker_share() if ids is None else ids
+        self._next = 0
 
     def take(self):
-        """Return a domain id no one in this session had; fail when the range is used up."""
-        try:
-            return next(self._ids)
-        except StopIteration:
-            raise RuntimeError(
-                f'the {len(self._range)} ROS domain ids {self._range.start}-'
-                f'{self._range.stop - 1} are used up: widen ROS_DOMAIN_IDS in conftest.py '
-                '(at most 232)') from None
+        """Return the next domain id of this process's share."""
+        domain_id = self._range[self._next % len(self._range)]
+        self._next += 1
+        return domain_id
 
 
 @pytest.fixture(scope='session')

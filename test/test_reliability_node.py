@@ -70,6 +70,8 @@ def counts_after(probe, diagnostics, after, timeout=30.0):
     return {k: (int(v) if v.isdigit() else v) for k, v in report().items()}
 
 
+# Alone (serial): a second pytest worker beside the flood took the node's CPU share.
+@pytest.mark.serial
 @pytest.mark.parametrize('reliability, dds_profile', [
     ('reliable', False), ('best_effort', False), ('reliable', True)])
 def test_flood_leaves_node_responsive_and_every_input_accounted_for(

@@ -12,6 +12,7 @@ SOAK = Path(__file__).resolve().parent.parent / 'tools' / 'soak.py'
 
 
 @pytest.mark.slow
+@pytest.mark.serial   # 30 s at 1 kHz on the share of the machine it was written for
 def test_soak_of_30_seconds_at_1_khz_drops_nothing_and_keeps_its_memory(
         colcon_install, colcon_install_env, tmp_path, ros_domain):
     """30 s at up to 1 kHz: every message answered, RSS within its margin, a clean exit."""
