@@ -136,10 +136,6 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
             assert flooder.process.wait(30) == 0, flooder.output()
             flood_end = time.time()
             sent = int(flooder.output().split('sent ')[1].split()[0])
-        diagnostics_during = sum(
-            1 for array in diagnostics
-            if flood_start <= array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec
-            <= flood_end and any(status.name == '/ujoint' for status in array.status))
         rss_growth = psutil.Process(node.process.pid).memory_info().rss - rss_before
 
         # Recovery: a paced stream, stamped after the flood, answered one for one.
@@ -187,6 +183,13 @@ def test_flood_leaves_node_responsive_and_every_input_accounted_for(
         # The node has taken every input it will ever get (the flood's writer is gone, the
         # sentinels and the paced ones came after it): a report from now on counts them all.
         counts = counts_after(probe, diagnostics, time.time())
+        # Counted only now: the busy probe may take the reports published during the flood long
+        # after it (behind the flood's outputs); one writer, reliable, in order, so every report
+        # stamped before the last one is here now. Their stamps say when the node published.
+        diagnostics_during = sum(
+            1 for array in diagnostics
+            if flood_start <= array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec
+            <= flood_end and any(status.name == '/ujoint' for status in array.status))
         code = node.interrupt()
         output = node.output()
     assert code == 0 and 'Traceback' not in output, output
