@@ -92,6 +92,24 @@ def test_offline_demo_prints_one_revolution(capsys):
     assert CardanJoint(alpha).shaft_angle == alpha
 
 
+def test_offline_demo_and_help_need_no_ros():
+    """``--offline`` and ``--help`` without ROS: rclpy and the messages made unimportable."""
+    hide_ros = ('import sys\n'
+                "for name in ('rclpy', 'sensor_msgs', 'std_msgs', 'diagnostic_msgs'):\n"
+                '    sys.modules[name] = None\n'
+                'from ujoint_ros.demo import main\n'
+                'sys.exit(main(sys.argv[1:]))\n')
+    printed = {}
+    for flag in ('--offline', '--help'):
+        completed = subprocess.run([sys.executable, '-c', hide_ros, flag], capture_output=True,
+                                   text=True, timeout=120)
+        assert completed.returncode == 0, completed.stderr
+        assert 'Traceback' not in completed.stderr, completed.stderr
+        printed[flag] = completed.stdout
+    assert len(printed['--offline'].splitlines()) > 10, printed['--offline']
+    assert 'usage:' in printed['--help'] and '--offline' in printed['--help']
+
+
 def test_summary_pairs_inputs_and_outputs_in_either_order():
     """An output may reach the listener before its input; inputs before the first output."""
     joint = CardanJoint(0.5)

@@ -10,7 +10,7 @@ forwarded one); the second used to raise KeyboardInterrupt out of ``destroy_node
 
 import signal
 
-from ujoint_ros import stop_signals
+import rclpy
 from ujoint_ros.stop_signals import StopSignals
 
 
@@ -48,7 +48,7 @@ def test_tear_down_destroys_the_unwoken_node_through_a_second_signal_then_shuts_
         monkeypatch):
     before = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
     steps = []
-    monkeypatch.setattr(stop_signals.rclpy, 'try_shutdown', lambda: steps.append('shutdown'))
+    monkeypatch.setattr(rclpy, 'try_shutdown', lambda: steps.append('shutdown'))
     stop = StopSignals()
     try:
         node = _RecordingNode(stop, steps)
@@ -69,7 +69,7 @@ def test_tear_down_destroys_the_unwoken_node_through_a_second_signal_then_shuts_
 def test_tear_down_without_a_node_shuts_down_and_restores_the_handlers(monkeypatch):
     before = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
     steps = []
-    monkeypatch.setattr(stop_signals.rclpy, 'try_shutdown', lambda: steps.append('shutdown'))
+    monkeypatch.setattr(rclpy, 'try_shutdown', lambda: steps.append('shutdown'))
     StopSignals().tear_down(None)   # start-up failed before a node existed
     assert steps == ['shutdown']
     assert {signum: signal.getsignal(signum) for signum in before} == before

@@ -28,10 +28,10 @@ import os
 import signal
 import threading
 from types import FrameType
-from typing import Any, Iterable, Optional
+from typing import Any, Iterable, Optional, TYPE_CHECKING
 
-import rclpy
-from rclpy.node import Node
+if TYPE_CHECKING:   # rclpy is imported in tear_down: the demo's --offline and --help need no ROS
+    from rclpy.node import Node
 
 #: The signals that ask the node to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -85,7 +85,7 @@ class StopSignals:
         """From now on a signal only sets :attr:`requested`: the stop is past what can hang."""
         self._finishing = True
 
-    def tear_down(self, node: Optional[Node]) -> None:
+    def tear_down(self, node: Optional['Node']) -> None:
         """
         End an executable's ``main``: destroy ``node`` (None: none was made), shut ROS down, close.
 
@@ -94,6 +94,8 @@ class StopSignals:
         thread stops and joins it first), ``rclpy.try_shutdown()`` (the context last, after the
         node), ``close(exiting=True)``.
         """
+        import rclpy   # here, not at the top: see the TYPE_CHECKING import
+
         self.finishing()
         self.unwake()
         if node is not None:
