@@ -28,7 +28,6 @@ import math
 from typing import Any, Dict, List, NamedTuple, Sequence, Tuple, TYPE_CHECKING
 
 import numpy as np
-from ujoint_ros.estimator import _TWO_PI
 from ujoint_ros.pipeline import (DROP_DUPLICATE_STAMP, DROP_MALFORMED, DROP_NON_FINITE_POSITION,
                                  DROP_OUT_OF_RANGE, DROP_WARMUP, LARGEST_INPUT,
                                  REPAIR_GAP, REPAIR_NON_FINITE_EFFORT,
@@ -42,6 +41,9 @@ if TYPE_CHECKING:   # for the annotations alone (postponed): no import at run ti
 
 #: pi: an angle step within [-pi, pi] is its own remainder modulo 2 pi (_TWO_PI = 2 * _PI)
 _PI = math.pi
+#: 2 pi, the period the input angle is unwrapped over: the same float as the estimator's
+#: (2.0 * math.pi), so that a block and the message path round alike
+_TWO_PI = 2.0 * _PI
 #: The InputEstimator attributes that make its state, saved and restored around a block.
 _STATE = ('_last_t', '_count', '_last_position', '_last_dt', '_offset', '_speed',
           '_acceleration', '_fading', '_velocity_count', '_velocity_t', '_velocity',

@@ -533,9 +533,16 @@ def _encode_failed(exc: struct.error, type_name: str) -> ValueError:
         f'cannot encode {type_name}: {exc} (sec must be int32, nanosec uint32, values floats)')
 
 
-def _check_stamp_columns(sec: ArrayLike, nanosec: ArrayLike,
-                         count: int) -> Tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
-    """Check the stamp columns of an ``encode_many`` call: length and int32/uint32 range."""
+def check_stamp_columns(sec: ArrayLike, nanosec: ArrayLike,
+                        count: int) -> Tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
+    """
+    Check the stamp columns of an ``encode_many`` call; return them as numpy arrays.
+
+    ``sec`` and ``nanosec`` must each hold ``count`` integers, ``sec`` within int32 and
+    ``nanosec`` within uint32 (the two fields of ``builtin_interfaces/Time``); else a
+    ValueError names the column and what is wrong with it. Whoever encodes stamps in bulk
+    outside this module (the block replay) checks them through this, with the same words.
+    """
     sec_column = np.asarray(sec)
     nanosec_column = np.asarray(nanosec)
     for column, name, low, high in ((sec_column, 'sec', _INT32_MIN, _INT32_MAX),
@@ -639,7 +646,7 @@ class SingleJointStateEncoder:
         None gives every message an empty effort array.
         """
         count = len(position)
-        sec, nanosec = _check_stamp_columns(sec, nanosec, count)
+        sec, nanosec = check_stamp_columns(sec, nanosec, count)
         columns = {'sec': sec, 'nanosec': nanosec,
                    'position': _float_column(position, 'position', count),
                    'velocity': _float_column(velocity, 'velocity', count)}
@@ -672,7 +679,7 @@ class QuaternionStampedEncoder:
                     z: ArrayLike, w: ArrayLike) -> List[bytes]:
         """Return one message per row of the columns (numpy arrays of equal length N)."""
         count = len(x)
-        sec, nanosec = _check_stamp_columns(sec, nanosec, count)
+        sec, nanosec = check_stamp_columns(sec, nanosec, count)
         columns = {'sec': sec, 'nanosec': nanosec}
         for name, values in (('x', x), ('y', y), ('z', z), ('w', w)):
             columns[name] = _float_column(values, name, count)
@@ -717,7 +724,7 @@ class WrenchStampedEncoder:
                     fz: ArrayLike, tx: ArrayLike, ty: ArrayLike, tz: ArrayLike) -> List[bytes]:
         """Return one message per row of the columns (numpy arrays of equal length N)."""
         count = len(fx)
-        sec, nanosec = _check_stamp_columns(sec, nanosec, count)
+        sec, nanosec = check_stamp_columns(sec, nanosec, count)
         columns = {'sec': sec, 'nanosec': nanosec}
         for name, values in zip(self._FIELDS, (fx, fy, fz, tx, ty, tz)):
             columns[name] = _float_column(values, name, count)
@@ -799,7 +806,7 @@ class MultiJointStateEncoder:
                     velocities: ArrayLike) -> List[bytes]:
         """Return one message per row: ``positions``, ``velocities`` of shape (N, joints)."""
         count = len(sec)
-        sec, nanosec = _check_stamp_columns(sec, nanosec, count)
+        sec, nanosec = check_stamp_columns(sec, nanosec, count)
         columns = {'sec': sec, 'nanosec': nanosec}
         for sequence, values in (('position', positions), ('velocity', velocities)):
             values = np.asarray(values, dtype=np.float64)

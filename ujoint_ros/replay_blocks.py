@@ -144,7 +144,7 @@ class BlockReplay:
         """Solve the accepted inputs and write their outputs, as ``_solve_block`` does."""
         replayer = self.replayer
         count = len(accepted.index)
-        sec, nanosec = cdr._check_stamp_columns(accepted.sec, accepted.nanosec, count)
+        sec, nanosec = cdr.check_stamp_columns(accepted.sec, accepted.nanosec, count)
         phi1, omega1, torque = accepted.phi1, accepted.omega1, accepted.torque1
         has_torque = accepted.has_torque
         arrays = replayer._solution_arrays
