@@ -53,6 +53,8 @@ def _module_name(path):
 
 
 def _is_module(dotted):
+    if dotted.split('.')[0] != 'ujoint_ros':
+        return False
     relative = Path(*dotted.split('.')[1:])
     return ((PACKAGE / relative).with_suffix('.py').is_file()
             or (PACKAGE / relative / '__init__.py').is_file())
@@ -78,10 +80,10 @@ def _private_names_reached(path, source=None):
                 bound[alias.asname or alias.name] = f'{base}.{alias.name}'
         elif isinstance(node, ast.Import):
             for alias in node.names:
-                if alias.asname is not None:   # import ujoint_ros.cdr as cdr
-                    bound[alias.asname] = alias.name
-                elif alias.name.split('.')[0] == 'ujoint_ros':   # import ujoint_ros.cdr
-                    bound['ujoint_ros'] = 'ujoint_ros'
+                if alias.name.split('.')[0] != 'ujoint_ros':
+                    continue
+                # import ujoint_ros.cdr as cdr; import ujoint_ros.cdr binds ujoint_ros
+                bound[alias.asname or 'ujoint_ros'] = alias.name if alias.asname else 'ujoint_ros'
     for node in ast.walk(tree):
         if isinstance(node, ast.Attribute) and _private(node.attr):
             chain, value = [], node.value
@@ -111,6 +113,8 @@ def test_the_private_name_guard_sees_each_way_of_reaching_in():
               'from ujoint_ros import cdr\n'
               'import ujoint_ros.parameters as parameters\n'
               'from . import model\n'
+              'import numpy as np\n'
+              'np._NoValue\n'
               'cdr._check_stamp_columns([], [], 0)\n'
               'parameters._type_name(1.0)\n'
               'model._solve\n'
@@ -118,6 +122,6 @@ def test_the_private_name_guard_sees_each_way_of_reaching_in():
               'cdr.EncoderThing._field_defaults\n')
     assert sorted(_private_names_reached(PACKAGE / 'reaching.py', source)) == [
         'from ujoint_ros.estimator import _TWO_PI',
-        'line 5: ujoint_ros.cdr._check_stamp_columns',
-        'line 6: ujoint_ros.parameters._type_name',
-        'line 7: ujoint_ros.model._solve']
+        'line 7: ujoint_ros.cdr._check_stamp_columns',
+        'line 8: ujoint_ros.parameters._type_name',
+        'line 9: ujoint_ros.model._solve']
