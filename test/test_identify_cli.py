@@ -205,6 +205,31 @@ def test_start_and_end_select_the_window(tmp_path, capsys):
     assert '2001 samples' in out
 
 
+@pytest.mark.parametrize('flags, named', [
+    (('--stamp-tolerance', '-0.001'), "argument --stamp-tolerance: must be a finite number >= 0, "
+                                      "got '-0.001'"),
+    (('--stamp-tolerance', 'nan'), "argument --stamp-tolerance: must be a finite number >= 0, "
+                                   "got 'nan'"),
+    (('--stamp-tolerance', 'soon'), "argument --stamp-tolerance: expected a number of seconds, "
+                                    "got 'soon'"),
+    (('--start', '3', '--end', '1'), 'argument --start: 3 is after --end 1'),
+])
+def test_a_window_or_tolerance_that_selects_nothing_is_a_usage_error(tmp_path, capsys, flags,
+                                                                     named):
+    """Before: exit 1 and 'too few samples: 0', which did not say which flag was wrong."""
+    t, x, y, _ = motion(duration=4.0)
+    bag = write_one_topic(tmp_path / 'run.mcap', t, x, y)
+    code, out, err = identify_cli(capsys, *one_topic_args(bag), *flags)
+    assert code == 2, err
+    assert err.splitlines()[0].startswith('usage: ujoint_identify ')
+    assert err.splitlines()[-1] == f'ujoint_identify: error: {named}', err
+    assert 'too few samples' not in err and out == ''
+    # The same window the right way round, and a tolerance of 0, are taken.
+    code, _, err = identify_cli(capsys, *one_topic_args(bag), '--start', '1', '--end', '3',
+                                '--stamp-tolerance', '0')
+    assert code == 0, err
+
+
 @pytest.mark.parametrize('case, expected', [
     ('missing_output_joint', "joint 'shaft' is in no message on /joint_states (joints seen "
                              'there: motor, wheel)'),

@@ -215,6 +215,22 @@ def plot_fit(path: Union[str, Path], phi1: np.ndarray, phi2: np.ndarray,
     pyplot.close(figure)
 
 
+def seconds_at_least_zero(text: str) -> float:
+    """
+    Parse a ``--stamp-tolerance``: a finite number of seconds, >= 0.
+
+    Raises ``argparse.ArgumentTypeError`` (a usage error naming the flag, exit 2): a negative
+    tolerance pairs no sample at all, and the fit would then refuse "too few samples: 0".
+    """
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number of seconds, got {text!r}') from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f'must be a finite number >= 0, got {text!r}')
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argparse parser of ``ujoint_identify``."""
     parser = argparse.ArgumentParser(
@@ -237,7 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='first second to fit, from the first input sample')
     parser.add_argument('--end', type=float, default=None,
                         help='last second to fit, from the first input sample')
-    parser.add_argument('--stamp-tolerance', type=float, default=DEFAULT_STAMP_TOLERANCE,
+    parser.add_argument('--stamp-tolerance', type=seconds_at_least_zero,
+                        default=DEFAULT_STAMP_TOLERANCE,
                         help='largest stamp difference (s) of an input and output sample paired '
                              'from two topics (default: %(default)g)')
     parser.add_argument('--counts', type=int, default=None,
@@ -304,6 +321,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return done.code if isinstance(done.code, int) else 0
     if args.counts is not None and args.counts < 0:
         print(f'{PROG}: --counts must be >= 0; got {args.counts}', file=sys.stderr)
+        return 2
+    if args.start is not None and args.end is not None and args.start > args.end:
+        # The window would be empty, and the fit refuse it as "too few samples: 0".
+        parser.print_usage(sys.stderr)
+        print(f'{PROG}: error: argument --start: {args.start:g} is after --end {args.end:g}',
+              file=sys.stderr)
         return 2
     try:
         missing = joints_from_params(args)
