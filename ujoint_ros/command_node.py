@@ -33,21 +33,17 @@ from typing import Any, Iterable, Optional, Sequence
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-from ujoint_ros.cli_args import wants_help
 from ujoint_ros.command import CommandConverter, input_trajectory, interpolation, trajectory
 from ujoint_ros.command_parameters import (check_command_parameters, COMMAND_NODE_NAME,
                                            COMMAND_SPECS)
 from ujoint_ros.node import parameter_descriptor, qos_profile
+from ujoint_ros.node_main import run_node, spin_until
 from ujoint_ros.parameters import parameter_help_lines
-from ujoint_ros.stop_signals import StopSignals
 
 OUTPUT_COMMAND = 'output_command'
 INPUT_COMMAND = 'input_command'
@@ -389,39 +385,11 @@ def main(args: Optional[list[str]] = None) -> int:
     """
     Run ``ujoint_command``; exit 1 with a message for a parameter it cannot run with.
 
-    ``--help`` (before any ``--ros-args``) prints the topics and parameters and starts no
-    DDS participant. SIGINT and SIGTERM stop it, exit 0 (see :mod:`ujoint_ros.stop_signals`).
+    ``--help`` (also after ``--ros-args``) prints the topics and parameters and starts no
+    DDS participant. SIGINT and SIGTERM stop it, exit 0 (see :mod:`ujoint_ros.node_main`).
     """
-    if wants_help(sys.argv if args is None else args):
-        print(help_text())
-        return 0
-    stop = StopSignals()
-    node = None
-    code = 0
-    try:
-        try:
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        except RuntimeError as error:   # rclpy's RCLError: a params file that rcl cannot parse
-            print(f'[ERROR] [{COMMAND_NODE_NAME}]: cannot start: {error}', file=sys.stderr)
-            return 1
-        try:
-            node = CommandNode()
-        except (ValueError, ParameterException) as error:
-            rclpy.logging.get_logger(COMMAND_NODE_NAME).error(f'cannot start: {error}')
-            return 1
-        stop.wake(node)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            while rclpy.ok() and not stop.requested:
-                executor.spin_once(timeout_sec=SPIN_BACKSTOP)
-        finally:
-            executor.shutdown()
-    except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
-        pass
-    finally:
-        stop.tear_down(node)   # a second Ctrl-C (launch forwards it) cannot interrupt it
-    return code
+    return run_node(args, COMMAND_NODE_NAME, help_text, CommandNode, spin_until,
+                    (ValueError, ParameterException))
 
 
 if __name__ == '__main__':

@@ -29,8 +29,7 @@ when ``wrap_position`` is set; velocity is always the exact profile speed.
 """
 
 import math
-import sys
-from typing import Any, NamedTuple, Optional, Sequence, Union
+from typing import Any, Callable, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,26 +37,23 @@ from rcl_interfaces.msg import FloatingPointRange
 from rcl_interfaces.msg import IntegerRange
 from rcl_interfaces.msg import ParameterDescriptor
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy
 from rclpy.qos import QoSProfile
 from rclpy.qos import ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
-from ujoint_ros.cli_args import wants_help
-from ujoint_ros.input_thread import SPIN_BACKSTOP
+from ujoint_ros.node_main import run_node, spin_until
 from ujoint_ros.parameters import parameter_help_lines, ParameterSpec
-from ujoint_ros.stop_signals import StopSignals
 
 #: The speed profiles :func:`profile_state` knows.
 PROFILES = ('constant', 'ramp', 'sine', 'reversal')
+
+#: Name of the node (``ros2 run ujoint_ros ujoint_drive`` starts ``/ujoint_drive``).
+DRIVE_NODE_NAME = 'ujoint_drive'
 
 #: Relative topic of the simulated input shaft.
 TOPIC = 'input_joint_states'
@@ -262,7 +258,7 @@ class DriveNode(Node):
     """Publish the simulated input shaft's JointState on a timer at ``rate``."""
 
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('ujoint_drive', **kwargs)
+        super().__init__(DRIVE_NODE_NAME, **kwargs)
         self._timer: Optional[Timer] = None
         self._start_ns: Optional[int] = None
         #: Done when ``duration`` has run out; ``main`` spins until then.
@@ -367,34 +363,22 @@ def help_text() -> str:
 
 
 def main(args: Optional[list[str]] = None) -> int:
-    """Run ``ujoint_drive`` until ``duration`` ends (exit 0) or it is shut down (exit 0)."""
-    # --help or -h, wherever it stands: the parameters, and no node, no publishing.
-    if wants_help(sys.argv if args is None else args):
-        print(help_text())
-        return 0
-    # SIGINT and SIGTERM only ask to stop; the context is shut down last, after the node (rclpy's
-    # own handlers shut it down under a running timer: ujoint_ros.stop_signals says why).
-    stop = StopSignals()
-    node = None
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = DriveNode()
-        stop.wake(node)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not stop.requested and not node.finished.done():
-            executor.spin_once(timeout_sec=SPIN_BACKSTOP)
-        if node.finished.done():
-            node.wait_until_delivered()
-    except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
-        pass
-    except ParameterException as error:
-        # A bad --ros-args -p value: say which, without a traceback.
-        print(f'ujoint_drive: {error}', file=sys.stderr, flush=True)
-        return 2
-    finally:
-        stop.tear_down(node)
-    return 0
+    """
+    Run ``ujoint_drive`` until ``duration`` ends or it is stopped or shut down: exit 0.
+
+    ``--help`` or ``-h``, wherever it stands: the parameters, and no node, no publishing. A
+    parameter it cannot run with (a bad ``--ros-args -p`` value): one ``cannot start:`` line
+    naming it, exit 1 (:func:`ujoint_ros.node_main.run_node`).
+    """
+    return run_node(args, DRIVE_NODE_NAME, help_text, DriveNode, _publish_until_done,
+                    (ParameterException,))
+
+
+def _publish_until_done(node: DriveNode, stop_requested: Callable[[], bool]) -> None:
+    """Publish until ``duration`` ends or a stop; at the end, wait for the last samples' acks."""
+    spin_until(node, lambda: stop_requested() or node.finished.done())
+    if node.finished.done():
+        node.wait_until_delivered()
 
 
 if __name__ == '__main__':

@@ -13,26 +13,22 @@ parameters and ``/diagnostics`` (1 Hz).
 
 import sys
 import time
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import AccelStamped, QuaternionStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr, rclpy_private
-from ujoint_ros.cli_args import wants_help
 from ujoint_ros.driveline_outputs import DrivelineOutputs
 from ujoint_ros.driveline_parameters import (driveline_of, DRIVELINE_PARAMETERS,
                                              INPUT_JOINT_STATES, NODE_NAME, SPEC_BY_NAME, SPECS)
-from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
+from ujoint_ros.input_thread import InputThread
 from ujoint_ros.node import declare_parameters, qos_profile
+from ujoint_ros.node_main import run_node, spin_with_input
 from ujoint_ros.parameters import check_parameter_value, parameter_help_lines
 from ujoint_ros.pipeline import DROP_MALFORMED
-from ujoint_ros.stop_signals import StopSignals
 
 _TYPES = {'sensor_msgs/msg/JointState': JointState,
           'geometry_msgs/msg/QuaternionStamped': QuaternionStamped,
@@ -163,33 +159,12 @@ def help_text() -> str:
 
 def main(args: Optional[list[str]] = None) -> int:
     """Run ``ujoint_driveline_node``; exit 1 with a message for a bad parameter or file."""
-    if wants_help(sys.argv if args is None else args):
-        print(help_text())
-        return 0
-    stop = StopSignals()
-    node = None
-    code = 0
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = DrivelineNode()
-        stop.wake(node)
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        try:
-            spin_with_input_thread(executor, node.input, lambda: stop.requested)
-        finally:
-            executor.shutdown()
-    except StartupError as error:
-        rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
-        pass
-    except RuntimeError as error:   # rcl cannot parse the arguments or a params file
-        print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
-        code = 1
-    finally:
-        stop.tear_down(node)   # a second Ctrl-C (launch forwards it) cannot interrupt it
-    return code
+    return run_node(args, NODE_NAME, help_text, DrivelineNode, _spin, (StartupError,))
+
+
+def _spin(node: DrivelineNode, stop_requested: Callable[[], bool]) -> None:
+    """Serve ``node``: its input thread takes the inputs, an executor the rest."""
+    spin_with_input(node, node.input, stop_requested)
 
 
 if __name__ == '__main__':

@@ -37,29 +37,25 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-import rclpy
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from ujoint_ros import cdr, rclpy_private, topics
-from ujoint_ros.cli_args import wants_help
-from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread
+from ujoint_ros.input_thread import InputThread
 from ujoint_ros.live_identify import (closest_yoke_phase, diagnostics_pairs, LiveEstimate,
                                       LiveIdentifier)
 from ujoint_ros.model import CardanJoint
+from ujoint_ros.node_main import run_node, spin_with_input
 from ujoint_ros.os_tuning import check_cpu, tune_process
 from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARAMETERS,
                                    estimator_settings, JOINT_PARAMETERS, NODE_NAME,
                                    parameter_help_lines, ParameterSpec, SPECS)
 from ujoint_ros.pipeline import (DROP_MALFORMED, DROP_REASONS, DROP_WARMUP, JointPipeline,
                                  no_answer_reason, PipelineOutput, REPAIR_REASONS)
-from ujoint_ros.stop_signals import StopSignals
 from ujoint_ros.topics import make_encoder
 from ujoint_ros.urdf_joints import CrossJointState, is_cross_joint_states
 from visualization_msgs.msg import MarkerArray
@@ -576,12 +572,7 @@ def spin(node: UJointNode, stop_requested: Callable[[], bool] = lambda: False) -
     joined and the executor shut down before this returns. If the input thread dies of an
     exception, it is raised here.
     """
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        spin_with_input_thread(executor, node.input, stop_requested)
-    finally:
-        executor.shutdown()   # its guard conditions go now, on this thread, not in a __del__
+    spin_with_input(node, node.input, stop_requested)
 
 
 def _check_cpu(cpu: int) -> None:
@@ -611,36 +602,20 @@ def main(args: Optional[list[str]] = None) -> int:
     ``--help`` or ``-h`` prints :func:`help_text` and exits 0 before ROS is initialised: no
     context, no DDS participant. SIGINT and SIGTERM stop it in order, exit 0: the input thread
     stopped and joined, then the node destroyed, then the context shut down
-    (:mod:`ujoint_ros.stop_signals` says why rclpy's own signal handlers are not installed).
+    (:func:`ujoint_ros.node_main.run_node`; :mod:`ujoint_ros.stop_signals` says why rclpy's
+    own signal handlers are not installed).
     """
-    if wants_help(sys.argv if args is None else args):
-        print(help_text())
-        return 0
-    stop = StopSignals()
-    node = None
-    code = 0
+    return run_node(args, NODE_NAME, help_text, UJointNode, _tune_and_spin, (StartupError,))
+
+
+def _tune_and_spin(node: UJointNode, stop_requested: Callable[[], bool]) -> None:
+    """Apply ``pin_to_cpu`` and ``event_thread_batch`` to the process, then :func:`spin`."""
     try:
-        try:
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        except RuntimeError as error:   # rclpy's RCLError: a params file that rcl cannot parse
-            print(f'[ERROR] [{NODE_NAME}]: cannot start: {error}', file=sys.stderr)
-            return 1
-        node = UJointNode()
-        stop.wake(node)
-        try:
-            tune_process(node.get_logger(), node.get_parameter('pin_to_cpu').value,
-                         node.get_parameter('event_thread_batch').value)
-        except ValueError as error:   # a CPU taken away since the node checked it
-            raise StartupError(str(error)) from None
-        spin(node, lambda: stop.requested)
-    except StartupError as error:
-        rclpy.logging.get_logger(NODE_NAME).error(f'cannot start: {error}')
-        code = 1
-    except (KeyboardInterrupt, ExternalShutdownException):   # a second signal, or a shutdown
-        pass
-    finally:
-        stop.tear_down(node)   # a second Ctrl-C (launch forwards it) cannot interrupt it
-    return code
+        tune_process(node.get_logger(), node.get_parameter('pin_to_cpu').value,
+                     node.get_parameter('event_thread_batch').value)
+    except ValueError as error:   # a CPU taken away since the node checked it
+        raise StartupError(str(error)) from None
+    spin(node, stop_requested)
 
 
 if __name__ == '__main__':
