@@ -30,6 +30,7 @@ from sensor_msgs.msg import JointState
 from ujoint_ros.drive import DriveNode
 from ujoint_ros.drive import measured_position
 from ujoint_ros.drive import parameter_declarations
+from ujoint_ros.drive import parameter_refusal
 from ujoint_ros.drive import profile_state
 from ujoint_ros.drive import PROFILES
 from ujoint_ros.drive import ProfileSettings
@@ -214,6 +215,32 @@ class Subscriber:
         rclpy.try_shutdown(context=self.context)
 
 
+@pytest.mark.parametrize('name, value, reason', [
+    ('profile', 'square',
+     "profile must be one of ['constant', 'ramp', 'sine', 'reversal']; got 'square'"),
+    ('qos_reliability', 'volatile',
+     "qos_reliability must be one of ['reliable', 'best_effort']; got 'volatile'"),
+    ('speed', math.nan, 'speed must be finite; got nan'),
+    ('amplitude', -math.inf, 'amplitude must be finite; got -inf'),
+    ('torque', math.inf, 'torque must be finite; got inf'),
+    ('rate', 0.0, 'rate must be in [0.1, 10000.0]; got 0.0'),
+    ('encoder_counts', -1, 'encoder_counts must be in [0, 1073741824]; got -1'),
+    ('joint_name', '', 'joint_name must not be empty'),
+    ('publish_effort', 1, 'publish_effort must be of type bool; got 1'),
+])
+def test_a_drive_parameter_it_cannot_run_with_is_refused_with_the_reason(name, value, reason):
+    """The words of parameters.check_parameter_value, as every node; joint_name its own rule."""
+    assert parameter_refusal(name, value) == reason
+
+
+@pytest.mark.parametrize('name, value', [
+    ('profile', 'reversal'), ('qos_reliability', 'best_effort'), ('speed', -3.0),
+    ('torque', 0), ('rate', 10000.0), ('encoder_counts', 4096), ('joint_name', 'motor'),
+    ('use_sim_time', True)])
+def test_a_drive_parameter_within_its_spec_is_taken(name, value):
+    assert parameter_refusal(name, value) is None
+
+
 @pytest.fixture
 def drive_subscriber(monkeypatch, ros_domain):
     """Return a function that opens a Subscriber on a domain of the test's own (ROS_DOMAIN_ID)."""
@@ -235,7 +262,8 @@ def drive_subscriber(monkeypatch, ros_domain):
 def test_drive_node_rejects_profile_changes_and_bad_values_and_applies_a_new_rate(
         drive_subscriber):
     subscriber = drive_subscriber('input_joint_states')
-    with pytest.raises(InvalidParameterValueException, match='profile must be one of'):
+    refused = r"profile must be one of \[.*\]; got 'square'"
+    with pytest.raises(InvalidParameterValueException, match=refused):
         DriveNode(context=subscriber.context,
                   parameter_overrides=[Parameter('profile', value='square')])
     node = DriveNode(context=subscriber.context)
@@ -246,6 +274,7 @@ def test_drive_node_rejects_profile_changes_and_bad_values_and_applies_a_new_rat
             Parameter('torque', value=-2.5)])
         assert [result.successful for result in results] == [False, False, False, True, True]
         assert 'read-only' in results[0].reason
+        assert results[1].reason == 'torque must be finite; got nan'
         assert node.get_parameter('speed').value == ProfileSettings().speed
         assert node._timer.timer_period_ns == 4_000_000
         descriptor = node.describe_parameter('rate')
@@ -282,6 +311,23 @@ def stop(process):
 
 def stamp_ns(message):
     return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
+def test_a_bad_parameter_on_the_command_line_is_one_line_and_exit_1(
+        tmp_path, monkeypatch, ros_domain):
+    """As every node's main (node_main.run_node): before, ujoint_drive exited 2."""
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(ros_domain))
+    process = start_drive(tmp_path, '-p', 'profile:=square')
+    try:
+        assert process.wait(timeout=60) == 1, output_of(process)
+        lines = output_of(process).strip().splitlines()
+        assert len(lines) == 1, lines
+        assert lines[0].startswith('[ERROR] [')
+        assert '[ujoint_drive]: cannot start: Invalid parameter value ' in lines[0], lines
+        assert ("Reason: profile must be one of ['constant', 'ramp', 'sine', 'reversal']; "
+                "got 'square'") in lines[0], lines
+    finally:
+        stop(process)
 
 
 def test_drive_publishes_the_sine_profile_for_its_duration_then_exits_0(

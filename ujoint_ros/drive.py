@@ -47,7 +47,7 @@ from rclpy.task import Future
 from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from ujoint_ros.node_main import run_node, spin_until
-from ujoint_ros.parameters import parameter_help_lines, ParameterSpec
+from ujoint_ros.parameters import check_parameter_value, parameter_help_lines, ParameterSpec
 
 #: The speed profiles :func:`profile_state` knows.
 PROFILES = ('constant', 'ramp', 'sine', 'reversal')
@@ -249,9 +249,31 @@ def parameter_declarations() -> tuple[tuple[str, Any, ParameterDescriptor], ...]
     return tuple((spec.name, spec.default, _descriptor(spec)) for spec in DRIVE_SPECS)
 
 
-_FINITE = ('speed', 'amplitude', 'torque')
 _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
                 'best_effort': ReliabilityPolicy.BEST_EFFORT}
+_SPEC_BY_NAME = {spec.name: spec for spec in DRIVE_SPECS}
+
+
+def parameter_refusal(name: str, value: Any) -> Optional[str]:
+    """
+    Return why ``ujoint_drive`` refuses ``value`` for its parameter ``name``; None to accept it.
+
+    A parameter of :data:`DRIVE_SPECS` is checked against its spec by
+    :func:`ujoint_ros.parameters.check_parameter_value`, with its words (type, finite, range,
+    choices: ``speed must be finite; got nan``, ``profile must be one of [...]; got 'square'``);
+    beyond its spec, ``joint_name`` must not be empty (a JointState with a nameless joint
+    matches no node's ``input_joint``). Any other name (``use_sim_time``) is rclpy's to check.
+    """
+    spec = _SPEC_BY_NAME.get(name)
+    if spec is None:
+        return None
+    try:
+        check_parameter_value(spec, value)
+    except ValueError as error:
+        return str(error)
+    if name == 'joint_name' and not value:
+        return 'joint_name must not be empty'
+    return None
 
 
 class DriveNode(Node):
@@ -286,16 +308,7 @@ class DriveNode(Node):
 
     def _validate_parameters(self, parameters: Sequence[Any]) -> SetParametersResult:
         for parameter in parameters:
-            name, value = parameter.name, parameter.value
-            reason = None
-            if name == 'profile' and value not in PROFILES:
-                reason = f'profile must be one of {", ".join(PROFILES)}; got {value!r}'
-            elif name == 'qos_reliability' and value not in _RELIABILITY:
-                reason = f'qos_reliability must be reliable or best_effort; got {value!r}'
-            elif name in _FINITE and not math.isfinite(value):
-                reason = f'{name} must be finite; got {value!r}'
-            elif name == 'joint_name' and not value:
-                reason = 'joint_name must not be empty'
+            reason = parameter_refusal(parameter.name, parameter.value)
             if reason is not None:
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
