@@ -5,7 +5,7 @@
 Logs are written in ``tmp_path`` by the package's BagWriter with ``cdr.encode_joint_state``,
 and one by ``rosbags`` (an independent writer). The motion is a drive profile
 (``ujoint_ros.drive``) and the truth the pin-geometry reference (see ``test_identify``).
-Every refusal is checked by its message and exit code 1. The test that the node loads the
+Every refusal is checked by its message and exit code (1 for the log, 2 for a flag). The test that the node loads the
 written file uses DDS: run it inside ``/tmp/isolated``.
 """
 
