@@ -5,8 +5,8 @@
 Logs are written in ``tmp_path`` by the package's BagWriter with ``cdr.encode_joint_state``,
 and one by ``rosbags`` (an independent writer). The motion is a drive profile
 (``ujoint_ros.drive``) and the truth the pin-geometry reference (see ``test_identify``).
-Every refusal is checked by its message and exit code (1 for the log, 2 for a flag). The test that the node loads the
-written file uses DDS: run it inside ``/tmp/isolated``.
+Every refusal is checked by its message and exit code (1 for the log, 2 for a flag). The test
+that the node loads the written file uses DDS: run it inside ``/tmp/isolated``.
 """
 
 import math
@@ -206,11 +206,11 @@ def test_start_and_end_select_the_window(tmp_path, capsys):
 
 
 @pytest.mark.parametrize('flags, named', [
-    (('--stamp-tolerance', '-0.001'), "argument --stamp-tolerance: must be a finite number >= 0, "
+    (('--stamp-tolerance', '-0.001'), 'argument --stamp-tolerance: must be a finite number >= 0, '
                                       "got '-0.001'"),
-    (('--stamp-tolerance', 'nan'), "argument --stamp-tolerance: must be a finite number >= 0, "
+    (('--stamp-tolerance', 'nan'), 'argument --stamp-tolerance: must be a finite number >= 0, '
                                    "got 'nan'"),
-    (('--stamp-tolerance', 'soon'), "argument --stamp-tolerance: expected a number of seconds, "
+    (('--stamp-tolerance', 'soon'), 'argument --stamp-tolerance: expected a number of seconds, '
                                     "got 'soon'"),
     (('--start', '3', '--end', '1'), 'argument --start: 3 is after --end 1'),
 ])
