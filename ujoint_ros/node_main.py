@@ -11,7 +11,7 @@ serve it. What it does, in order, and the exit codes every one of them has:
 2. :class:`~ujoint_ros.stop_signals.StopSignals`, then ``rclpy.init`` without rclpy's signal
    handlers (the module ``ujoint_ros.stop_signals`` says why). A RuntimeError there is rcl
    refusing the arguments or a params file it cannot parse: one ``[ERROR] [name]: cannot
-   start: ...`` line on stderr, exit 1.
+   start: ...`` line on stderr (rcl's words, which name the file, joined), exit 1.
 3. Make the node and serve it until a stop is requested (SIGINT or SIGTERM: exit 0), the
    context is shut down (exit 0) or the node's own end. An error of ``startup_errors`` (a
    parameter the node cannot run with) is logged as ``cannot start: ...``, exit 1, with no
@@ -28,7 +28,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from ujoint_ros.cli_args import wants_help
+from ujoint_ros.cli_args import error_reason, wants_help
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread, SPIN_BACKSTOP
 from ujoint_ros.stop_signals import StopSignals
 
@@ -58,7 +58,8 @@ def run_node(args: Optional[list[str]], name: str, help_text: Callable[[], str],
         try:
             rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         except RuntimeError as error:   # rclpy's RCLError: a params file that rcl cannot parse
-            print(f'[ERROR] [{name}]: cannot start: {error}', file=sys.stderr)
+            # rcl's words span lines (its YAML parser's position, then its call stack)
+            print(f'[ERROR] [{name}]: cannot start: {error_reason(error)}', file=sys.stderr)
             return 1
         node = make_node()
         stop.wake(node)
