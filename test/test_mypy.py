@@ -62,10 +62,10 @@ WRONG_CALLS = {
         COMMAND_NODE, "qos_profile(self._values['qos_reliability'], self._values['qos_depth'])",
         "qos_profile(self._values['qos_reliability'], str(self._values['qos_depth']))",
         'qos_profile'),
-    # spin(executor, input_thread: InputThread, ...): the node given for its input thread
-    'driveline_node.py into input_thread.py': (
-        DRIVELINE_NODE, 'spin_with_input_thread(executor, node.input,',
-        'spin_with_input_thread(executor, node,', '"spin"'),
+    # spin_with_input(node, input_thread: InputThread, ...): the node given for its thread
+    'driveline_node.py into node_main.py': (
+        DRIVELINE_NODE, 'spin_with_input(node, node.input,',
+        'spin_with_input(node, node,', '"spin_with_input"'),
 }
 
 
