@@ -6,10 +6,12 @@ mypy runs in a child process from the repository root with the repository's mypy
 cache is ``.mypy_cache`` there (a warm run takes a few seconds, a cold one about 20 s on a busy
 machine). The other tests give mypy a changed copy of a module (``--shadow-file``) and check
 that it fails: a wrong argument type in a call from one module of ``ujoint_ros/bag/`` to another,
-from ``command.py`` into ``model.py``, from ``command_node.py`` into ``node.py`` and from
-``driveline_node.py`` into ``input_thread.py``; and a function without annotations.
+from ``command.py`` into ``model.py``, from ``command_node.py`` into ``node.py``, from
+``driveline_node.py`` into ``input_thread.py`` and from ``replay.py`` into ``replay_engine.py``;
+and a function without annotations.
 """
 
+import configparser
 from pathlib import Path
 import subprocess
 import sys
@@ -21,6 +23,7 @@ READER = REPO_ROOT / 'ujoint_ros' / 'bag' / 'mcap_reader.py'
 COMMAND = REPO_ROOT / 'ujoint_ros' / 'command.py'
 COMMAND_NODE = REPO_ROOT / 'ujoint_ros' / 'command_node.py'
 DRIVELINE_NODE = REPO_ROOT / 'ujoint_ros' / 'driveline_node.py'
+REPLAY = REPO_ROOT / 'ujoint_ros' / 'replay.py'
 
 pytest.importorskip('mypy', reason='mypy is a test requirement (requirements.txt)')
 
@@ -66,6 +69,11 @@ WRONG_CALLS = {
     'driveline_node.py into node_main.py': (
         DRIVELINE_NODE, 'spin_with_input(node, node.input,',
         'spin_with_input(node, node,', '"spin_with_input"'),
+    # failed_summary(settings, reason: str, ...): the error itself for its one line (the
+    # summary's 'error' an exception object); passed unseen while replay_engine was untyped
+    'replay.py into replay_engine.py': (
+        REPLAY, 'settings, one_line(error), time.monotonic()',
+        'settings, error, time.monotonic()', 'failed_summary'),
 }
 
 
@@ -84,3 +92,34 @@ def test_a_function_without_annotations_is_caught(tmp_path):
                                   'def _touch(self, length):'))
     assert code == 1, report
     assert '[no-untyped-def]' in report, report
+
+
+def strict_modules(config):
+    """Return the module patterns of mypy.ini's sections with ``disallow_untyped_defs = True``."""
+    patterns = set()
+    for section in config.sections():
+        if section.startswith('mypy-') and config[section].getboolean('disallow_untyped_defs'):
+            patterns.update(name.strip() for name in section[len('mypy-'):].split(','))
+    return patterns
+
+
+def test_every_module_of_the_package_is_checked_strictly():
+    """A module added to ujoint_ros/ without joining mypy.ini's lists would go unchecked."""
+    config = configparser.ConfigParser()
+    config.read(REPO_ROOT / 'mypy.ini', encoding='utf-8')
+    files = {name.strip() for name in config['mypy']['files'].split(',')}
+    strict = strict_modules(config)
+    unchecked, lax = [], []
+    for path in sorted((REPO_ROOT / 'ujoint_ros').rglob('*.py')):
+        relative = path.relative_to(REPO_ROOT)
+        module = '.'.join(relative.with_suffix('').parts).removesuffix('.__init__')
+        listed = {str(relative), *(str(parent) for parent in relative.parents)}
+        if not listed & files:
+            unchecked.append(str(relative))
+        # mypy's `pkg.*` covers pkg itself and every module below it
+        packages = {module, module + '.*', *(module.rsplit('.', depth)[0] + '.*'
+                                             for depth in range(1, module.count('.') + 1))}
+        if not packages & strict:
+            lax.append(module)
+    assert not unchecked, f'not in mypy.ini [mypy] files: {unchecked}'
+    assert not lax, f'not in a disallow_untyped_defs section of mypy.ini: {lax}'
