@@ -15,6 +15,7 @@ import time
 
 from dds import Probe
 import pytest
+from ujoint_ros import stop_signals
 from ujoint_ros.stop_signals import StopSignals
 
 
@@ -48,12 +49,33 @@ def test_a_signal_wakes_the_executor_and_only_sets_the_flag(signum, ros_domain):
         probe.close()
 
 
-def test_a_second_signal_raises_keyboard_interrupt():
+def test_a_second_signal_later_raises_keyboard_interrupt(monkeypatch):
+    clock = [1000.0]
+    monkeypatch.setattr(stop_signals.time, 'monotonic', lambda: clock[0])
     stop = StopSignals()
     try:
         signal.raise_signal(signal.SIGINT)
         assert stop.requested
+        clock[0] += stop_signals.FORWARDED_COPY_SECONDS   # a person's second Ctrl-C
         with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+    finally:
+        stop.close()
+
+
+def test_a_second_signal_right_after_the_first_is_launchs_copy_and_only_noted(monkeypatch):
+    # ros2 launch forwards the terminal's Ctrl-C: two SIGINTs within milliseconds, while the
+    # node may still spin; a KeyboardInterrupt there lands inside rclpy's executor.
+    clock = [1000.0]
+    monkeypatch.setattr(stop_signals.time, 'monotonic', lambda: clock[0])
+    stop = StopSignals()
+    try:
+        signal.raise_signal(signal.SIGINT)
+        clock[0] += 0.01
+        signal.raise_signal(signal.SIGTERM)   # no KeyboardInterrupt
+        assert stop.requested
+        clock[0] += stop_signals.FORWARDED_COPY_SECONDS
+        with pytest.raises(KeyboardInterrupt):   # a third, later, still forces the stop
             signal.raise_signal(signal.SIGINT)
     finally:
         stop.close()

@@ -20,13 +20,17 @@ KeyboardInterrupt, as a second Ctrl-C forces a program that is slow to stop, unt
 :meth:`StopSignals.finishing` says the last steps (destroying the node, shutting the context
 down) have begun: under ``ros2 launch`` a Ctrl-C reaches every node twice, from the terminal
 and from launch, which forwards it, and the second one raised a KeyboardInterrupt traceback
-out of ``destroy_node`` (exit -2). :meth:`StopSignals.tear_down` is those last steps, in order,
-for every executable's ``main``.
+out of ``destroy_node`` (exit -2). The forwarded copy can also come before those steps, while
+the node still spins, and land inside rclpy's executor ("Exception ignored in Future.__del__"):
+so a second signal within :data:`FORWARDED_COPY_SECONDS` of the first is taken for that copy
+and only noted; a person who presses Ctrl-C again, later, still forces the stop.
+:meth:`StopSignals.tear_down` is the last steps, in order, for every executable's ``main``.
 """
 
 import os
 import signal
 import threading
+import time
 from types import FrameType
 from typing import Any, Iterable, Optional, TYPE_CHECKING
 
@@ -35,6 +39,11 @@ if TYPE_CHECKING:   # rclpy is imported in tear_down: the demo's --offline and -
 
 #: The signals that ask the node to stop.
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+#: A second stop signal this soon after the first (s, monotonic) is ``ros2 launch``'s forwarded
+#: copy of the same Ctrl-C (it follows the terminal's within milliseconds), not a person's second
+#: Ctrl-C, which takes a few tenths of a second at the least.
+FORWARDED_COPY_SECONDS = 0.5
 
 
 class StopSignals:
@@ -51,6 +60,7 @@ class StopSignals:
         self._signums = frozenset(int(s) for s in signums)
         self._requested = threading.Event()
         self._handled = 0
+        self._first_at = 0.0   # time.monotonic() of the first signal
         self._finishing = False
         self._lock = threading.Lock()
         self._guard: Any = None   # an rclpy GuardCondition while a node is woken
@@ -132,7 +142,10 @@ class StopSignals:
         # Python runs this on the main thread, between two bytecodes.
         self._handled += 1
         self._requested.set()
-        if self._handled > 1 and not self._finishing:
+        now = time.monotonic()
+        if self._handled == 1:
+            self._first_at = now
+        elif not self._finishing and now - self._first_at >= FORWARDED_COPY_SECONDS:
             raise KeyboardInterrupt(signal.Signals(signum).name)
 
     def _watch(self) -> None:
