@@ -42,6 +42,23 @@ def test_help_after_ros_args_exits_0_before_ros_starts(module, name, executable,
     assert done.stderr == ''   # rcl, had it started, would have refused the -h
 
 
+@pytest.mark.parametrize('module', [e[0] for e in EXECUTABLES])
+def test_help_into_a_pipe_whose_reader_has_gone_exits_0_without_a_traceback(module):
+    """``ujoint_node --help | head -3``: the reader exits first; the help must not raise."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)   # the reader has gone before the first byte: EPIPE on the first write
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO_ROOT),
+                                                       os.environ.get('PYTHONPATH', '')]))
+    try:
+        done = subprocess.run([sys.executable, '-m', f'ujoint_ros.{module}', '--help'],
+                              cwd=REPO_ROOT, env=env, stdin=subprocess.DEVNULL, stdout=write_end,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write_end)
+    assert done.returncode == 0, done.stderr
+    assert 'Traceback' not in done.stderr and 'BrokenPipeError' not in done.stderr, done.stderr
+
+
 #: Params files rcl cannot parse; rcl's message about the second spans two lines.
 BROKEN = {'unclosed list': '{name}:\n  ros__parameters:\n    rate: [0.5\n',
           'unclosed list at the top': 'rate: [\n'}

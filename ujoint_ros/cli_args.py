@@ -7,7 +7,9 @@ commands that read logs (replay, plot, identify), and the reason a file could no
 """
 
 import argparse
+import os
 import re
+import sys
 from typing import Sequence
 
 from ujoint_ros.bag.storage import DEFAULT_MAX_CHUNK_SIZE
@@ -33,6 +35,22 @@ def add_max_chunk_size_option(parser: argparse.ArgumentParser, what: str = 'log'
                         help=f'largest uncompressed chunk of the {what} to read, bytes or with '
                              f'K, M, G (default: {DEFAULT_MAX_CHUNK_SIZE >> 20}M); larger ones '
                              'are refused')
+
+
+def print_to_a_reader(text: str) -> None:
+    """
+    Print ``text`` to stdout; when the reader has gone (``--help | head``), drop the rest quietly.
+
+    Python ignores SIGPIPE, so a write into a pipe whose reader exited raises BrokenPipeError,
+    and the flush at exit raises it once more; as Python's documentation of SIGPIPE advises,
+    stdout then goes to /dev/null. The exit code stays the caller's.
+    """
+    try:
+        print(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
 
 
 def wants_help(argv: Sequence[str]) -> bool:

@@ -28,7 +28,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
-from ujoint_ros.cli_args import error_reason, wants_help
+from ujoint_ros.cli_args import error_reason, print_to_a_reader, wants_help
 from ujoint_ros.input_thread import InputThread, spin as spin_with_input_thread, SPIN_BACKSTOP
 from ujoint_ros.stop_signals import StopSignals
 
@@ -50,7 +50,7 @@ def run_node(args: Optional[list[str]], name: str, help_text: Callable[[], str],
     ``startup_errors`` out of either is a node that cannot start.
     """
     if wants_help(sys.argv if args is None else args):
-        print(help_text())
+        print_to_a_reader(help_text())
         return 0
     stop = StopSignals()
     node: Optional[NodeType] = None
