@@ -146,11 +146,18 @@ class Interactive:
             time.sleep(0.2)
         self._remember_descendants()
 
-    def ctrl_c(self, timeout=30.0):
-        """SIGINT to the process group; return the exit code (None: it ignored SIGINT)."""
+    def ctrl_c(self, timeout=30.0, presses=1, gap=0.2):
+        """
+        SIGINT to the process group; return the exit code (None: it ignored SIGINT).
+
+        ``presses`` Ctrl-Cs ``gap`` seconds apart, as an impatient person presses them.
+        """
         self._remember_descendants()
-        if self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGINT)
+        for press in range(presses):
+            if press:
+                time.sleep(gap)
+            if self.process.poll() is None:
+                os.killpg(self.process.pid, signal.SIGINT)
         try:
             return self.process.wait(timeout)
         except subprocess.TimeoutExpired:

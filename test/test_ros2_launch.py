@@ -107,6 +107,23 @@ def test_double_cardan_turns_the_rear_shaft(ros2, env, tmp_path):
         stop_and_check(launch)
 
 
+def test_two_quick_ctrl_cs_still_end_every_process_cleanly(ros2, env, tmp_path):
+    # Each node gets three SIGINTs: the terminal's two and launch's forwarded copy of the
+    # first. The last came while the node's interpreter finalized, after Python had put the
+    # default handler back: "process has died [..., exit code -2]".
+    with Interactive([ros2, 'launch', 'ujoint_ros', 'double_cardan.launch.py'], env,
+                     tmp_path / 'launch.log') as launch:
+        launch.wait_for('ready:')
+        launch.wait_for('/rear_joint/ujoint ')
+        launch.wait_for('profile on ')   # the drive, whose Ctrl-C during its imports is Python's
+        code = launch.ctrl_c(presses=2, gap=0.2)
+        output = launch.output()
+        assert code == 0, output
+        assert 'process has died' not in output and 'Traceback' not in output, output
+        assert output.count('process has finished cleanly') == 3, output
+        assert not launch.left_behind(), output
+
+
 def test_command_in_a_namespace_converts_an_output_command_for_the_motor(ros2, env, tmp_path):
     # The README's line: both nodes in /rear_axle; an output command (published until the
     # converted one is echoed: a reader matches late on a busy machine) comes out for the motor.

@@ -81,7 +81,7 @@ def test_a_second_signal_right_after_the_first_is_launchs_copy_and_only_noted(mo
         stop.close()
 
 
-def test_close_when_exiting_after_a_stop_keeps_a_handler_that_only_notes_signals():
+def test_close_when_exiting_after_a_stop_ignores_signals_to_the_end():
     # An executable's main after a Ctrl-C: launch's forwarded copy must not raise (exit 0).
     before = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
     stop = StopSignals()
@@ -91,6 +91,9 @@ def test_close_when_exiting_after_a_stop_keeps_a_handler_that_only_notes_signals
         signal.raise_signal(signal.SIGINT)   # would raise KeyboardInterrupt with the default
         signal.raise_signal(signal.SIGTERM)   # would end the test process with the default
         assert stop.requested
+        # SIG_IGN, which Python keeps while it finalizes (it resets its own handlers to SIG_DFL)
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) == signal.SIG_IGN
     finally:
         for signum, handler in before.items():
             signal.signal(signum, handler)

@@ -118,10 +118,13 @@ class StopSignals:
         Restore the previous handlers and wake-up fd; end the watcher thread. Idempotent.
 
         ``exiting=True`` is for an executable's ``main``, about to return its exit code: once a
-        stop has been requested, SIGINT and SIGTERM stay with a handler that only notes them.
+        stop has been requested, SIGINT and SIGTERM are ignored from here to the process's end.
         Under ``ros2 launch`` the forwarded copy of a Ctrl-C can arrive after the node has
         finished; with the default handlers back it turned exit 0 into a KeyboardInterrupt
-        traceback out of this very call (exit -2).
+        traceback out of this very call (exit -2). Ignored, not a Python handler that notes
+        them: while the interpreter finalizes (rclpy's and DDS's teardown, tenths of a second)
+        Python puts SIG_DFL back in place of its own handlers but leaves SIG_IGN, and a second
+        Ctrl-C there killed the node (exit -2 under ``ros2 launch``, after one at 0.2 s).
         """
         if self._watcher is None:
             return
@@ -131,8 +134,7 @@ class StopSignals:
         if keep:
             self._finishing = True
         for signum, previous in self._previous.items():
-            if not keep:
-                signal.signal(signum, previous)
+            signal.signal(signum, signal.SIG_IGN if keep else previous)
         os.close(self._write_fd)   # the watcher reads end-of-file and ends
         self._watcher.join()
         self._watcher = None
