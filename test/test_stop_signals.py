@@ -49,21 +49,12 @@ def test_a_signal_wakes_the_executor_and_only_sets_the_flag(signum, ros_domain):
         probe.close()
 
 
-def test_a_second_signal_later_raises_keyboard_interrupt(monkeypatch):
-    clock = [1000.0]
-    monkeypatch.setattr(stop_signals.time, 'monotonic', lambda: clock[0])
-    stop = StopSignals()
-    try:
-        signal.raise_signal(signal.SIGINT)
-        assert stop.requested
-        clock[0] += stop_signals.FORWARDED_COPY_SECONDS   # a person's second Ctrl-C
-        with pytest.raises(KeyboardInterrupt):
-            signal.raise_signal(signal.SIGINT)
-    finally:
-        stop.close()
-
-
-def test_a_second_signal_right_after_the_first_is_launchs_copy_and_only_noted(monkeypatch):
+@pytest.mark.parametrize('seconds_between', [
+    [0.5],                            # a person's second Ctrl-C: forces the stop
+    [0.01, 0.49],                     # launch's copy within milliseconds, noted; a third forces
+])
+def test_a_second_signal_forces_the_stop_unless_it_is_launchs_copy(monkeypatch,
+                                                                   seconds_between):
     # ros2 launch forwards the terminal's Ctrl-C: two SIGINTs within milliseconds, while the
     # node may still spin; a KeyboardInterrupt there lands inside rclpy's executor.
     clock = [1000.0]
@@ -71,11 +62,14 @@ def test_a_second_signal_right_after_the_first_is_launchs_copy_and_only_noted(mo
     stop = StopSignals()
     try:
         signal.raise_signal(signal.SIGINT)
-        clock[0] += 0.01
-        signal.raise_signal(signal.SIGTERM)   # no KeyboardInterrupt
+        *noted, forcing = seconds_between
+        for seconds in noted:
+            clock[0] += seconds
+            signal.raise_signal(signal.SIGTERM)   # no KeyboardInterrupt
         assert stop.requested
-        clock[0] += stop_signals.FORWARDED_COPY_SECONDS
-        with pytest.raises(KeyboardInterrupt):   # a third, later, still forces the stop
+        clock[0] += forcing
+        assert clock[0] - 1000.0 >= stop_signals.FORWARDED_COPY_SECONDS
+        with pytest.raises(KeyboardInterrupt):
             signal.raise_signal(signal.SIGINT)
     finally:
         stop.close()
