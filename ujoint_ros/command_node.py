@@ -32,7 +32,6 @@ from typing import Any, Iterable, Optional, Sequence
 
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -42,7 +41,7 @@ from ujoint_ros.command import CommandConverter, input_trajectory, interpolation
 from ujoint_ros.command_parameters import (check_command_parameters, COMMAND_NODE_NAME,
                                            COMMAND_SPECS)
 from ujoint_ros.node import parameter_descriptor, qos_profile
-from ujoint_ros.node_main import run_node, spin_until
+from ujoint_ros.node_main import check_parameter_change, run_node, spin_until
 from ujoint_ros.parameters import parameter_help_lines
 
 OUTPUT_COMMAND = 'output_command'
@@ -286,15 +285,7 @@ class CommandNode(Node):
     # -- parameters ----------------------------------------------------------------------------
 
     def _check_parameter_change(self, parameters: Sequence[Any]) -> Any:
-        candidate = dict(self._values)
-        for parameter in parameters:
-            if parameter.name in candidate:
-                candidate[parameter.name] = parameter.value
-        try:
-            check_command_parameters(candidate)
-        except ValueError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
+        return check_parameter_change(self._values, parameters, check_command_parameters)
 
     def _apply_parameter_change(self, parameters: Sequence[Any]) -> None:
         for parameter in parameters:

@@ -49,7 +49,7 @@ from ujoint_ros.input_thread import InputThread
 from ujoint_ros.live_identify import (closest_yoke_phase, diagnostics_pairs, LiveEstimate,
                                       LiveIdentifier)
 from ujoint_ros.model import CardanJoint
-from ujoint_ros.node_main import run_node, spin_with_input
+from ujoint_ros.node_main import check_parameter_change, run_node, spin_with_input
 from ujoint_ros.os_tuning import check_cpu, tune_process
 from ujoint_ros.parameters import (bounds_text, check_parameters, ESTIMATOR_PARAMETERS,
                                    estimator_settings, JOINT_PARAMETERS, NODE_NAME,
@@ -399,16 +399,7 @@ class UJointNode(Node):
     # -- parameters ----------------------------------------------------------------------------
 
     def _check_parameter_change(self, parameters: list[Parameter]) -> SetParametersResult:
-        candidate = dict(self._values)
-        for parameter in parameters:
-            if parameter.name not in candidate:
-                continue
-            candidate[parameter.name] = parameter.value
-        try:
-            check_parameters(candidate)
-        except ValueError as error:
-            return SetParametersResult(successful=False, reason=str(error))
-        return SetParametersResult(successful=True)
+        return check_parameter_change(self._values, parameters, check_parameters)
 
     def _apply_parameter_change(self, parameters: list[Parameter]) -> None:
         names = set()

@@ -22,8 +22,9 @@ serve it. What it does, in order, and the exit codes every one of them has:
 """
 
 import sys
-from typing import Callable, Optional, Tuple, Type, TypeVar
+from typing import Any, Callable, Mapping, Optional, Sequence, Tuple, Type, TypeVar
 
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -105,3 +106,24 @@ def spin_with_input(node: Node, input_thread: InputThread,
         spin_with_input_thread(executor, input_thread, stop_requested)
     finally:
         executor.shutdown()   # its guard conditions go now, on this thread, not in a __del__
+
+
+def check_parameter_change(values: Mapping[str, Any], parameters: Sequence[Any],
+                           check: Callable[[dict[str, Any]], object]) -> Any:
+    """
+    Answer a node's on-set-parameters callback: accept the change only if the whole set is good.
+
+    ``values`` are the node's current values by name, ``parameters`` the rclpy Parameters asked
+    for (names the node does not hold are left to rclpy), ``check`` the node's check of a whole
+    set, raising ValueError with the reason. Returns a ``SetParametersResult``: its ``reason``
+    is the check's message, which ``ros2 param set`` prints.
+    """
+    candidate = dict(values)
+    for parameter in parameters:
+        if parameter.name in candidate:
+            candidate[parameter.name] = parameter.value
+    try:
+        check(candidate)
+    except ValueError as error:
+        return SetParametersResult(successful=False, reason=str(error))
+    return SetParametersResult(successful=True)
